@@ -1,0 +1,7 @@
+//! groot-core: everything GROOT-2 needs that is not a window.
+//!
+//! The benchmark ([`env`]) and its datasets ([`data`]) live here, and later the model,
+//! its training and its evaluation. This crate never depends on a GUI, a windowing
+//! system or a recording format: the `groot` application builds those on top.
+
+pub mod env;
