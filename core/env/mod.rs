@@ -32,7 +32,7 @@ pub trait Environment {
     /// Applies one action and renders the result.
     fn step(&mut self, action: &Self::Action) -> Transition;
     /// The current observation.
-    fn render(&self) -> Frame;
+    fn render(&mut self) -> Frame;
     /// Snapshot of everything the next steps depend on.
     fn save(&self) -> Self::State;
     /// Returns to a snapshot taken by [`Environment::save`].

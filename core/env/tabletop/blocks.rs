@@ -228,9 +228,9 @@ fn star_pieces(outline: &[Vec2]) -> Vec<Vec<Vec2>> {
 /// Points per arc of the crescent (horn to horn, horns included).
 const CRESCENT_ARC_POINTS: usize = 9;
 /// The crescent is the unit disk minus a disk of this radius...
-const CRESCENT_INNER_RADIUS: f32 = 0.9;
+const CRESCENT_INNER_RADIUS: f32 = 0.85;
 /// ...centred this far above the unit disk's centre.
-const CRESCENT_OFFSET: f32 = 0.55;
+const CRESCENT_OFFSET: f32 = 0.75;
 
 /// A crescent opening upwards: the outer arc left to right along the bottom, then the inner
 /// arc back. Both arcs end at the two horns, where the circles cross.

@@ -5,6 +5,9 @@
 //! rapier world is built afresh from the state at the start of every step. Contact caches,
 //! warm-start impulses and broad-phase pairs therefore never carry over between steps, so a
 //! restored state continues exactly as the original did, bit for bit.
+//!
+//! Invisible walls line the board (Language Table's `add_invisible_walls` option): without
+//! them a block pushed past an edge leaves the top-down frame, and the policy with it.
 
 use super::blocks::Block;
 use rapier2d::glamx::{Rot2, Vec2};
@@ -184,6 +187,20 @@ impl Physics {
         }
     }
 
+    /// Gap between the outlines of blocks `a` and `b` (by index) at the given poses; zero
+    /// when they touch or overlap.
+    pub fn clearance(&self, a: usize, pose_a: &BlockState, b: usize, pose_b: &BlockState) -> f32 {
+        let pose = |s: &BlockState| Pose::from_parts(s.position, s.rotation);
+        rapier2d::parry::query::distance(
+            &pose(pose_a),
+            self.shapes[a].as_ref(),
+            &pose(pose_b),
+            self.shapes[b].as_ref(),
+        )
+        .map(|d| d.distance)
+        .expect("parry measures distances between compounds of convex polygons")
+    }
+
     fn build_world(&self, state: &SimState, substeps: usize) -> World {
         let mut physics = PhysicsWorld::new();
         physics.gravity = Vector::ZERO;
@@ -206,6 +223,9 @@ impl Physics {
                 .restitution(0.0);
             bodies.push(physics.insert(body, collider).0);
         }
+        for wall in walls() {
+            physics.insert(RigidBodyBuilder::fixed().translation(wall.0), wall.1);
+        }
         let effector = RigidBodyBuilder::kinematic_position_based().translation(state.effector);
         let tip = ColliderBuilder::ball(EFFECTOR_RADIUS).friction(CONTACT_FRICTION);
         let effector = physics.insert(effector, tip).0;
@@ -221,6 +241,35 @@ struct World {
     physics: PhysicsWorld,
     bodies: Vec<RigidBodyHandle>,
     effector: RigidBodyHandle,
+}
+
+/// Thickness of the walls around the board, metres.
+const WALL_THICKNESS: f32 = 0.05;
+
+/// Four slabs whose inner faces are the board's edges.
+fn walls() -> [(Vec2, ColliderBuilder); 4] {
+    let board = super::board::Rect::BOARD;
+    let (centre, half) = (board.center(), board.size() * 0.5);
+    let t = WALL_THICKNESS * 0.5;
+    let slab = |hx: f32, hy: f32| ColliderBuilder::cuboid(hx, hy).friction(CONTACT_FRICTION);
+    [
+        (
+            Vec2::new(board.min.x - t, centre.y),
+            slab(t, half.y + 2.0 * t),
+        ),
+        (
+            Vec2::new(board.max.x + t, centre.y),
+            slab(t, half.y + 2.0 * t),
+        ),
+        (
+            Vec2::new(centre.x, board.min.y - t),
+            slab(half.x + 2.0 * t, t),
+        ),
+        (
+            Vec2::new(centre.x, board.max.y + t),
+            slab(half.x + 2.0 * t, t),
+        ),
+    ]
 }
 
 /// Enough substeps that the effector travels at most [`MAX_TRAVEL_PER_SUBSTEP`] in each.

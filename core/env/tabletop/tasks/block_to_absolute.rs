@@ -1,6 +1,6 @@
 //! "push the star to the top left corner"
 
-use super::{Objective, one_block};
+use super::{Objective, Region, one_block};
 use crate::env::tabletop::blocks::Block;
 use crate::env::tabletop::language::{PUSH_VERBS, block_name, pick};
 use crate::env::tabletop::scene::Scene;
@@ -167,6 +167,13 @@ impl Objective for BlockToAbsoluteLocation {
         let block = block_name(self.block, on_table, rng);
         let location = pick(self.location.synonyms(), rng);
         format!("{verb} {block} to the {location}")
+    }
+
+    fn region(&self, _now: &Scene, _start: &Scene) -> Region {
+        Region::Disc {
+            centre: self.location.point(),
+            radius: self.location.radius(),
+        }
     }
 }
 

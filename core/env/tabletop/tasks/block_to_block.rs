@@ -1,6 +1,6 @@
 //! "slide the red moon next to the blue cube"
 
-use super::{Objective, two_blocks};
+use super::{Objective, Region, two_blocks};
 use crate::env::tabletop::blocks::Block;
 use crate::env::tabletop::language::{PUSH_VERBS, block_name, pick};
 use crate::env::tabletop::scene::Scene;
@@ -69,6 +69,13 @@ impl Objective for BlockToBlock {
         let target = block_name(self.target, on_table, rng);
         let preposition = pick(&PREPOSITIONS, rng);
         format!("{verb} {block} {preposition} {target}")
+    }
+
+    fn region(&self, now: &Scene, _start: &Scene) -> Region {
+        Region::Disc {
+            centre: now.position(self.target),
+            radius: TARGET_DISTANCE,
+        }
     }
 }
 

@@ -1,6 +1,6 @@
 //! "put the star to the bottom left side of the red moon"
 
-use super::{Direction, Objective, inside_reset_bounds, two_blocks};
+use super::{Direction, Objective, Region, inside_reset_bounds, two_blocks};
 use crate::env::tabletop::blocks::Block;
 use crate::env::tabletop::language::{PUSH_VERBS, block_name, pick};
 use crate::env::tabletop::scene::Scene;
@@ -153,6 +153,15 @@ impl Objective for BlockToBlockRelativeLocation {
         let target = block_name(self.target, on_table, rng);
         let side = pick(self.phrase(), rng);
         format!("{verb} {block} {side} {target}")
+    }
+
+    fn region(&self, now: &Scene, _start: &Scene) -> Region {
+        let (from, to) = self.segment(now);
+        Region::Capsule {
+            from,
+            to,
+            radius: TARGET_DISTANCE,
+        }
     }
 }
 

@@ -1,6 +1,6 @@
 //! "push the blue cube left", "slightly push the star down"
 
-use super::{Direction, Objective, inside_reset_bounds, one_block};
+use super::{Direction, Objective, Region, inside_reset_bounds, one_block};
 use crate::env::tabletop::blocks::Block;
 use crate::env::tabletop::language::{block_name, pick};
 use crate::env::tabletop::scene::Scene;
@@ -107,6 +107,13 @@ impl Objective for BlockToRelativeLocation {
                 1 => format!("{verb} {block} {} {direction}", pick(&SLIGHTLY, rng)),
                 _ => format!("{verb} {block} {direction} {}", pick(&SLIGHTLY, rng)),
             },
+        }
+    }
+
+    fn region(&self, _now: &Scene, start: &Scene) -> Region {
+        Region::Disc {
+            centre: self.target(start),
+            radius: TARGET_DISTANCE,
         }
     }
 }

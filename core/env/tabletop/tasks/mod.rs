@@ -9,7 +9,7 @@ mod block_to_block;
 mod block_to_block_relative;
 mod block_to_relative;
 mod direction;
-mod separate;
+pub mod separate;
 
 pub use block_to_absolute::{BlockToAbsoluteLocation, Location};
 pub use block_to_block::BlockToBlock;
@@ -110,6 +110,30 @@ pub trait Objective {
     fn valid_start(&self, scene: &Scene) -> bool;
     /// One instruction drawn from the family's templates and synonyms.
     fn instruction(&self, on_table: &[Block], rng: &mut dyn rand::RngCore) -> String;
+    /// Where the moved block's centre must be for success (for drawing; the success test
+    /// is the authority).
+    fn region(&self, now: &Scene, start: &Scene) -> Region;
+}
+
+/// A region of the board, in metres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Region {
+    /// Points closer than `radius` to `centre`.
+    Disc {
+        /// Centre.
+        centre: Vec2,
+        /// Radius.
+        radius: f32,
+    },
+    /// Points closer than `radius` to the segment `from`-`to`.
+    Capsule {
+        /// One end.
+        from: Vec2,
+        /// The other end.
+        to: Vec2,
+        /// Radius.
+        radius: f32,
+    },
 }
 
 impl Task {
@@ -172,6 +196,9 @@ impl Objective for Task {
     }
     fn instruction(&self, on_table: &[Block], rng: &mut dyn rand::RngCore) -> String {
         self.objective().instruction(on_table, rng)
+    }
+    fn region(&self, now: &Scene, start: &Scene) -> Region {
+        self.objective().region(now, start)
     }
 }
 

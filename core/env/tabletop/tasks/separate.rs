@@ -1,6 +1,6 @@
 //! "pull the yellow pentagon apart from the blue moon"
 
-use super::{Objective, inside_reset_bounds};
+use super::{Objective, Region, inside_reset_bounds};
 use crate::env::tabletop::blocks::Block;
 use crate::env::tabletop::language::{block_name, pick};
 use crate::env::tabletop::scene::Scene;
@@ -110,6 +110,13 @@ impl Objective for Separate {
         pick(&TEMPLATES, rng)
             .replace("{0}", &block)
             .replace("{1}", &others)
+    }
+
+    fn region(&self, now: &Scene, start: &Scene) -> Region {
+        Region::Disc {
+            centre: self.goal(now, start),
+            radius: TARGET_DISTANCE,
+        }
     }
 }
 
