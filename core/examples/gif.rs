@@ -1,22 +1,23 @@
 use groot_core::env::Environment;
-use groot_core::env::tabletop::{oracle::*, tasks::Family, *};
+use groot_core::env::tabletop::{oracle::*, *};
+use groot_core::seed::mix;
 use image::{
     Delay, Frame as GFrame, RgbaImage,
     codecs::gif::{GifEncoder, Repeat},
 };
 fn main() {
     let a: Vec<String> = std::env::args().collect();
-    let f = Family::from_name(&a[1]).unwrap();
-    let i: u64 = a[2].parse().unwrap();
+    let f = tasks::Family::from_name(&a[1]).unwrap();
+    let s: u64 = a[2].parse().unwrap();
     let mut env = Tabletop::new(TabletopConfig {
         width: 192,
         height: 192,
         ..Default::default()
     })
     .unwrap();
-    env.reset(i * 7919 + 13, TaskSpec::Family(f)).unwrap();
+    env.reset(s, TaskSpec::Family(f)).unwrap();
     println!("{}", env.instruction());
-    let mut oracle = Oracle::new(OracleConfig::default(), i);
+    let mut oracle = Oracle::new(OracleConfig::default(), mix(s));
     let file = std::fs::File::create(&a[3]).unwrap();
     let mut enc = GifEncoder::new(file);
     enc.set_repeat(Repeat::Infinite).unwrap();
@@ -37,10 +38,10 @@ fn main() {
     push(&mut env, &mut enc);
     loop {
         let act = oracle.act(&env);
-        let (_, done, s) = env.advance(act);
+        let (_, done, ok) = env.advance(act);
         push(&mut env, &mut enc);
         if done {
-            println!("success {s} steps {}", env.steps());
+            println!("success {ok} steps {}", env.steps());
             break;
         }
     }

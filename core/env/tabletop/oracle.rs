@@ -10,16 +10,20 @@
 //!
 //! Seeded Gaussian noise on every action makes demonstrations differ.
 
-use super::Tabletop;
 use super::blocks::{Block, Shape};
 use super::board::Rect;
 use super::physics::EFFECTOR_RADIUS;
 use super::planner::{Obstacle, plan};
 use super::scene::Scene;
+use super::tasks::Family;
 use super::tasks::{Objective, Separate, Task, separate};
+use super::{Tabletop, TabletopConfig, TaskSpec};
+use crate::env::Environment;
+use crate::seed::{derive, mix};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier2d::glamx::Vec2;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::f32::consts::{FRAC_PI_2, TAU};
 
@@ -356,11 +360,11 @@ fn orientation_error(shape: Shape, yaw: f32, direction: Vec2) -> f32 {
     (error + period / 2.0).rem_euclid(period) - period / 2.0
 }
 
-/// Successes and episodes per family for the oracle, `episodes` per family.
+/// How the oracle did on one family.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FamilyScore {
     /// Which family.
-    pub family: super::tasks::Family,
+    pub family: Family,
     /// Episodes that succeeded within the step limit.
     pub successes: usize,
     /// Episodes run.
@@ -369,7 +373,14 @@ pub struct FamilyScore {
     pub mean_steps: f32,
 }
 
-/// Runs one oracle episode; returns whether it succeeded and the steps it took.
+impl FamilyScore {
+    /// Successes over episodes, in [0, 1].
+    pub fn rate(&self) -> f64 {
+        self.successes as f64 / self.episodes.max(1) as f64
+    }
+}
+
+/// Runs one oracle episode to its end; returns whether it succeeded and the steps it took.
 pub fn run_episode(env: &mut Tabletop, oracle: &mut Oracle) -> (bool, usize) {
     loop {
         let action = oracle.act(env);
@@ -378,6 +389,58 @@ pub fn run_episode(env: &mut Tabletop, oracle: &mut Oracle) -> (bool, usize) {
             return (success, env.steps());
         }
     }
+}
+
+/// The environment seed of oracle evaluation episode `index` of `family`.
+pub fn evaluation_seed(seed: u64, family: Family, index: usize) -> u64 {
+    derive(seed, family as u64, index as u64)
+}
+
+/// Runs `episodes` seeded episodes of each family in parallel, calling `progress` after
+/// each, and scores them.
+pub fn evaluate(
+    tabletop: &TabletopConfig,
+    oracle: OracleConfig,
+    families: &[Family],
+    episodes: usize,
+    seed: u64,
+    progress: &(dyn Fn() + Sync),
+) -> anyhow::Result<Vec<FamilyScore>> {
+    Tabletop::new(tabletop.clone())?;
+    let jobs: Vec<(Family, usize)> = families
+        .iter()
+        .flat_map(|f| (0..episodes).map(move |i| (*f, i)))
+        .collect();
+    let outcomes = jobs
+        .par_iter()
+        .map_init(
+            || Tabletop::new(tabletop.clone()).expect("checked above"),
+            |env, (family, index)| {
+                let env_seed = evaluation_seed(seed, *family, *index);
+                env.reset(env_seed, TaskSpec::Family(*family))?;
+                let outcome = run_episode(env, &mut Oracle::new(oracle, mix(env_seed)));
+                progress();
+                Ok((*family, outcome))
+            },
+        )
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    Ok(families
+        .iter()
+        .map(|family| {
+            let mine: Vec<_> = outcomes
+                .iter()
+                .filter(|(f, _)| f == family)
+                .map(|(_, o)| *o)
+                .collect();
+            let wins: Vec<usize> = mine.iter().filter(|(s, _)| *s).map(|(_, k)| *k).collect();
+            FamilyScore {
+                family: *family,
+                successes: wins.len(),
+                episodes: mine.len(),
+                mean_steps: wins.iter().sum::<usize>() as f32 / wins.len().max(1) as f32,
+            }
+        })
+        .collect())
 }
 
 #[cfg(test)]

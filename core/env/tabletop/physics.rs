@@ -13,8 +13,10 @@ use super::blocks::Block;
 use rapier2d::glamx::{Rot2, Vec2};
 use rapier2d::prelude::*;
 
-/// Seconds per control step (Language Table runs at 10 Hz).
-pub const CONTROL_PERIOD: f32 = 0.1;
+/// Control steps per second (Language Table's 10 Hz).
+pub const CONTROL_HZ: f32 = 10.0;
+/// Seconds per control step.
+pub const CONTROL_PERIOD: f32 = 1.0 / CONTROL_HZ;
 /// Radius of the cylindrical end effector, metres.
 pub const EFFECTOR_RADIUS: f32 = 0.0127;
 /// Fewest physics substeps per control step.

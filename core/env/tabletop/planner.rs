@@ -75,13 +75,18 @@ impl Grid {
     }
 }
 
+/// How much an obstacle that covers the start is shrunk: paths may leave it but never go
+/// deeper in, so a block touching the pushed one is pushed away from, not through.
+const START_SLACK: f32 = 0.003;
+
 /// Shrinks every obstacle that covers `start` or `goal` so that both are free.
 fn clear_endpoints(obstacles: &[Obstacle], start: Vec2, goal: Vec2) -> Vec<Obstacle> {
     obstacles
         .iter()
         .map(|o| {
-            let nearest = o.centre.distance(start).min(o.centre.distance(goal));
-            let radius = o.radius.min(nearest - CELL).max(0.0);
+            let from_start = o.centre.distance(start) - START_SLACK;
+            let from_goal = o.centre.distance(goal) - CELL;
+            let radius = o.radius.min(from_start).min(from_goal).max(0.0);
             Obstacle { radius, ..*o }
         })
         .collect()

@@ -1,0 +1,224 @@
+//! `groot data`: summaries, clips and replay checks of a dataset.
+
+use crate::clip::{ClipOptions, episode_frames, write_gif};
+use crate::progress;
+use clap::{Args, Subcommand};
+use groot_core::data::Dataset;
+use groot_core::data::verify::replay_all;
+use groot_core::env::tabletop::tasks::Family;
+use serde::Serialize;
+use std::path::PathBuf;
+
+#[derive(Subcommand, Debug)]
+pub enum DataCommand {
+    /// Episodes and frames per family, labeled fraction, image size.
+    Info(InfoArgs),
+    /// Write one episode as a GIF with its instruction below the frame.
+    Gif(GifArgs),
+    /// Replay every episode from its seed and actions and compare every frame and state.
+    Verify(VerifyArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    /// The dataset directory.
+    dir: PathBuf,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct GifArgs {
+    /// The dataset directory.
+    dir: PathBuf,
+    /// Which episode.
+    #[arg(long, default_value_t = 0)]
+    episode: usize,
+    /// Output file.
+    #[arg(long)]
+    out: PathBuf,
+    /// Enlarge each stored pixel to this many.
+    #[arg(long, default_value_t = 4)]
+    scale: u32,
+    /// Re-render frames from the stored states at full size, with the goal region drawn.
+    #[arg(long)]
+    annotate: bool,
+    /// Frames per second (the data is recorded at the control rate).
+    #[arg(long)]
+    fps: Option<f32>,
+}
+
+#[derive(Args, Debug)]
+pub struct VerifyArgs {
+    /// The dataset directory.
+    dir: PathBuf,
+}
+
+pub fn run(command: DataCommand) -> anyhow::Result<()> {
+    match command {
+        DataCommand::Info(args) => info(args),
+        DataCommand::Gif(args) => gif(args),
+        DataCommand::Verify(args) => verify(args),
+    }
+}
+
+#[derive(Serialize)]
+struct FamilySummary {
+    family: Family,
+    episodes: usize,
+    labeled: usize,
+    steps: usize,
+    frames: usize,
+}
+
+#[derive(Serialize)]
+struct Summary {
+    dir: String,
+    generator_version: String,
+    seed: u64,
+    image_width: u32,
+    image_height: u32,
+    block_set: String,
+    control_hz: f32,
+    label_fraction: f64,
+    episodes: usize,
+    labeled: usize,
+    steps: usize,
+    frames: usize,
+    shards: usize,
+    families: Vec<FamilySummary>,
+}
+
+fn summarise(dataset: &Dataset) -> Summary {
+    let m = dataset.manifest();
+    let families: Vec<FamilySummary> = Family::ALL
+        .into_iter()
+        .map(|family| {
+            let episodes: Vec<_> = m.episodes_of(family).collect();
+            FamilySummary {
+                family,
+                episodes: episodes.len(),
+                labeled: episodes.iter().filter(|e| e.labeled).count(),
+                steps: episodes.iter().map(|e| e.length).sum(),
+                frames: episodes.iter().map(|e| e.rows()).sum(),
+            }
+        })
+        .filter(|f| f.episodes > 0)
+        .collect();
+    Summary {
+        dir: dataset.dir().display().to_string(),
+        generator_version: m.generator_version.clone(),
+        seed: m.seed,
+        image_width: m.image.width,
+        image_height: m.image.height,
+        block_set: format!("{:?}", m.block_set).to_lowercase(),
+        control_hz: m.control_hz,
+        label_fraction: m.label_fraction,
+        episodes: m.episodes.len(),
+        labeled: families.iter().map(|f| f.labeled).sum(),
+        steps: families.iter().map(|f| f.steps).sum(),
+        frames: families.iter().map(|f| f.frames).sum(),
+        shards: m.shards.len(),
+        families,
+    }
+}
+
+fn info(args: InfoArgs) -> anyhow::Result<()> {
+    let dataset = Dataset::open(&args.dir)?;
+    let s = summarise(&dataset);
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+        return Ok(());
+    }
+    println!("{}", s.dir);
+    println!(
+        "  {} episodes, {} steps, {} frames of {}x{} RGB in {} shards; {} blocks, {} Hz",
+        s.episodes,
+        s.steps,
+        s.frames,
+        s.image_width,
+        s.image_height,
+        s.shards,
+        s.block_set,
+        s.control_hz
+    );
+    println!(
+        "  labeled: {} of {} ({:.1}%, split drawn for fraction {}); seed {}; {}",
+        s.labeled,
+        s.episodes,
+        100.0 * s.labeled as f64 / s.episodes.max(1) as f64,
+        s.label_fraction,
+        s.seed,
+        s.generator_version
+    );
+    println!();
+    println!(
+        "  {:<34} {:>8} {:>8} {:>8} {:>8} {:>9}",
+        "family", "episodes", "labeled", "steps", "frames", "mean len"
+    );
+    for f in &s.families {
+        let mean = f.steps as f64 / f.episodes.max(1) as f64;
+        println!(
+            "  {:<34} {:>8} {:>8} {:>8} {:>8} {:>9.1}",
+            f.family.name(),
+            f.episodes,
+            f.labeled,
+            f.steps,
+            f.frames,
+            mean
+        );
+    }
+    Ok(())
+}
+
+fn gif(args: GifArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        (1..=16).contains(&args.scale),
+        "--scale must be in 1..=16, got {}",
+        args.scale
+    );
+    let dataset = Dataset::open(&args.dir)?;
+    let episode = dataset.episode(args.episode)?;
+    let options = ClipOptions {
+        scale: args.scale,
+        annotate: args.annotate,
+    };
+    let frames = episode_frames(&dataset, &episode, options)?;
+    let fps = args.fps.unwrap_or(dataset.manifest().control_hz);
+    anyhow::ensure!(
+        fps > 0.0 && fps <= 100.0,
+        "--fps must be in (0, 100], got {fps}"
+    );
+    write_gif(&frames, fps, &args.out)?;
+    println!(
+        "wrote {} ({} frames): {}",
+        args.out.display(),
+        frames.len(),
+        episode.record.instruction
+    );
+    Ok(())
+}
+
+fn verify(args: VerifyArgs) -> anyhow::Result<()> {
+    let dataset = Dataset::open(&args.dir)?;
+    let bar = progress::bar(dataset.len(), "replaying");
+    let mismatches = replay_all(&dataset, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    if mismatches.is_empty() {
+        println!(
+            "all {} episodes replay to identical frames and states",
+            dataset.len()
+        );
+        return Ok(());
+    }
+    for m in mismatches.iter().take(10) {
+        println!("episode {}: {} differs at row {}", m.episode, m.what, m.row);
+    }
+    anyhow::bail!(
+        "{}: {} of {} episodes do not replay identically",
+        args.dir.display(),
+        mismatches.len(),
+        dataset.len()
+    )
+}

@@ -1,0 +1,93 @@
+//! `groot gen`: datasets of demonstrations.
+
+use super::oracle::BlockSetArg;
+use super::{ALL_FAMILIES, parse_families};
+use crate::progress;
+use clap::{Args, Subcommand};
+use groot_core::data::generate::{GenConfig, generate};
+use groot_core::data::split::check_fraction;
+use groot_core::env::tabletop::TabletopConfig;
+use groot_core::env::tabletop::oracle::OracleConfig;
+use std::path::PathBuf;
+
+#[derive(Subcommand, Debug)]
+pub enum GenCommand {
+    /// Oracle demonstrations on the tabletop benchmark.
+    Tabletop(TabletopArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct TabletopArgs {
+    /// Episodes to generate (only successful oracle episodes are kept).
+    #[arg(long, default_value_t = 1000)]
+    episodes: usize,
+    /// Fraction of each family whose instruction training may see, in [0, 1].
+    #[arg(long, default_value_t = 0.5)]
+    label_fraction: f64,
+    /// Seeds everything: layouts, tasks, instructions, oracle noise, the label split.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Frame width and height in pixels.
+    #[arg(long, default_value_t = 64)]
+    image_size: u32,
+    /// Families, comma-separated, taken in turn.
+    #[arg(long, default_value = ALL_FAMILIES)]
+    families: String,
+    /// Standard deviation of the oracle's action noise, metres.
+    #[arg(long, default_value_t = OracleConfig::default().noise)]
+    noise: f32,
+    /// Which blocks are on the table.
+    #[arg(long, value_enum, default_value = "eight")]
+    block_set: BlockSetArg,
+    /// Episodes per shard file.
+    #[arg(long, default_value_t = 100)]
+    episodes_per_shard: usize,
+    /// Output directory (must not exist, unless --force).
+    #[arg(long)]
+    out: PathBuf,
+    /// Replace an existing output directory once the new dataset is complete.
+    #[arg(long)]
+    force: bool,
+}
+
+pub fn run(command: GenCommand) -> anyhow::Result<()> {
+    let GenCommand::Tabletop(args) = command;
+    check_fraction(args.label_fraction).map_err(|e| anyhow::anyhow!("--label-fraction: {e}"))?;
+    anyhow::ensure!(
+        args.image_size >= 8 && args.image_size <= 1024,
+        "--image-size must be in 8..=1024, got {}",
+        args.image_size
+    );
+    anyhow::ensure!(
+        args.noise >= 0.0 && args.noise.is_finite(),
+        "--noise must be a non-negative number"
+    );
+    let config = GenConfig {
+        episodes: args.episodes,
+        label_fraction: args.label_fraction,
+        seed: args.seed,
+        tabletop: TabletopConfig {
+            block_set: args.block_set.into(),
+            width: args.image_size,
+            height: args.image_size,
+            ..TabletopConfig::default()
+        },
+        oracle: OracleConfig { noise: args.noise },
+        families: parse_families(&args.families)?,
+        episodes_per_shard: args.episodes_per_shard,
+    };
+    let bar = progress::bar(args.episodes, "episodes");
+    let started = std::time::Instant::now();
+    let manifest = generate(&config, &args.out, args.force, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    let steps: usize = manifest.episodes.iter().map(|e| e.length).sum();
+    let seconds = started.elapsed().as_secs_f64();
+    println!(
+        "wrote {} episodes ({steps} steps, {} shards) to {} in {seconds:.1} s ({:.1} episodes/s)",
+        manifest.episodes.len(),
+        manifest.shards.len(),
+        args.out.display(),
+        manifest.episodes.len() as f64 / seconds
+    );
+    Ok(())
+}

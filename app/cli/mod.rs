@@ -1,0 +1,47 @@
+//! The command line: one subcommand per job, each a thin layer over `groot-core`.
+
+mod data;
+mod generate;
+mod oracle;
+
+use clap::{Parser, Subcommand};
+
+/// GROOT-2 in Rust: a tabletop benchmark, weakly labeled demonstrations, and the tools to
+/// look at them.
+#[derive(Parser, Debug)]
+#[command(name = "groot", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run the scripted oracle on seeded episodes and print its success per family.
+    Oracle(oracle::OracleArgs),
+    /// Generate a dataset of oracle demonstrations.
+    #[command(subcommand)]
+    Gen(generate::GenCommand),
+    /// Look inside a dataset.
+    #[command(subcommand)]
+    Data(data::DataCommand),
+}
+
+/// Runs the parsed command.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Oracle(args) => oracle::run(args),
+        Command::Gen(command) => generate::run(command),
+        Command::Data(command) => data::run(command),
+    }
+}
+
+/// Parses a comma-separated list of family names.
+fn parse_families(list: &str) -> anyhow::Result<Vec<groot_core::env::tabletop::tasks::Family>> {
+    list.split(',')
+        .map(|name| groot_core::env::tabletop::tasks::Family::from_name(name.trim()))
+        .collect()
+}
+
+/// Every family, as the default for `--families`.
+const ALL_FAMILIES: &str = "block_to_block,block_to_absolute_location,block_to_relative_location,block_to_block_relative_location,separate";

@@ -1,0 +1,121 @@
+//! Clips a person can watch: an episode's frames, enlarged, with the instruction below.
+
+use crate::text;
+use anyhow::Context;
+use groot_core::data::{Dataset, Episode};
+use groot_core::env::Frame;
+use groot_core::env::tabletop::render::Renderer;
+use groot_core::env::tabletop::scene::Scene;
+use groot_core::env::tabletop::tasks::Objective;
+use image::codecs::gif::{GifEncoder, Repeat};
+use image::{Delay, RgbImage, RgbaImage, imageops};
+use std::path::Path;
+
+/// How to draw a clip.
+#[derive(Clone, Copy, Debug)]
+pub struct ClipOptions {
+    /// Each stored pixel becomes `scale` x `scale` pixels.
+    pub scale: u32,
+    /// Re-render every frame from its stored state at the enlarged size, with the goal
+    /// region drawn in, instead of enlarging the stored pixels.
+    pub annotate: bool,
+}
+
+/// The frames of `episode` as a person sees them, each with its caption.
+pub fn episode_frames(
+    dataset: &Dataset,
+    episode: &Episode,
+    options: ClipOptions,
+) -> anyhow::Result<Vec<RgbImage>> {
+    let shape = dataset.shape();
+    let (width, height) = (
+        shape.width as u32 * options.scale,
+        shape.height as u32 * options.scale,
+    );
+    let blocks = dataset.manifest().block_set.blocks();
+    let mut renderer = Renderer::new(blocks, width, height)?;
+    let start = episode.state(0)?;
+    let record = &episode.record;
+    let caption_size = (width as f32 / 18.0).clamp(10.0, 18.0);
+    let frames = (0..=episode.length())
+        .map(|t| {
+            let picture = if options.annotate {
+                let now = episode.state(t)?;
+                let (now_scene, start_scene) =
+                    (Scene::new(blocks, &now), Scene::new(blocks, &start));
+                let region = record.task.region(&now_scene, &start_scene);
+                to_image(&renderer.render_annotated(&now_scene, &region))
+            } else {
+                let stored = to_image(&episode.frame(t));
+                imageops::resize(&stored, width, height, imageops::FilterType::Nearest)
+            };
+            let status = format!(
+                "{} | step {t}/{} | {}",
+                record.family,
+                episode.length(),
+                if record.labeled {
+                    "labeled"
+                } else {
+                    "label hidden"
+                }
+            );
+            let text = format!("{}\n{status}", record.instruction);
+            Ok(stack(&picture, &caption_lines(&text, width, caption_size)))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    Ok(pad_to_tallest(frames))
+}
+
+/// Captions may wrap differently from frame to frame; a GIF wants one size.
+fn pad_to_tallest(frames: Vec<RgbImage>) -> Vec<RgbImage> {
+    let tallest = frames.iter().map(|f| f.height()).max().unwrap_or(0);
+    frames
+        .into_iter()
+        .map(|f| {
+            let filler =
+                RgbImage::from_pixel(f.width(), tallest - f.height(), image::Rgb([255, 255, 255]));
+            stack(&f, &filler)
+        })
+        .collect()
+}
+
+fn caption_lines(text: &str, width: u32, size: f32) -> RgbImage {
+    let bands: Vec<RgbImage> = text
+        .lines()
+        .map(|l| text::caption(l, width, size))
+        .collect();
+    bands
+        .iter()
+        .skip(1)
+        .fold(bands[0].clone(), |acc, b| stack(&acc, b))
+}
+
+fn to_image(frame: &Frame) -> RgbImage {
+    frame.to_image()
+}
+
+/// `top` above `bottom`, both the same width.
+fn stack(top: &RgbImage, bottom: &RgbImage) -> RgbImage {
+    let mut out = RgbImage::new(top.width(), top.height() + bottom.height());
+    imageops::replace(&mut out, top, 0, 0);
+    imageops::replace(&mut out, bottom, 0, top.height() as i64);
+    out
+}
+
+/// Writes `frames` as a looping GIF at `fps`, through a temporary name.
+pub fn write_gif(frames: &[RgbImage], fps: f32, path: &Path) -> anyhow::Result<()> {
+    let partial = path.with_extension("gif.partial");
+    let file = std::fs::File::create(&partial)
+        .with_context(|| format!("{}: cannot create", partial.display()))?;
+    let mut encoder = GifEncoder::new_with_speed(std::io::BufWriter::new(file), 10);
+    encoder.set_repeat(Repeat::Infinite)?;
+    let delay = Delay::from_numer_denom_ms((1000.0 / fps).round() as u32, 1);
+    for frame in frames {
+        let rgba: RgbaImage = image::DynamicImage::ImageRgb8(frame.clone()).to_rgba8();
+        encoder
+            .encode_frame(image::Frame::from_parts(rgba, 0, 0, delay))
+            .with_context(|| format!("{}: cannot encode", partial.display()))?;
+    }
+    drop(encoder);
+    std::fs::rename(&partial, path).with_context(|| format!("{}: cannot write", path.display()))
+}

@@ -1,0 +1,91 @@
+//! Text drawn into RGB images (captions under GIF frames), with the font egui also ships.
+
+use ab_glyph::{Font, FontRef, PxScale, ScaleFont, point};
+use image::{Rgb, RgbImage};
+
+/// The caption font.
+fn font() -> FontRef<'static> {
+    FontRef::try_from_slice(epaint_default_fonts::UBUNTU_LIGHT).expect("egui's bundled font parses")
+}
+
+/// Splits `text` into lines no wider than `width` pixels at `size`.
+pub fn wrap(text: &str, size: f32, width: u32) -> Vec<String> {
+    let font = font();
+    let scaled = font.as_scaled(PxScale::from(size));
+    let measure = |s: &str| -> f32 { s.chars().map(|c| scaled.h_advance(font.glyph_id(c))).sum() };
+    let mut lines: Vec<String> = Vec::new();
+    let mut line = String::new();
+    for word in text.split_whitespace() {
+        let candidate = if line.is_empty() {
+            word.to_string()
+        } else {
+            format!("{line} {word}")
+        };
+        if measure(&candidate) <= width as f32 || line.is_empty() {
+            line = candidate;
+        } else {
+            lines.push(std::mem::replace(&mut line, word.to_string()));
+        }
+    }
+    if !line.is_empty() {
+        lines.push(line);
+    }
+    lines
+}
+
+/// Draws one line of `text` with its top-left corner at (`x`, `y`).
+pub fn draw(image: &mut RgbImage, text: &str, x: f32, y: f32, size: f32, colour: [u8; 3]) {
+    let font = font();
+    let scale = PxScale::from(size);
+    let scaled = font.as_scaled(scale);
+    let mut caret = x;
+    for c in text.chars() {
+        let id = font.glyph_id(c);
+        let glyph = id.with_scale_and_position(scale, point(caret, y + scaled.ascent()));
+        caret += scaled.h_advance(id);
+        let Some(outlined) = font.outline_glyph(glyph) else {
+            continue;
+        };
+        let bounds = outlined.px_bounds();
+        outlined.draw(|gx, gy, coverage| {
+            let (px, py) = (
+                bounds.min.x as i32 + gx as i32,
+                bounds.min.y as i32 + gy as i32,
+            );
+            if px < 0 || py < 0 || px >= image.width() as i32 || py >= image.height() as i32 {
+                return;
+            }
+            let pixel = image.get_pixel_mut(px as u32, py as u32);
+            for k in 0..3 {
+                let old = pixel.0[k] as f32;
+                pixel.0[k] = (old + (colour[k] as f32 - old) * coverage.min(1.0)).round() as u8;
+            }
+        });
+    }
+}
+
+/// Line height for `size`.
+pub fn line_height(size: f32) -> f32 {
+    let font = font();
+    let scaled = font.as_scaled(PxScale::from(size));
+    scaled.height() + scaled.line_gap()
+}
+
+/// A white caption band `width` wide holding `text`, wrapped.
+pub fn caption(text: &str, width: u32, size: f32) -> RgbImage {
+    let margin = (size * 0.4).ceil();
+    let lines = wrap(text, size, width.saturating_sub(2 * margin as u32));
+    let height = (lines.len().max(1) as f32 * line_height(size) + 2.0 * margin).ceil() as u32;
+    let mut band = RgbImage::from_pixel(width, height, Rgb([255, 255, 255]));
+    for (k, line) in lines.iter().enumerate() {
+        draw(
+            &mut band,
+            line,
+            margin,
+            margin + k as f32 * line_height(size),
+            size,
+            [20, 20, 20],
+        );
+    }
+    band
+}

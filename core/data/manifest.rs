@@ -1,0 +1,267 @@
+//! `manifest.json`: what a dataset holds and where each episode lives.
+
+use crate::env::tabletop::blocks::BlockSet;
+use crate::env::tabletop::oracle::OracleConfig;
+use crate::env::tabletop::tasks::{Family, Task};
+use crate::env::tabletop::{TabletopConfig, physics};
+use anyhow::{Context, bail, ensure};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// The manifest's file name inside a dataset directory.
+pub const MANIFEST: &str = "manifest.json";
+/// Written in every manifest's `format` field.
+pub const FORMAT: &str = "groot-dataset";
+/// The format version this code reads and writes.
+pub const VERSION: u32 = 1;
+/// Names the code that generated a dataset; bump when episodes would come out differently.
+pub const GENERATOR_VERSION: &str = concat!("groot-tabletop-oracle/", env!("CARGO_PKG_VERSION"));
+
+/// Frame size.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImageSpec {
+    /// Pixels per row.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// Always 3 (RGB).
+    pub channels: u32,
+}
+
+/// What an action is.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActionSpec {
+    /// Components per action.
+    pub dim: usize,
+    /// Smallest value of each component.
+    pub low: f32,
+    /// Largest value of each component.
+    pub high: f32,
+    /// In words.
+    pub meaning: String,
+}
+
+/// What a row of the `states` tensor holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateSpec {
+    /// Floats per row.
+    pub dim: usize,
+    /// In words.
+    pub layout: String,
+    /// The blocks, in the order their floats appear.
+    pub blocks: Vec<String>,
+}
+
+/// One shard file.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShardRecord {
+    /// File name inside the dataset directory.
+    pub file: String,
+    /// Rows along the first axis of every tensor.
+    pub rows: usize,
+}
+
+/// One episode.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeRecord {
+    /// Position in the dataset.
+    pub index: usize,
+    /// The environment seed: `reset(seed, family)` reproduces the layout and the task.
+    pub seed: u64,
+    /// The task family.
+    pub family: Family,
+    /// The task.
+    pub task: Task,
+    /// The instruction drawn at reset (kept even where the label is hidden).
+    pub instruction: String,
+    /// Whether training may use the instruction (the weak-supervision split).
+    pub labeled: bool,
+    /// Rank within its family in the seeded label order: the episode is labeled at label
+    /// fraction `f` when `label_rank < round(f * episodes in the family)`.
+    pub label_rank: usize,
+    /// Actions taken.
+    pub length: usize,
+    /// Whether the task's success test held at the end.
+    pub success: bool,
+    /// Index into `shards`.
+    pub shard: usize,
+    /// First row in the shard.
+    pub offset: usize,
+}
+
+impl EpisodeRecord {
+    /// Rows the episode occupies: one per observation.
+    pub fn rows(&self) -> usize {
+        self.length + 1
+    }
+}
+
+/// The whole manifest.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// Always [`VERSION`].
+    pub version: u32,
+    /// Which environment: `tabletop`.
+    pub benchmark: String,
+    /// The code that generated it.
+    pub generator_version: String,
+    /// The generation seed.
+    pub seed: u64,
+    /// The label fraction the `labeled` flags were set for.
+    pub label_fraction: f64,
+    /// Frame size.
+    pub image: ImageSpec,
+    /// Action layout.
+    pub action: ActionSpec,
+    /// Control steps per second.
+    pub control_hz: f32,
+    /// Which blocks are on the table.
+    pub block_set: BlockSet,
+    /// Episode step limit.
+    pub max_steps: usize,
+    /// How the demonstrator behaved.
+    pub oracle: OracleConfig,
+    /// State layout.
+    pub state: StateSpec,
+    /// Shard files, in order.
+    pub shards: Vec<ShardRecord>,
+    /// Episodes, in order.
+    pub episodes: Vec<EpisodeRecord>,
+}
+
+impl Manifest {
+    /// The environment configuration that replays these episodes.
+    pub fn tabletop_config(&self) -> TabletopConfig {
+        TabletopConfig {
+            block_set: self.block_set,
+            width: self.image.width,
+            height: self.image.height,
+            max_steps: self.max_steps,
+        }
+    }
+
+    /// The action and state specs for a configuration.
+    pub fn specs(config: &TabletopConfig) -> (ActionSpec, StateSpec) {
+        let blocks = config.block_set.blocks();
+        let action = ActionSpec {
+            dim: 2,
+            low: -crate::env::tabletop::MAX_ACTION,
+            high: crate::env::tabletop::MAX_ACTION,
+            meaning: "metres added to the effector's target (x, y), clipped to the board".into(),
+        };
+        let state = StateSpec {
+            dim: physics::SimState::flat_len(blocks.len()),
+            layout:
+                "effector x, y; then per block x, y, cos yaw, sin yaw, vx, vy, angular velocity"
+                    .into(),
+            blocks: blocks.iter().map(|b| b.full_name()).collect(),
+        };
+        (action, state)
+    }
+
+    /// Reads and checks `dir/manifest.json`.
+    pub fn load(dir: &Path) -> anyhow::Result<Self> {
+        let path = dir.join(MANIFEST);
+        if !dir.is_dir() {
+            bail!("{}: no such dataset directory", dir.display());
+        }
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("{}: cannot read the manifest", path.display()))?;
+        let manifest: Manifest = serde_json::from_str(&text)
+            .with_context(|| format!("{}: malformed manifest", path.display()))?;
+        manifest
+            .validate()
+            .with_context(|| format!("{}: inconsistent manifest", path.display()))?;
+        Ok(manifest)
+    }
+
+    /// Checks that the manifest agrees with itself.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        ensure!(
+            self.format == FORMAT,
+            "format is '{}', expected '{FORMAT}'",
+            self.format
+        );
+        ensure!(
+            self.version == VERSION,
+            "version {} is not {VERSION}",
+            self.version
+        );
+        ensure!(
+            self.benchmark == "tabletop",
+            "unknown benchmark '{}'",
+            self.benchmark
+        );
+        ensure!(
+            (0.0..=1.0).contains(&self.label_fraction),
+            "label_fraction {} is outside [0, 1]",
+            self.label_fraction
+        );
+        ensure!(
+            self.image.channels == 3,
+            "images have {} channels, expected 3",
+            self.image.channels
+        );
+        ensure!(
+            self.image.width > 0 && self.image.height > 0,
+            "image size is zero"
+        );
+        let (action, state) = Self::specs(&self.tabletop_config());
+        ensure!(
+            self.action.dim == action.dim,
+            "action dim {} is not {}",
+            self.action.dim,
+            action.dim
+        );
+        ensure!(
+            self.state.dim == state.dim,
+            "state dim {} is not {} for {:?}",
+            self.state.dim,
+            state.dim,
+            self.block_set
+        );
+        for (i, e) in self.episodes.iter().enumerate() {
+            self.validate_episode(i, e)?;
+        }
+        Ok(())
+    }
+
+    fn validate_episode(&self, i: usize, e: &EpisodeRecord) -> anyhow::Result<()> {
+        ensure!(e.index == i, "episode {i} says its index is {}", e.index);
+        ensure!(
+            e.family == e.task.family(),
+            "episode {i}: family {} but a {} task",
+            e.family,
+            e.task.family()
+        );
+        let shard = self.shards.get(e.shard).ok_or_else(|| {
+            anyhow::anyhow!(
+                "episode {i} is in shard {} of {}",
+                e.shard,
+                self.shards.len()
+            )
+        })?;
+        ensure!(
+            e.offset + e.rows() <= shard.rows,
+            "episode {i} needs rows {}..{} but {} has {}",
+            e.offset,
+            e.offset + e.rows(),
+            shard.file,
+            shard.rows
+        );
+        Ok(())
+    }
+
+    /// Episodes per family.
+    pub fn episodes_of(&self, family: Family) -> impl Iterator<Item = &EpisodeRecord> {
+        self.episodes.iter().filter(move |e| e.family == family)
+    }
+}
