@@ -59,8 +59,19 @@ pub fn episode_frames(
                     "label hidden"
                 }
             );
-            let text = format!("{}\n{status}", record.instruction);
-            Ok(stack(&picture, &caption_lines(&text, width, caption_size)))
+            let lines = [
+                text::Line {
+                    text: &record.instruction,
+                    size: caption_size,
+                    colour: [20, 20, 20],
+                },
+                text::Line {
+                    text: &status,
+                    size: caption_size * 0.75,
+                    colour: [110, 110, 110],
+                },
+            ];
+            Ok(stack(&picture, &text::caption(&lines, width)))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
     Ok(pad_to_tallest(frames))
@@ -77,17 +88,6 @@ fn pad_to_tallest(frames: Vec<RgbImage>) -> Vec<RgbImage> {
             stack(&f, &filler)
         })
         .collect()
-}
-
-fn caption_lines(text: &str, width: u32, size: f32) -> RgbImage {
-    let bands: Vec<RgbImage> = text
-        .lines()
-        .map(|l| text::caption(l, width, size))
-        .collect();
-    bands
-        .iter()
-        .skip(1)
-        .fold(bands[0].clone(), |acc, b| stack(&acc, b))
 }
 
 fn to_image(frame: &Frame) -> RgbImage {

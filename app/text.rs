@@ -71,21 +71,44 @@ pub fn line_height(size: f32) -> f32 {
     scaled.height() + scaled.line_gap()
 }
 
-/// A white caption band `width` wide holding `text`, wrapped.
-pub fn caption(text: &str, width: u32, size: f32) -> RgbImage {
-    let margin = (size * 0.4).ceil();
-    let lines = wrap(text, size, width.saturating_sub(2 * margin as u32));
-    let height = (lines.len().max(1) as f32 * line_height(size) + 2.0 * margin).ceil() as u32;
+/// One line of a caption: its text, size in pixels and colour.
+pub struct Line<'a> {
+    /// What it says (wrapped to the band's width).
+    pub text: &'a str,
+    /// Font size in pixels.
+    pub size: f32,
+    /// RGB.
+    pub colour: [u8; 3],
+}
+
+/// A white band `width` wide holding `lines`, each wrapped.
+pub fn caption(lines: &[Line], width: u32) -> RgbImage {
+    let margin = lines.iter().map(|l| l.size).fold(0.0, f32::max) * 0.4;
+    let wrapped: Vec<(Vec<String>, &Line)> = lines
+        .iter()
+        .map(|l| {
+            (
+                wrap(
+                    l.text,
+                    l.size,
+                    width.saturating_sub(2 * margin.ceil() as u32),
+                ),
+                l,
+            )
+        })
+        .collect();
+    let body: f32 = wrapped
+        .iter()
+        .map(|(w, l)| w.len() as f32 * line_height(l.size))
+        .sum();
+    let height = (body + 2.0 * margin).ceil() as u32;
     let mut band = RgbImage::from_pixel(width, height, Rgb([255, 255, 255]));
-    for (k, line) in lines.iter().enumerate() {
-        draw(
-            &mut band,
-            line,
-            margin,
-            margin + k as f32 * line_height(size),
-            size,
-            [20, 20, 20],
-        );
+    let mut y = margin;
+    for (rows, line) in &wrapped {
+        for row in rows {
+            draw(&mut band, row, margin, y, line.size, line.colour);
+            y += line_height(line.size);
+        }
     }
     band
 }

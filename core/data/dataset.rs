@@ -80,19 +80,9 @@ impl Dataset {
     /// Re-draws the `labeled` flags for another label fraction (nothing is written).
     pub fn with_label_fraction(mut self, fraction: f64) -> anyhow::Result<Self> {
         check_fraction(fraction)?;
-        let families: Vec<_> = self.manifest.episodes.iter().map(|e| e.family).collect();
-        let ranks: Vec<_> = self
-            .manifest
-            .episodes
-            .iter()
-            .map(|e| e.label_rank)
-            .collect();
-        for (e, labeled) in self
-            .manifest
-            .episodes
-            .iter_mut()
-            .zip(labeled_flags(&families, &ranks, fraction))
-        {
+        let episodes = &mut self.manifest.episodes;
+        let ranks: Vec<_> = episodes.iter().map(|e| e.label_rank).collect();
+        for (e, labeled) in episodes.iter_mut().zip(labeled_flags(&ranks, fraction)) {
             e.labeled = labeled;
         }
         self.manifest.label_fraction = fraction;

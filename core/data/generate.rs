@@ -199,7 +199,7 @@ pub fn generate(
     }
     let families: Vec<Family> = episodes.iter().map(|e| e.family).collect();
     let ranks = label_ranks(&families, config.seed);
-    let flags = labeled_flags(&families, &ranks, config.label_fraction);
+    let flags = labeled_flags(&ranks, config.label_fraction);
     for ((e, rank), labeled) in episodes.iter_mut().zip(ranks).zip(flags) {
         e.label_rank = rank;
         e.labeled = labeled;

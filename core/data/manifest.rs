@@ -81,8 +81,8 @@ pub struct EpisodeRecord {
     pub instruction: String,
     /// Whether training may use the instruction (the weak-supervision split).
     pub labeled: bool,
-    /// Rank within its family in the seeded label order: the episode is labeled at label
-    /// fraction `f` when `label_rank < round(f * episodes in the family)`.
+    /// Rank in the seeded, family-interleaved label order: the episode is labeled at label
+    /// fraction `f` when `label_rank < round(f * episodes)` (see `data::split`).
     pub label_rank: usize,
     /// Actions taken.
     pub length: usize,

@@ -1,35 +1,53 @@
 //! The weak-supervision split: which episodes keep their instruction.
 //!
-//! Every episode gets a rank within its family from a seeded shuffle; at label fraction `f`
-//! the first `round(f * n)` ranks of each family are labeled. Labels are hidden, never
-//! deleted, so one dataset serves every fraction, every family keeps the same fraction, and
-//! the labeled set at a smaller fraction is contained in the set at a larger one.
+//! Each family's episodes are shuffled (seeded), then the families are dealt out in turn,
+//! one episode each, to give every episode a rank; at label fraction `f` the first
+//! `round(f * n)` ranks are labeled. Labels are hidden, never deleted, so one dataset serves
+//! every fraction; the count is as close to `f * n` as it can be, every family's share is
+//! within one episode of the others', and the labeled set at a smaller fraction is contained
+//! in the set at a larger one.
 
 use crate::env::tabletop::tasks::Family;
+use crate::seed::derive;
 use anyhow::ensure;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 
-/// Each episode's rank within its family, from a shuffle seeded by `seed`.
+/// Each episode's rank in the seeded, family-interleaved label order.
 pub fn label_ranks(families: &[Family], seed: u64) -> Vec<usize> {
+    let mut queues: Vec<Vec<usize>> = Family::ALL
+        .iter()
+        .map(|family| {
+            let mut members: Vec<usize> = (0..families.len())
+                .filter(|i| families[*i] == *family)
+                .collect();
+            members.shuffle(&mut ChaCha8Rng::seed_from_u64(derive(
+                seed,
+                SPLIT_STREAM,
+                *family as u64,
+            )));
+            members.reverse(); // popped from the back
+            members
+        })
+        .collect();
     let mut ranks = vec![0; families.len()];
-    for family in Family::ALL {
-        let mut members: Vec<usize> = (0..families.len())
-            .filter(|i| families[*i] == family)
-            .collect();
-        let mut rng = ChaCha8Rng::seed_from_u64(
-            seed ^ (family as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15),
-        );
-        members.shuffle(&mut rng);
-        for (rank, episode) in members.into_iter().enumerate() {
-            ranks[episode] = rank;
+    let mut rank = 0;
+    while rank < families.len() {
+        for queue in &mut queues {
+            if let Some(episode) = queue.pop() {
+                ranks[episode] = rank;
+                rank += 1;
+            }
         }
     }
     ranks
 }
 
-/// How many of a family's `episodes` are labeled at `fraction`.
+/// Keeps the split's shuffles apart from every other use of the dataset seed.
+const SPLIT_STREAM: u64 = 0x5EED_0F_1ABE15;
+
+/// How many of `episodes` are labeled at `fraction`.
 pub fn labeled_count(episodes: usize, fraction: f64) -> usize {
     (fraction * episodes as f64).round() as usize
 }
@@ -43,17 +61,10 @@ pub fn check_fraction(fraction: f64) -> anyhow::Result<f64> {
     Ok(fraction)
 }
 
-/// The labeled flag of each episode at `fraction`, given families and ranks.
-pub fn labeled_flags(families: &[Family], ranks: &[usize], fraction: f64) -> Vec<bool> {
-    let counts: Vec<usize> = Family::ALL
-        .iter()
-        .map(|f| labeled_count(families.iter().filter(|g| *g == f).count(), fraction))
-        .collect();
-    families
-        .iter()
-        .zip(ranks)
-        .map(|(f, r)| *r < counts[*f as usize])
-        .collect()
+/// The labeled flag of each episode at `fraction`, given its rank.
+pub fn labeled_flags(ranks: &[usize], fraction: f64) -> Vec<bool> {
+    let count = labeled_count(ranks.len(), fraction);
+    ranks.iter().map(|r| *r < count).collect()
 }
 
 #[cfg(test)]
@@ -68,7 +79,7 @@ mod tests {
     fn every_family_gets_the_same_fraction_of_labels() {
         let fams = families(100);
         let ranks = label_ranks(&fams, 3);
-        let flags = labeled_flags(&fams, &ranks, 0.25);
+        let flags = labeled_flags(&ranks, 0.25);
         for family in Family::ALL {
             let labeled = fams
                 .iter()
@@ -83,11 +94,32 @@ mod tests {
     fn smaller_fractions_label_a_subset_of_larger_ones() {
         let fams = families(57);
         let ranks = label_ranks(&fams, 11);
-        let small = labeled_flags(&fams, &ranks, 0.2);
-        let large = labeled_flags(&fams, &ranks, 0.8);
+        let small = labeled_flags(&ranks, 0.2);
+        let large = labeled_flags(&ranks, 0.8);
         assert!(small.iter().zip(&large).all(|(s, l)| !s || *l));
-        assert!(labeled_flags(&fams, &ranks, 0.0).iter().all(|l| !l));
-        assert!(labeled_flags(&fams, &ranks, 1.0).iter().all(|l| *l));
+        assert_eq!(small.iter().filter(|l| **l).count(), 11);
+        assert!(labeled_flags(&ranks, 0.0).iter().all(|l| !l));
+        assert!(labeled_flags(&ranks, 1.0).iter().all(|l| *l));
+        let mut sorted = ranks.clone();
+        sorted.sort();
+        assert_eq!(sorted, (0..57).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn family_shares_differ_by_at_most_one_episode() {
+        let fams = families(10);
+        let flags = labeled_flags(&label_ranks(&fams, 1), 0.6);
+        let per_family: Vec<usize> = Family::ALL
+            .iter()
+            .map(|f| {
+                fams.iter()
+                    .zip(&flags)
+                    .filter(|(g, l)| *g == f && **l)
+                    .count()
+            })
+            .collect();
+        assert_eq!(per_family.iter().sum::<usize>(), 6);
+        assert!(per_family.iter().max().unwrap() - per_family.iter().min().unwrap() <= 1);
     }
 
     #[test]

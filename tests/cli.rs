@@ -1,0 +1,236 @@
+//! The `groot` binary, driven the way a user drives it.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn groot(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_groot"))
+        .args(args)
+        .output()
+        .expect("the groot binary runs")
+}
+
+fn stdout(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// A failing command: exit code non-zero, and one line on standard error.
+fn one_line_error(out: &Output) -> String {
+    assert!(
+        !out.status.success(),
+        "expected failure, got: {}",
+        stdout(out)
+    );
+    let err = String::from_utf8_lossy(&out.stderr).trim().to_string();
+    assert_eq!(err.lines().count(), 1, "error is not one line: {err}");
+    assert!(err.starts_with("error:"), "{err}");
+    err
+}
+
+fn gen_dataset(dir: &Path, episodes: &str) {
+    let out = groot(&[
+        "gen",
+        "tabletop",
+        "--episodes",
+        episodes,
+        "--label-fraction",
+        "0.6",
+        "--seed",
+        "3",
+        "--image-size",
+        "32",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn oracle_json_maps_every_family_to_a_rate() {
+    let out = groot(&["oracle", "--episodes", "4", "--seed", "0", "--json"]);
+    assert!(out.status.success());
+    let json: serde_json::Value = serde_json::from_str(&stdout(&out)).unwrap();
+    let object = json.as_object().unwrap();
+    assert_eq!(object.len(), 5);
+    for family in [
+        "block_to_block",
+        "block_to_absolute_location",
+        "block_to_relative_location",
+        "block_to_block_relative_location",
+        "separate",
+    ] {
+        let rate = object[family].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&rate), "{family}: {rate}");
+    }
+}
+
+#[test]
+fn oracle_table_lists_each_family_and_the_total() {
+    let out = groot(&[
+        "oracle",
+        "--episodes",
+        "2",
+        "--families",
+        "separate,block_to_block",
+    ]);
+    assert!(out.status.success());
+    let text = stdout(&out);
+    assert!(
+        text.contains("separate") && text.contains("block_to_block") && text.contains("overall"),
+        "{text}"
+    );
+    assert!(!text.contains("block_to_absolute_location"));
+}
+
+#[test]
+fn gen_then_info_gif_and_verify() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("ds");
+    gen_dataset(&dir, "10");
+    let info = groot(&["data", "info", dir.to_str().unwrap()]);
+    assert!(info.status.success());
+    let text = stdout(&info);
+    assert!(
+        text.contains("10 episodes") && text.contains("32x32"),
+        "{text}"
+    );
+    assert!(text.contains("labeled: 6 of 10"), "{text}");
+    let json = groot(&["data", "info", dir.to_str().unwrap(), "--json"]);
+    let summary: serde_json::Value = serde_json::from_str(&stdout(&json)).unwrap();
+    assert_eq!(summary["families"].as_array().unwrap().len(), 5);
+    assert_eq!(summary["image_width"], 32);
+
+    let gif = tmp.path().join("clip.gif");
+    let out = groot(&[
+        "data",
+        "gif",
+        dir.to_str().unwrap(),
+        "--episode",
+        "2",
+        "--out",
+        gif.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
+    let length = manifest["episodes"][2]["length"].as_u64().unwrap() as usize;
+    let decoder = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(
+        std::fs::File::open(&gif).unwrap(),
+    ))
+    .unwrap();
+    let frames = image::AnimationDecoder::into_frames(decoder)
+        .collect_frames()
+        .unwrap();
+    assert_eq!(frames.len(), length + 1);
+    let first = frames[0].buffer();
+    assert_eq!(first.width(), 128);
+    assert!(first.height() > 128, "the caption goes below the frame");
+
+    let verify = groot(&["data", "verify", dir.to_str().unwrap()]);
+    assert!(verify.status.success());
+    assert!(stdout(&verify).contains("all 10 episodes replay"));
+}
+
+#[test]
+fn bad_input_is_one_line_naming_the_problem() {
+    let tmp = tempfile::tempdir().unwrap();
+    let missing = tmp.path().join("missing");
+    let err = one_line_error(&groot(&["data", "info", missing.to_str().unwrap()]));
+    assert!(
+        err.contains("missing") && err.contains("no such dataset directory"),
+        "{err}"
+    );
+
+    let out_dir = tmp.path().join("x");
+    let args = |extra: &[&str]| {
+        let mut a = vec![
+            "gen",
+            "tabletop",
+            "--episodes",
+            "1",
+            "--image-size",
+            "16",
+            "--out",
+            out_dir.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        groot(&a)
+    };
+    let err = one_line_error(&args(&["--label-fraction", "1.5"]));
+    assert!(
+        err.contains("--label-fraction") && err.contains("outside [0, 1]"),
+        "{err}"
+    );
+    let err = one_line_error(&args(&["--families", "block_to_block,stacking"]));
+    assert!(err.contains("unknown task family 'stacking'"), "{err}");
+
+    std::fs::create_dir(&out_dir).unwrap();
+    let err = one_line_error(&args(&[]));
+    assert!(
+        err.contains("already exists") && err.contains("--force"),
+        "{err}"
+    );
+    assert!(args(&["--force"]).status.success());
+
+    std::fs::write(out_dir.join("manifest.json"), "not json").unwrap();
+    let err = one_line_error(&groot(&["data", "info", out_dir.to_str().unwrap()]));
+    assert!(
+        err.contains("manifest.json") && err.contains("malformed"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_truncated_shard_is_reported_by_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("ds");
+    gen_dataset(&dir, "2");
+    let shard = dir.join("episodes-00000.safetensors");
+    let bytes = std::fs::read(&shard).unwrap();
+    std::fs::write(&shard, &bytes[..bytes.len() / 2]).unwrap();
+    for command in ["info", "verify"] {
+        let err = one_line_error(&groot(&["data", command, dir.to_str().unwrap()]));
+        assert!(
+            err.contains("episodes-00000.safetensors") && err.contains("truncated"),
+            "{err}"
+        );
+    }
+    let gif = tmp.path().join("x.gif");
+    let err = one_line_error(&groot(&[
+        "data",
+        "gif",
+        dir.to_str().unwrap(),
+        "--episode",
+        "9",
+        "--out",
+        gif.to_str().unwrap(),
+    ]));
+    assert!(err.contains("truncated"), "{err}");
+    assert!(!gif.exists());
+}
+
+#[test]
+fn asking_for_an_episode_that_is_not_there_is_an_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("ds");
+    gen_dataset(&dir, "2");
+    let gif = tmp.path().join("x.gif");
+    let err = one_line_error(&groot(&[
+        "data",
+        "gif",
+        dir.to_str().unwrap(),
+        "--episode",
+        "7",
+        "--out",
+        gif.to_str().unwrap(),
+    ]));
+    assert!(err.contains("no episode 7"), "{err}");
+}
