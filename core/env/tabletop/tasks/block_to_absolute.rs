@@ -230,6 +230,26 @@ mod tests {
     }
 
     #[test]
+    fn instructions_use_every_verb_and_every_location_name() {
+        use crate::env::tabletop::tasks::testing::{assert_covers, draws};
+        for location in Location::ALL {
+            let task = BlockToAbsoluteLocation {
+                block: Block::RedMoon,
+                location,
+            };
+            let texts = draws(&task, 200);
+            assert_covers(&texts, &PUSH_VERBS);
+            let endings: Vec<String> = location
+                .synonyms()
+                .iter()
+                .map(|s| format!("to the {s}"))
+                .collect();
+            let endings: Vec<&str> = endings.iter().map(|s| s.as_str()).collect();
+            assert_covers(&texts, &endings);
+        }
+    }
+
+    #[test]
     fn instructions_use_a_location_synonym() {
         let task = BlockToAbsoluteLocation {
             block: Block::GreenStar,

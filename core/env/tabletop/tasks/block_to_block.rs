@@ -118,6 +118,13 @@ mod tests {
     }
 
     #[test]
+    fn instructions_use_every_verb_and_preposition() {
+        let texts = crate::env::tabletop::tasks::testing::draws(&TASK, 300);
+        crate::env::tabletop::tasks::testing::assert_covers(&texts, &PUSH_VERBS);
+        crate::env::tabletop::tasks::testing::assert_covers(&texts, &PREPOSITIONS);
+    }
+
+    #[test]
     fn instructions_name_both_blocks() {
         let mut rng = rng();
         for _ in 0..20 {

@@ -234,6 +234,16 @@ mod tests {
     }
 
     #[test]
+    fn instructions_use_every_verb_and_every_phrase_for_every_side() {
+        use crate::env::tabletop::tasks::testing::{assert_covers, draws};
+        for direction in Direction::ALL {
+            let texts = draws(&task(direction), 200);
+            assert_covers(&texts, &PUSH_VERBS);
+            assert_covers(&texts, task(direction).phrase());
+        }
+    }
+
+    #[test]
     fn instructions_name_the_side() {
         let mut rng = rng();
         for _ in 0..30 {

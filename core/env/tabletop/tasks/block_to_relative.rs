@@ -198,6 +198,32 @@ mod tests {
     }
 
     #[test]
+    fn instructions_use_every_verb_direction_word_and_slightly_word() {
+        use crate::env::tabletop::tasks::testing::{assert_covers, draws};
+        let mut texts = Vec::new();
+        for direction in Direction::ALL {
+            for magnitude in [Magnitude::Near, Magnitude::Far] {
+                texts.extend(draws(&task(direction, magnitude), 100));
+            }
+        }
+        assert_covers(&texts, &VERBS);
+        assert_covers(&texts, &SLIGHTLY);
+        assert_covers(
+            &texts,
+            &["upwards", "downwards", "to the left", "to the right"],
+        );
+        assert_covers(&texts, &[" and then ", "diagonally ", " diagonally"]);
+        // "slightly" first, before the direction, and after it.
+        assert!(texts.iter().any(|t| t.starts_with("slightly ")));
+        assert!(texts.iter().any(|t| t.ends_with(" a little bit")));
+        assert!(
+            texts
+                .iter()
+                .any(|t| t.contains(" somewhat to the") || t.contains(" somewhat up"))
+        );
+    }
+
+    #[test]
     fn near_targets_are_phrased_with_a_slightly_word_and_far_ones_without() {
         let mut rng = rng();
         let near = task(Direction::UpLeft, Magnitude::Near);

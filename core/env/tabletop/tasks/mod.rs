@@ -246,4 +246,21 @@ pub(crate) mod testing {
     pub fn rng() -> rand_chacha::ChaCha8Rng {
         rand::SeedableRng::seed_from_u64(7)
     }
+
+    /// Draws `n` instructions for `task` on the full table.
+    pub fn draws(task: &impl super::Objective, n: usize) -> Vec<String> {
+        let mut rng = rng();
+        (0..n)
+            .map(|_| task.instruction(&Block::ALL, &mut rng))
+            .collect()
+    }
+
+    /// Fails with the phrases no instruction contains.
+    pub fn assert_covers(texts: &[String], phrases: &[&str]) {
+        let missing: Vec<_> = phrases
+            .iter()
+            .filter(|p| !texts.iter().any(|t| t.contains(*p)))
+            .collect();
+        assert!(missing.is_empty(), "never used: {missing:?}");
+    }
 }

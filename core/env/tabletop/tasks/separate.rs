@@ -176,6 +176,37 @@ mod tests {
     }
 
     #[test]
+    fn instructions_use_every_template_and_list_two_or_three_blocks() {
+        use crate::env::tabletop::tasks::testing::{assert_covers, draws};
+        let two = Separate {
+            block: Block::RedMoon,
+            from: vec![Block::BlueCube, Block::GreenStar],
+        };
+        let texts = draws(&two, 100);
+        assert_covers(
+            &texts,
+            &[
+                "pull the red moon apart from the",
+                "move the red moon away from the",
+                "separate the red moon from the",
+            ],
+        );
+        assert_covers(&texts, &["blue cube and green star"]);
+        let three = Separate {
+            block: Block::RedMoon,
+            from: vec![Block::BlueCube, Block::GreenStar, Block::YellowStar],
+        };
+        let texts = draws(&three, 100);
+        assert_covers(&texts, &["blue cube, green star, and yellow star"]);
+        for g in GROUP {
+            assert!(
+                texts.iter().any(|t| t.ends_with(&format!("the {g}"))),
+                "never used: {g}"
+            );
+        }
+    }
+
+    #[test]
     fn instructions_group_four_or_more_blocks() {
         let task = Separate {
             block: Block::RedMoon,
