@@ -1,22 +1,18 @@
 //! Reading a dataset back: episodes by index, with their frames, actions and states.
 
 use super::manifest::{EpisodeRecord, Manifest};
-use super::shard::{RowShape, Rows};
+use super::shard::{self, RowShape, Rows};
 use super::split::{check_fraction, labeled_flags};
 use crate::env::Frame;
 use crate::env::tabletop::physics::SimState;
-use anyhow::{Context, bail, ensure};
-use std::io::Read;
+
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex};
 
 /// An opened dataset.
 pub struct Dataset {
     dir: PathBuf,
     manifest: Manifest,
     shape: RowShape,
-    /// The last shard read, since episodes are usually read in order.
-    cached: Mutex<Option<(usize, Arc<Rows>)>>,
 }
 
 /// One episode in memory.
@@ -30,8 +26,8 @@ pub struct Episode {
 }
 
 impl Dataset {
-    /// Opens `dir`: reads the manifest and checks that every shard exists and has the size
-    /// the manifest implies.
+    /// Opens `dir`: reads the manifest and checks every shard's header against it (tensor
+    /// names, dtypes and shapes, and the file's length), without reading the tensors.
     pub fn open(dir: &Path) -> anyhow::Result<Self> {
         let manifest = Manifest::load(dir)?;
         let shape = RowShape {
@@ -44,10 +40,9 @@ impl Dataset {
             dir: dir.to_path_buf(),
             manifest,
             shape,
-            cached: Mutex::new(None),
         };
-        for k in 0..dataset.manifest.shards.len() {
-            dataset.check_shard_size(k)?;
+        for shard in &dataset.manifest.shards {
+            shard::check(&dataset.dir.join(&shard.file), shard.rows, shape)?;
         }
         Ok(dataset)
     }
@@ -103,8 +98,9 @@ impl Dataset {
                 )
             })?
             .clone();
-        let shard = self.shard(record.shard)?;
-        let rows = shard.slice(record.offset, record.rows(), self.shape)?;
+        let shard = &self.manifest.shards[record.shard];
+        let path = self.dir.join(&shard.file);
+        let rows = Rows::read_range(&path, shard.rows, self.shape, record.offset, record.rows())?;
         Ok(Episode {
             record,
             rows,
@@ -113,52 +109,9 @@ impl Dataset {
     }
 
     /// All rows of shard `k`.
-    pub fn shard(&self, k: usize) -> anyhow::Result<Arc<Rows>> {
-        let mut cached = self
-            .cached
-            .lock()
-            .expect("the shard cache is never poisoned");
-        if let Some((at, rows)) = cached.as_ref() {
-            if *at == k {
-                return Ok(rows.clone());
-            }
-        }
+    pub fn shard(&self, k: usize) -> anyhow::Result<Rows> {
         let record = &self.manifest.shards[k];
-        let rows = Arc::new(Rows::read(
-            &self.dir.join(&record.file),
-            record.rows,
-            self.shape,
-        )?);
-        *cached = Some((k, rows.clone()));
-        Ok(rows)
-    }
-
-    /// A shard's length must be its header plus exactly the tensors the manifest implies.
-    fn check_shard_size(&self, k: usize) -> anyhow::Result<()> {
-        let record = &self.manifest.shards[k];
-        let path = self.dir.join(&record.file);
-        let mut file = std::fs::File::open(&path)
-            .with_context(|| format!("{}: missing shard", path.display()))?;
-        let len = file
-            .metadata()
-            .with_context(|| format!("{}: cannot stat", path.display()))?
-            .len();
-        let mut header = [0u8; 8];
-        if file.read_exact(&mut header).is_err() {
-            bail!("{}: truncated shard ({len} bytes)", path.display());
-        }
-        let s = self.shape;
-        let data = record.rows as u64
-            * (s.frame_len() as u64 + 4 * (s.action_dim as u64 + 1 + s.state_dim as u64));
-        let expected = 8 + u64::from_le_bytes(header) + data;
-        ensure!(
-            len == expected,
-            "{}: {len} bytes, but {} rows of the manifest's shapes need {expected}{}",
-            path.display(),
-            record.rows,
-            if len < expected { " (truncated?)" } else { "" }
-        );
-        Ok(())
+        Rows::read(&self.dir.join(&record.file), record.rows, self.shape)
     }
 }
 

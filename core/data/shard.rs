@@ -3,6 +3,7 @@
 
 use anyhow::{Context, bail, ensure};
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
+use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
 /// The rows of one shard, in memory.
@@ -126,21 +127,166 @@ impl Rows {
         })
     }
 
-    /// Rows `start..start + count` as a new `Rows`.
-    pub fn slice(&self, start: usize, count: usize, shape: RowShape) -> anyhow::Result<Rows> {
+    /// Reads rows `start..start + count` of a shard holding `rows` rows, touching only
+    /// the header and those rows' bytes.
+    pub fn read_range(
+        path: &Path,
+        rows: usize,
+        shape: RowShape,
+        start: usize,
+        count: usize,
+    ) -> anyhow::Result<Rows> {
         ensure!(
-            start + count <= self.len(),
-            "rows {start}..{} of {}",
-            start + count,
-            self.len()
+            start + count <= rows,
+            "{}: rows {start}..{} asked of {rows}",
+            path.display(),
+            start + count
         );
-        let (f, a, s) = (shape.frame_len(), shape.action_dim, shape.state_dim);
+        let mut file = std::fs::File::open(path)
+            .with_context(|| format!("{}: missing shard", path.display()))?;
+        let header = Header::read(&mut file, path)?;
+        let dims = shape.dims(rows);
+        let mut read = |name: &str, row_bytes: usize| -> anyhow::Result<Vec<u8>> {
+            let (dtype, at) = (dims[name].0, header.locate(name, path)?);
+            header.check(name, dtype, &dims[name].1, path)?;
+            let mut bytes = vec![0u8; count * row_bytes];
+            file.seek(SeekFrom::Start(
+                header.data_start + at + (start * row_bytes) as u64,
+            ))
+            .and_then(|_| file.read_exact(&mut bytes))
+            .with_context(|| format!("{}: truncated shard", path.display()))?;
+            Ok(bytes)
+        };
+        let frames = read("frames", shape.frame_len())?;
+        let actions = from_le_bytes(&read("actions", 4 * shape.action_dim)?);
+        let rewards = from_le_bytes(&read("rewards", 4)?);
+        let states = from_le_bytes(&read("states", 4 * shape.state_dim)?);
         Ok(Rows {
-            frames: self.frames[start * f..(start + count) * f].to_vec(),
-            actions: self.actions[start * a..(start + count) * a].to_vec(),
-            rewards: self.rewards[start..start + count].to_vec(),
-            states: self.states[start * s..(start + count) * s].to_vec(),
+            frames,
+            actions,
+            rewards,
+            states,
         })
+    }
+}
+
+/// Checks a shard's header against `rows` and `shape`, and its length against the header,
+/// without reading the tensors.
+pub fn check(path: &Path, rows: usize, shape: RowShape) -> anyhow::Result<()> {
+    let mut file =
+        std::fs::File::open(path).with_context(|| format!("{}: missing shard", path.display()))?;
+    let header = Header::read(&mut file, path)?;
+    for (name, (dtype, dims)) in shape.dims(rows) {
+        header.locate(name, path)?;
+        header.check(name, dtype, &dims, path)?;
+    }
+    Ok(())
+}
+
+impl RowShape {
+    /// Each tensor's dtype and shape for `rows` rows.
+    fn dims(&self, rows: usize) -> std::collections::HashMap<&'static str, (Dtype, Vec<usize>)> {
+        [
+            (
+                "frames",
+                (Dtype::U8, vec![rows, self.height, self.width, 3]),
+            ),
+            ("actions", (Dtype::F32, vec![rows, self.action_dim])),
+            ("rewards", (Dtype::F32, vec![rows])),
+            ("states", (Dtype::F32, vec![rows, self.state_dim])),
+        ]
+        .into_iter()
+        .collect()
+    }
+}
+
+/// A safetensors header, read without the tensors.
+struct Header {
+    /// Offset of the data section in the file.
+    data_start: u64,
+    tensors: std::collections::HashMap<String, HeaderEntry>,
+}
+
+#[derive(serde::Deserialize)]
+struct HeaderEntry {
+    dtype: Dtype,
+    shape: Vec<usize>,
+    data_offsets: (u64, u64),
+}
+
+impl Header {
+    fn read(file: &mut std::fs::File, path: &Path) -> anyhow::Result<Self> {
+        let invalid =
+            |why: &str| anyhow::anyhow!("{}: not a valid safetensors file ({why})", path.display());
+        let len = file
+            .metadata()
+            .with_context(|| format!("{}: cannot stat", path.display()))?
+            .len();
+        let mut n = [0u8; 8];
+        file.read_exact(&mut n).map_err(|_| invalid("no header"))?;
+        let n = u64::from_le_bytes(n);
+        ensure!(
+            n <= 100_000_000 && 8 + n <= len,
+            invalid("header longer than the file")
+        );
+        let mut text = vec![0u8; n as usize];
+        file.read_exact(&mut text)
+            .map_err(|_| invalid("truncated header"))?;
+        let mut entries: std::collections::HashMap<String, serde_json::Value> =
+            serde_json::from_slice(&text).map_err(|_| invalid("malformed header"))?;
+        entries.remove("__metadata__");
+        let tensors: std::collections::HashMap<String, HeaderEntry> = entries
+            .into_iter()
+            .map(|(k, v)| {
+                Ok((
+                    k,
+                    serde_json::from_value(v).map_err(|_| invalid("malformed header"))?,
+                ))
+            })
+            .collect::<anyhow::Result<_>>()?;
+        let end = tensors
+            .values()
+            .map(|t| t.data_offsets.1)
+            .max()
+            .unwrap_or(0);
+        ensure!(
+            8 + n + end == len,
+            "{}: truncated shard ({len} bytes, the header needs {})",
+            path.display(),
+            8 + n + end
+        );
+        Ok(Self {
+            data_start: 8 + n,
+            tensors,
+        })
+    }
+
+    fn locate(&self, name: &str, path: &Path) -> anyhow::Result<u64> {
+        self.tensors
+            .get(name)
+            .map(|t| t.data_offsets.0)
+            .ok_or_else(|| anyhow::anyhow!("{}: no tensor '{name}'", path.display()))
+    }
+
+    fn check(&self, name: &str, dtype: Dtype, dims: &[usize], path: &Path) -> anyhow::Result<()> {
+        let t = &self.tensors[name];
+        if t.dtype != dtype || t.shape != dims {
+            bail!(
+                "{}: tensor '{name}' is {:?} {:?}, the manifest expects {:?} {:?}",
+                path.display(),
+                t.dtype,
+                t.shape,
+                dtype,
+                dims
+            );
+        }
+        let bytes = dims.iter().product::<usize>() * dtype.bitsize() / 8;
+        ensure!(
+            t.data_offsets.1 - t.data_offsets.0 == bytes as u64,
+            "{}: tensor '{name}' has the wrong byte count",
+            path.display()
+        );
+        Ok(())
     }
 }
 
@@ -165,6 +311,16 @@ mod tests {
         action_dim: 2,
         state_dim: 3,
     };
+
+    fn slice(rows: &Rows, start: usize, count: usize) -> Rows {
+        let (f, a, s) = (SHAPE.frame_len(), SHAPE.action_dim, SHAPE.state_dim);
+        Rows {
+            frames: rows.frames[start * f..(start + count) * f].to_vec(),
+            actions: rows.actions[start * a..(start + count) * a].to_vec(),
+            rewards: rows.rewards[start..start + count].to_vec(),
+            states: rows.states[start * s..(start + count) * s].to_vec(),
+        }
+    }
 
     fn rows(n: usize) -> Rows {
         Rows {
@@ -195,6 +351,23 @@ mod tests {
         );
         let wider = RowShape { width: 8, ..SHAPE };
         assert!(Rows::read(&path, 5, wider).is_err());
+    }
+
+    #[test]
+    fn a_range_reads_the_same_rows_as_slicing_the_whole_shard() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.safetensors");
+        rows(7).write(&path, SHAPE).unwrap();
+        let whole = Rows::read(&path, 7, SHAPE).unwrap();
+        for (start, count) in [(0, 7), (2, 3), (6, 1), (3, 0)] {
+            let range = Rows::read_range(&path, 7, SHAPE, start, count).unwrap();
+            assert_eq!(range, slice(&whole, start, count), "{start} {count}");
+        }
+        assert!(Rows::read_range(&path, 7, SHAPE, 5, 3).is_err());
+        let err = Rows::read_range(&path, 8, SHAPE, 0, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("'frames'"), "{err}");
     }
 
     #[test]

@@ -20,9 +20,9 @@ pub const CONTROL_PERIOD: f32 = 1.0 / CONTROL_HZ;
 /// Radius of the cylindrical end effector, metres.
 pub const EFFECTOR_RADIUS: f32 = 0.0127;
 /// Fewest physics substeps per control step.
-const MIN_SUBSTEPS: usize = 4;
+const MIN_SUBSTEPS: usize = 3;
 /// The effector moves at most this far per substep, so it cannot tunnel through a block.
-const MAX_TRAVEL_PER_SUBSTEP: f32 = 0.004;
+const MAX_TRAVEL_PER_SUBSTEP: f32 = 0.006;
 /// Table friction, as viscous damping of blocks' linear velocity (1/s).
 const LINEAR_DAMPING: f32 = 15.0;
 /// Table friction, as viscous damping of blocks' angular velocity (1/s).
@@ -129,15 +129,36 @@ impl SimState {
 /// The engine, with the collision shapes of the blocks built once.
 pub struct Physics {
     shapes: Vec<SharedShape>,
+    /// Each block's collider, mass properties included, cloned into every step's world.
+    colliders: Vec<Collider>,
+    /// The walls and the effector's tip, likewise.
+    walls: [(Vec2, Collider); 4],
+    tip: Collider,
     pipeline: PhysicsPipeline,
 }
 
 impl Physics {
     /// Collision shapes for `blocks`: one compound of convex pieces each.
     pub fn new(blocks: &[Block]) -> Self {
-        let shapes = blocks.iter().map(|b| block_shape(*b)).collect();
+        let shapes: Vec<SharedShape> = blocks.iter().map(|b| block_shape(*b)).collect();
+        let colliders = shapes
+            .iter()
+            .map(|shape| {
+                let mass = shape.mass_properties(BLOCK_DENSITY);
+                ColliderBuilder::new(shape.clone())
+                    .mass_properties(mass)
+                    .friction(CONTACT_FRICTION)
+                    .restitution(0.0)
+                    .build()
+            })
+            .collect();
         Self {
             shapes,
+            colliders,
+            walls: walls().map(|(at, wall)| (at, wall.build())),
+            tip: ColliderBuilder::ball(EFFECTOR_RADIUS)
+                .friction(CONTACT_FRICTION)
+                .build(),
             pipeline: PhysicsPipeline::new(),
         }
     }
@@ -211,7 +232,7 @@ impl Physics {
         p.length_unit = 0.1;
         p.contact_recycling = false;
         let mut bodies = Vec::with_capacity(state.blocks.len());
-        for (block, shape) in state.blocks.iter().zip(&self.shapes) {
+        for (block, collider) in state.blocks.iter().zip(&self.colliders) {
             let body = RigidBodyBuilder::dynamic()
                 .pose(Pose::from_parts(block.position, block.rotation))
                 .linvel(block.linvel)
@@ -219,18 +240,13 @@ impl Physics {
                 .linear_damping(LINEAR_DAMPING)
                 .angular_damping(ANGULAR_DAMPING)
                 .can_sleep(false);
-            let collider = ColliderBuilder::new(shape.clone())
-                .density(BLOCK_DENSITY)
-                .friction(CONTACT_FRICTION)
-                .restitution(0.0);
-            bodies.push(physics.insert(body, collider).0);
+            bodies.push(physics.insert(body, collider.clone()).0);
         }
-        for wall in walls() {
-            physics.insert(RigidBodyBuilder::fixed().translation(wall.0), wall.1);
+        for (at, wall) in &self.walls {
+            physics.insert(RigidBodyBuilder::fixed().translation(*at), wall.clone());
         }
         let effector = RigidBodyBuilder::kinematic_position_based().translation(state.effector);
-        let tip = ColliderBuilder::ball(EFFECTOR_RADIUS).friction(CONTACT_FRICTION);
-        let effector = physics.insert(effector, tip).0;
+        let effector = physics.insert(effector, self.tip.clone()).0;
         World {
             physics,
             bodies,
