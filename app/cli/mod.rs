@@ -9,7 +9,7 @@ use clap::{Parser, Subcommand};
 /// GROOT-2 in Rust: a tabletop benchmark, weakly labeled demonstrations, and the tools to
 /// look at them.
 #[derive(Parser, Debug)]
-#[command(name = "groot", version, about)]
+#[command(name = "groot", version, about, arg_required_else_help = true)]
 pub struct Cli {
     #[command(subcommand)]
     command: Command,
