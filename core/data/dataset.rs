@@ -107,12 +107,6 @@ impl Dataset {
             shape: self.shape,
         })
     }
-
-    /// All rows of shard `k`.
-    pub fn shard(&self, k: usize) -> anyhow::Result<Rows> {
-        let record = &self.manifest.shards[k];
-        Rows::read(&self.dir.join(&record.file), record.rows, self.shape)
-    }
 }
 
 impl Episode {

@@ -208,6 +208,24 @@ fn walls_keep_pushed_blocks_on_the_board() {
 }
 
 #[test]
+fn distance_to_goal_shrinks_as_the_oracle_pushes() {
+    use groot_core::env::tabletop::oracle::{Oracle, OracleConfig, run_episode};
+    let mut e = env();
+    e.reset(12, TaskSpec::Family(Family::BlockToAbsoluteLocation))
+        .unwrap();
+    let before = e.distance_to_goal();
+    let (success, _) = run_episode(&mut e, &mut Oracle::new(OracleConfig::default(), 1));
+    assert!(success);
+    let task = e.task().clone();
+    let after = e.distance_to_goal();
+    assert!(after < before, "{before} -> {after}");
+    let Task::BlockToAbsoluteLocation(t) = task else {
+        unreachable!()
+    };
+    assert!(after < t.location.radius());
+}
+
+#[test]
 fn an_exact_task_resets_to_that_task() {
     let mut e = env();
     let task = Task::BlockToBlock(BlockToBlock {

@@ -132,34 +132,40 @@ impl Oracle {
     }
 
     fn decide(&mut self, view: &View) -> (Vec2, f32) {
-        let orient_error = orientation_error(view.block.shape(), view.yaw, view.direction);
+        self.advance_phase(view);
+        self.motion(view)
+    }
+
+    /// Moves through the phases: travel behind the block, push, and re-orient whenever the
+    /// push would not land on a face; re-approach when the block slips off the line.
+    fn advance_phase(&mut self, view: &View) {
+        let error = orientation_error(view.block.shape(), view.yaw, view.direction);
         let (threshold, settled) = orientation_thresholds(view.block.shape());
-        if let Phase::Orient { counter_clockwise } = self.phase {
-            let done = if counter_clockwise {
-                orient_error < settled
-            } else {
-                orient_error > -settled
-            };
-            if done {
-                self.phase = Phase::ToPrePush;
+        let orient = Phase::Orient {
+            counter_clockwise: error > 0.0,
+        };
+        self.phase = match self.phase {
+            Phase::Orient {
+                counter_clockwise: true,
+            } if error < settled => Phase::ToPrePush,
+            Phase::Orient {
+                counter_clockwise: false,
+            } if error > -settled => Phase::ToPrePush,
+            Phase::Push if error.abs() > threshold => orient,
+            Phase::Push if view.lost_contact() => Phase::ToPrePush,
+            Phase::ToPrePush if view.pre_push().distance(view.effector) < ARRIVED => {
+                if error.abs() > threshold {
+                    orient
+                } else {
+                    Phase::Push
+                }
             }
-        }
-        if self.phase == Phase::Push && orient_error.abs() > threshold {
-            self.phase = Phase::Orient {
-                counter_clockwise: orient_error > 0.0,
-            };
-        }
-        if self.phase == Phase::Push && view.lost_contact() {
-            self.phase = Phase::ToPrePush;
-        }
-        if self.phase == Phase::ToPrePush && view.pre_push().distance(view.effector) < ARRIVED {
-            self.phase = Phase::Push;
-            if orient_error.abs() > threshold {
-                self.phase = Phase::Orient {
-                    counter_clockwise: orient_error > 0.0,
-                };
-            }
-        }
+            unchanged => unchanged,
+        };
+    }
+
+    /// The effector's next displacement and the largest step allowed for it.
+    fn motion(&self, view: &View) -> (Vec2, f32) {
         match self.phase {
             Phase::ToPrePush => (view.travel_to(view.pre_push()) - view.effector, TRAVEL_STEP),
             Phase::Push => {

@@ -5,7 +5,7 @@
 //! stretches the board's 0.45 m height a little more than its 0.61 m width; the policy sees
 //! the same mapping everywhere, and every pixel shows the board.
 
-use super::blocks::{Block, Colour};
+use super::blocks::Block;
 use super::board::{X_MAX, X_MIN, Y_MAX, Y_MIN};
 use super::physics::{BlockState, EFFECTOR_RADIUS};
 use super::scene::Scene;
@@ -165,9 +165,4 @@ fn capsule_path(from: Vec2, to: Vec2, radius: f32) -> Option<Path> {
         .chain(arc(from, angle + half_turn))
         .collect();
     Some(polygon_path(&points))
-}
-
-/// The colour of a block's pixels, as bytes.
-pub fn colour_bytes(colour: Colour) -> [u8; 3] {
-    colour.rgb().map(|c| (c * 255.0).round() as u8)
 }
