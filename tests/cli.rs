@@ -27,6 +27,19 @@ fn one_line_error(out: &Output) -> String {
     err
 }
 
+/// `groot data gif DIR --episode K --out OUT`.
+fn gif(dir: &Path, episode: &str, out: &Path) -> Output {
+    groot(&[
+        "data",
+        "gif",
+        dir.to_str().unwrap(),
+        "--episode",
+        episode,
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
 fn gen_dataset(dir: &Path, episodes: &str) {
     let out = groot(&[
         "gen",
@@ -104,16 +117,8 @@ fn gen_then_info_gif_and_verify() {
     assert_eq!(summary["families"].as_array().unwrap().len(), 5);
     assert_eq!(summary["image_width"], 32);
 
-    let gif = tmp.path().join("clip.gif");
-    let out = groot(&[
-        "data",
-        "gif",
-        dir.to_str().unwrap(),
-        "--episode",
-        "2",
-        "--out",
-        gif.to_str().unwrap(),
-    ]);
+    let clip = tmp.path().join("clip.gif");
+    let out = gif(&dir, "2", &clip);
     assert!(
         out.status.success(),
         "{}",
@@ -123,7 +128,7 @@ fn gen_then_info_gif_and_verify() {
         serde_json::from_slice(&std::fs::read(dir.join("manifest.json")).unwrap()).unwrap();
     let length = manifest["episodes"][2]["length"].as_u64().unwrap() as usize;
     let decoder = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(
-        std::fs::File::open(&gif).unwrap(),
+        std::fs::File::open(&clip).unwrap(),
     ))
     .unwrap();
     let frames = image::AnimationDecoder::into_frames(decoder)
@@ -169,6 +174,13 @@ fn bad_input_is_one_line_naming_the_problem() {
         err.contains("--label-fraction") && err.contains("outside [0, 1]"),
         "{err}"
     );
+    let err = one_line_error(&args(&["--noise", "-1"]));
+    assert!(err.contains("'-1'"), "{err}");
+    let err = one_line_error(&args(&["--noise=-1"]));
+    assert!(
+        err.contains("--noise must be a non-negative number"),
+        "{err}"
+    );
     let err = one_line_error(&args(&["--families", "block_to_block,stacking"]));
     assert!(err.contains("unknown task family 'stacking'"), "{err}");
 
@@ -203,18 +215,10 @@ fn a_truncated_shard_is_reported_by_name() {
             "{err}"
         );
     }
-    let gif = tmp.path().join("x.gif");
-    let err = one_line_error(&groot(&[
-        "data",
-        "gif",
-        dir.to_str().unwrap(),
-        "--episode",
-        "9",
-        "--out",
-        gif.to_str().unwrap(),
-    ]));
+    let out = tmp.path().join("x.gif");
+    let err = one_line_error(&gif(&dir, "0", &out));
     assert!(err.contains("truncated"), "{err}");
-    assert!(!gif.exists());
+    assert!(!out.exists());
 }
 
 #[test]
@@ -222,15 +226,7 @@ fn asking_for_an_episode_that_is_not_there_is_an_error() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("ds");
     gen_dataset(&dir, "2");
-    let gif = tmp.path().join("x.gif");
-    let err = one_line_error(&groot(&[
-        "data",
-        "gif",
-        dir.to_str().unwrap(),
-        "--episode",
-        "7",
-        "--out",
-        gif.to_str().unwrap(),
-    ]));
+    let out = tmp.path().join("x.gif");
+    let err = one_line_error(&gif(&dir, "7", &out));
     assert!(err.contains("no episode 7"), "{err}");
 }

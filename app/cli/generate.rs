@@ -1,13 +1,11 @@
 //! `groot gen`: datasets of demonstrations.
 
-use super::oracle::BlockSetArg;
-use super::{ALL_FAMILIES, parse_families};
+use super::table::TableArgs;
 use crate::progress;
 use clap::{Args, Subcommand};
 use groot_core::data::generate::{GenConfig, generate};
 use groot_core::data::split::check_fraction;
 use groot_core::env::tabletop::TabletopConfig;
-use groot_core::env::tabletop::oracle::OracleConfig;
 use std::path::PathBuf;
 
 #[derive(Subcommand, Debug)]
@@ -30,15 +28,8 @@ pub struct TabletopArgs {
     /// Frame width and height in pixels.
     #[arg(long, default_value_t = 64)]
     image_size: u32,
-    /// Families, comma-separated, taken in turn.
-    #[arg(long, default_value = ALL_FAMILIES)]
-    families: String,
-    /// Standard deviation of the oracle's action noise, metres.
-    #[arg(long, default_value_t = OracleConfig::default().noise)]
-    noise: f32,
-    /// Which blocks are on the table.
-    #[arg(long, value_enum, default_value = "eight")]
-    block_set: BlockSetArg,
+    #[command(flatten)]
+    table: TableArgs,
     /// Episodes per shard file.
     #[arg(long, default_value_t = 100)]
     episodes_per_shard: usize,
@@ -58,22 +49,18 @@ pub fn run(command: GenCommand) -> anyhow::Result<()> {
         "--image-size must be in 8..=1024, got {}",
         args.image_size
     );
-    anyhow::ensure!(
-        args.noise >= 0.0 && args.noise.is_finite(),
-        "--noise must be a non-negative number"
-    );
     let config = GenConfig {
         episodes: args.episodes,
         label_fraction: args.label_fraction,
         seed: args.seed,
         tabletop: TabletopConfig {
-            block_set: args.block_set.into(),
+            block_set: args.table.block_set(),
             width: args.image_size,
             height: args.image_size,
             ..TabletopConfig::default()
         },
-        oracle: OracleConfig { noise: args.noise },
-        families: parse_families(&args.families)?,
+        oracle: args.table.oracle()?,
+        families: args.table.families()?,
         episodes_per_shard: args.episodes_per_shard,
     };
     let bar = progress::bar(args.episodes, "episodes");

@@ -3,6 +3,7 @@
 mod data;
 mod generate;
 mod oracle;
+mod table;
 
 use clap::{Parser, Subcommand};
 
@@ -35,13 +36,3 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Data(command) => data::run(command),
     }
 }
-
-/// Parses a comma-separated list of family names.
-fn parse_families(list: &str) -> anyhow::Result<Vec<groot_core::env::tabletop::tasks::Family>> {
-    list.split(',')
-        .map(|name| groot_core::env::tabletop::tasks::Family::from_name(name.trim()))
-        .collect()
-}
-
-/// Every family, as the default for `--families`.
-const ALL_FAMILIES: &str = "block_to_block,block_to_absolute_location,block_to_relative_location,block_to_block_relative_location,separate";

@@ -1,11 +1,10 @@
 //! `groot oracle`: the scripted demonstrator's success per family.
 
-use super::{ALL_FAMILIES, parse_families};
+use super::table::TableArgs;
 use crate::progress;
 use clap::Args;
 use groot_core::env::tabletop::TabletopConfig;
-use groot_core::env::tabletop::blocks::BlockSet;
-use groot_core::env::tabletop::oracle::{self, OracleConfig};
+use groot_core::env::tabletop::oracle;
 
 #[derive(Args, Debug)]
 pub struct OracleArgs {
@@ -15,51 +14,22 @@ pub struct OracleArgs {
     /// Seeds the layouts, tasks and oracle noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Families to run, comma-separated.
-    #[arg(long, default_value = ALL_FAMILIES)]
-    families: String,
-    /// Standard deviation of the oracle's action noise, metres.
-    #[arg(long, default_value_t = OracleConfig::default().noise)]
-    noise: f32,
-    /// Which blocks are on the table.
-    #[arg(long, value_enum, default_value = "eight")]
-    block_set: BlockSetArg,
+    #[command(flatten)]
+    table: TableArgs,
     /// Print one JSON object, family name to success rate in [0, 1].
     #[arg(long)]
     json: bool,
 }
 
-/// `--block-set` values.
-#[derive(clap::ValueEnum, Clone, Copy, Debug)]
-pub enum BlockSetArg {
-    /// All eight blocks.
-    Eight,
-    /// One block per colour and shape.
-    Four,
-}
-
-impl From<BlockSetArg> for BlockSet {
-    fn from(arg: BlockSetArg) -> Self {
-        match arg {
-            BlockSetArg::Eight => BlockSet::Eight,
-            BlockSetArg::Four => BlockSet::Four,
-        }
-    }
-}
-
 pub fn run(args: OracleArgs) -> anyhow::Result<()> {
-    let families = parse_families(&args.families)?;
+    let families = args.table.families()?;
+    let config = args.table.oracle()?;
     anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
-    anyhow::ensure!(
-        args.noise >= 0.0 && args.noise.is_finite(),
-        "--noise must be a non-negative number"
-    );
     let tabletop = TabletopConfig {
-        block_set: args.block_set.into(),
+        block_set: args.table.block_set(),
         ..TabletopConfig::default()
     };
     let bar = progress::bar(families.len() * args.episodes, "episodes");
-    let config = OracleConfig { noise: args.noise };
     let scores = oracle::evaluate(
         &tabletop,
         config,

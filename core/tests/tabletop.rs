@@ -29,6 +29,13 @@ fn place(env: &mut Tabletop, edit: impl FnOnce(&mut SimState)) {
     env.restore(&state);
 }
 
+/// Every block in a row along the bottom of the reset area, out of the way.
+fn line_up(s: &mut SimState) {
+    for (k, b) in s.blocks.iter_mut().enumerate() {
+        *b = BlockState::at_rest(Vec2::new(0.52, -0.2 + 0.06 * k as f32), 0.0);
+    }
+}
+
 #[test]
 fn same_seed_and_actions_give_the_same_frames_bit_for_bit() {
     let (mut a, mut b) = (env(), env());
@@ -134,8 +141,8 @@ fn actions_move_the_effector_at_most_a_tenth_of_a_metre_per_axis() {
     let mut e = env();
     e.reset(5, TaskSpec::Family(Family::BlockToBlock)).unwrap();
     place(&mut e, |s| {
+        line_up(s);
         s.effector = Vec2::new(0.375, 0.0);
-        s.blocks.iter_mut().for_each(|b| b.position.x += 1.0); // out of the way
     });
     e.advance([0.5, -0.02]);
     let moved = e.scene().effector() - Vec2::new(0.375, 0.0);
@@ -165,9 +172,7 @@ fn the_effector_pushes_what_it_runs_into_without_passing_through() {
     // The red moon lying with its thin side (0.0257 m) across the effector's path, every
     // other block far away; the effector charges at the largest action.
     place(&mut e, |s| {
-        for (k, b) in s.blocks.iter_mut().enumerate() {
-            *b = BlockState::at_rest(Vec2::new(0.52, -0.2 + 0.06 * k as f32), 0.0);
-        }
+        line_up(s);
         s.blocks[0] = BlockState::at_rest(Vec2::new(0.3, 0.0), 0.0);
         s.effector = Vec2::new(0.3, -0.1);
     });
@@ -190,9 +195,7 @@ fn walls_keep_pushed_blocks_on_the_board() {
     let mut e = env();
     e.reset(8, TaskSpec::Family(Family::BlockToBlock)).unwrap();
     place(&mut e, |s| {
-        for (k, b) in s.blocks.iter_mut().enumerate() {
-            *b = BlockState::at_rest(Vec2::new(0.52, -0.2 + 0.06 * k as f32), 0.0);
-        }
+        line_up(s);
         s.blocks[3] = BlockState::at_rest(Vec2::new(0.3, 0.2), 0.3);
         s.effector = Vec2::new(0.3, 0.14);
     });
