@@ -21,7 +21,7 @@ fn recorded_episodes() -> Vec<(u64, Family, Vec<[f32; 2]>)> {
             loop {
                 let action = oracle.act(&env);
                 actions.push(action);
-                if env.advance(action).1 {
+                if env.advance(action).done {
                     break;
                 }
             }

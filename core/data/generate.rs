@@ -94,11 +94,11 @@ pub fn demonstrate(
         rows.extend(Rows {
             frames: std::mem::replace(&mut frame, transition.observation).rgb,
             actions: action.to_vec(),
-            rewards: vec![transition.reward],
+            rewards: vec![transition.outcome.reward],
             states: state,
         });
-        if transition.done {
-            break transition.success;
+        if transition.outcome.done {
+            break transition.outcome.success;
         }
     };
     rows.extend(Rows {

@@ -46,10 +46,10 @@ pub fn replay_episode(
         if transition.observation != episode.frame(t + 1) {
             return mismatch(t + 1, "frame");
         }
-        if transition.reward != episode.rows.rewards[t] {
+        if transition.outcome.reward != episode.rows.rewards[t] {
             return mismatch(t, "reward");
         }
-        if transition.done != (t + 1 == record.length) {
+        if transition.outcome.done != (t + 1 == record.length) {
             return mismatch(t + 1, "episode end");
         }
     }

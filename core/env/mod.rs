@@ -5,17 +5,24 @@ pub mod tabletop;
 
 pub use frame::Frame;
 
-/// What one call to [`Environment::step`] returns.
-#[derive(Clone, Debug)]
-pub struct Transition {
-    /// The observation after the action.
-    pub observation: Frame,
-    /// Reward for this step (the tabletop pays 1 on the step that first succeeds).
+/// What one step did, apart from the new observation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Outcome {
+    /// Reward for this step (the tabletop pays 1 on every step that ends in success).
     pub reward: f32,
     /// The episode is over: it succeeded or ran out of steps.
     pub done: bool,
     /// The task's success test holds after this step.
     pub success: bool,
+}
+
+/// What one call to [`Environment::step`] returns.
+#[derive(Clone, Debug)]
+pub struct Transition {
+    /// The observation after the action.
+    pub observation: Frame,
+    /// Reward, end of episode and success.
+    pub outcome: Outcome,
 }
 
 /// A benchmark: seeded resets, steps, top-down frames and exact state snapshots.

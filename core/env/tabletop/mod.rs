@@ -17,7 +17,7 @@ pub mod reset;
 pub mod scene;
 pub mod tasks;
 
-use crate::env::{Environment, Frame, Transition};
+use crate::env::{Environment, Frame, Outcome, Transition};
 use anyhow::Context;
 use blocks::{Block, BlockSet};
 use board::Rect;
@@ -159,7 +159,7 @@ impl Tabletop {
     }
 
     /// Steps the physics without rendering; [`Environment::step`] is this plus a frame.
-    pub fn advance(&mut self, action: [f32; 2]) -> (f32, bool, bool) {
+    pub fn advance(&mut self, action: [f32; 2]) -> Outcome {
         let mut delta = Vec2::from(action);
         if !delta.is_finite() {
             delta = Vec2::ZERO;
@@ -170,7 +170,11 @@ impl Tabletop {
         self.episode.steps += 1;
         let success = self.success();
         let done = success || self.episode.steps >= self.config.max_steps;
-        (if success { 1.0 } else { 0.0 }, done, success)
+        Outcome {
+            reward: if success { 1.0 } else { 0.0 },
+            done,
+            success,
+        }
     }
 
     /// The current frame with the goal region drawn in, for people (never a policy input).
@@ -230,12 +234,10 @@ impl Environment for Tabletop {
     }
 
     fn step(&mut self, action: &[f32; 2]) -> Transition {
-        let (reward, done, success) = self.advance(*action);
+        let outcome = self.advance(*action);
         Transition {
             observation: self.render(),
-            reward,
-            done,
-            success,
+            outcome,
         }
     }
 

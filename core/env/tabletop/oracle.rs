@@ -390,9 +390,9 @@ impl FamilyScore {
 pub fn run_episode(env: &mut Tabletop, oracle: &mut Oracle) -> (bool, usize) {
     loop {
         let action = oracle.act(env);
-        let (_, done, success) = env.advance(action);
-        if done {
-            return (success, env.steps());
+        let outcome = env.advance(action);
+        if outcome.done {
+            return (outcome.success, env.steps());
         }
     }
 }
