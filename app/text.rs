@@ -56,9 +56,9 @@ pub fn draw(image: &mut RgbImage, text: &str, x: f32, y: f32, size: f32, colour:
                 return;
             }
             let pixel = image.get_pixel_mut(px as u32, py as u32);
-            for k in 0..3 {
-                let old = pixel.0[k] as f32;
-                pixel.0[k] = (old + (colour[k] as f32 - old) * coverage.min(1.0)).round() as u8;
+            for (channel, target) in pixel.0.iter_mut().zip(colour) {
+                let old = *channel as f32;
+                *channel = (old + (target as f32 - old) * coverage.min(1.0)).round() as u8;
             }
         });
     }

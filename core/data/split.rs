@@ -45,7 +45,7 @@ pub fn label_ranks(families: &[Family], seed: u64) -> Vec<usize> {
 }
 
 /// Keeps the split's shuffles apart from every other use of the dataset seed.
-const SPLIT_STREAM: u64 = 0x5EED_0F_1ABE15;
+const SPLIT_STREAM: u64 = 0x5EED_0F1A_BE15;
 
 /// How many of `episodes` are labeled at `fraction`.
 pub fn labeled_count(episodes: usize, fraction: f64) -> usize {

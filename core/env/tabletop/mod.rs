@@ -192,13 +192,13 @@ fn draw_start(
     seed: u64,
     spec: &TaskSpec,
 ) -> anyhow::Result<TabletopState> {
-    if let TaskSpec::Exact(task) = spec {
-        if let Some(missing) = task.blocks().into_iter().find(|b| !blocks.contains(b)) {
-            anyhow::bail!(
-                "the task needs the {} but it is not on the table",
-                missing.full_name()
-            );
-        }
+    if let TaskSpec::Exact(task) = spec
+        && let Some(missing) = task.blocks().into_iter().find(|b| !blocks.contains(b))
+    {
+        anyhow::bail!(
+            "the task needs the {} but it is not on the table",
+            missing.full_name()
+        );
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     for _ in 0..MAX_LAYOUTS {

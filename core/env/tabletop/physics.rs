@@ -101,7 +101,7 @@ impl SimState {
     /// Inverse of [`SimState::to_flat`].
     pub fn from_flat(flat: &[f32]) -> anyhow::Result<Self> {
         anyhow::ensure!(
-            flat.len() >= 2 && (flat.len() - 2) % BLOCK_STATE_LEN == 0,
+            flat.len() >= 2 && (flat.len() - 2).is_multiple_of(BLOCK_STATE_LEN),
             "a simulator state has 2 + {BLOCK_STATE_LEN} x blocks floats, got {}",
             flat.len()
         );
