@@ -3,7 +3,6 @@
 use crate::text;
 use anyhow::Context;
 use groot_core::data::{Dataset, Episode};
-use groot_core::env::Frame;
 use groot_core::env::tabletop::render::Renderer;
 use groot_core::env::tabletop::scene::Scene;
 use groot_core::env::tabletop::tasks::Objective;
@@ -44,9 +43,9 @@ pub fn episode_frames(
                 let (now_scene, start_scene) =
                     (Scene::new(blocks, &now), Scene::new(blocks, &start));
                 let region = record.task.region(&now_scene, &start_scene);
-                to_image(&renderer.render_annotated(&now_scene, &region))
+                renderer.render_annotated(&now_scene, &region).to_image()
             } else {
-                let stored = to_image(&episode.frame(t));
+                let stored = episode.frame(t).to_image();
                 imageops::resize(&stored, width, height, imageops::FilterType::Nearest)
             };
             let status = format!(
@@ -88,10 +87,6 @@ fn pad_to_tallest(frames: Vec<RgbImage>) -> Vec<RgbImage> {
             stack(&f, &filler)
         })
         .collect()
-}
-
-fn to_image(frame: &Frame) -> RgbImage {
-    frame.to_image()
 }
 
 /// `top` above `bottom`, both the same width.

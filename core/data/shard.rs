@@ -2,7 +2,7 @@
 //! 2), `rewards` (f32, rows) and `states` (f32, rows x state dim).
 
 use anyhow::{Context, bail, ensure};
-use safetensors::{Dtype, SafeTensors, tensor::TensorView};
+use safetensors::{Dtype, tensor::TensorView};
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
 
@@ -94,37 +94,7 @@ impl Rows {
 
     /// Reads a shard, checking every tensor against `rows` and `shape`.
     pub fn read(path: &Path, rows: usize, shape: RowShape) -> anyhow::Result<Rows> {
-        let bytes = std::fs::read(path)
-            .with_context(|| format!("{}: cannot read shard", path.display()))?;
-        let tensors = SafeTensors::deserialize(&bytes).map_err(|e| {
-            anyhow::anyhow!("{}: not a valid safetensors file ({e})", path.display())
-        })?;
-        let get = |name: &str, dtype: Dtype, dims: &[usize]| -> anyhow::Result<TensorView<'_>> {
-            let t = tensors
-                .tensor(name)
-                .map_err(|_| anyhow::anyhow!("{}: no tensor '{name}'", path.display()))?;
-            if t.dtype() != dtype || t.shape() != dims {
-                bail!(
-                    "{}: tensor '{name}' is {:?} {:?}, the manifest expects {:?} {:?}",
-                    path.display(),
-                    t.dtype(),
-                    t.shape(),
-                    dtype,
-                    dims
-                );
-            }
-            Ok(t)
-        };
-        let frames = get("frames", Dtype::U8, &[rows, shape.height, shape.width, 3])?;
-        let actions = get("actions", Dtype::F32, &[rows, shape.action_dim])?;
-        let rewards = get("rewards", Dtype::F32, &[rows])?;
-        let states = get("states", Dtype::F32, &[rows, shape.state_dim])?;
-        Ok(Rows {
-            frames: frames.data().to_vec(),
-            actions: from_le_bytes(actions.data()),
-            rewards: from_le_bytes(rewards.data()),
-            states: from_le_bytes(states.data()),
-        })
+        Self::read_range(path, rows, shape, 0, rows)
     }
 
     /// Reads rows `start..start + count` of a shard holding `rows` rows, touching only
@@ -251,7 +221,7 @@ impl Header {
             .unwrap_or(0);
         ensure!(
             8 + n + end == len,
-            "{}: truncated shard ({len} bytes, the header needs {})",
+            "{}: not a valid safetensors file (truncated shard: {len} bytes, the header needs {})",
             path.display(),
             8 + n + end
         );
