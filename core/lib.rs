@@ -7,3 +7,5 @@
 pub mod data;
 pub mod env;
 pub mod seed;
+pub mod model;
+pub mod train;

@@ -1,0 +1,198 @@
+//! Inference: encode an instruction to a Gaussian over z, then act one observation at a time
+//! through the decoder's memory (O(memory) work per step, never the whole history).
+
+use std::path::Path;
+
+use anyhow::{bail, ensure};
+use burn::tensor::activation::softmax;
+use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
+use rand::Rng;
+
+use super::action::{AXES, Bins};
+use super::backbone::patchify;
+use super::checkpoint::Run;
+use super::config::ModelConfig;
+use super::decoder::Memory;
+use super::gaussian::Gaussian;
+use super::text::WordPieces;
+use super::Groot;
+use crate::env::Frame;
+
+/// A Gaussian over z as plain numbers.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Latent {
+    /// Mean, `z_dim` floats.
+    pub mu: Vec<f32>,
+    /// Log-variance, `z_dim` floats.
+    pub log_var: Vec<f32>,
+}
+
+/// pi(a_t | o_<=t, z): a categorical distribution over the bins of each action axis.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ActionDistribution {
+    /// Probabilities of each bin, per axis (each sums to 1).
+    pub probs: [Vec<f32>; AXES],
+    /// The log-probabilities the probabilities came from, per axis.
+    pub log_probs: [Vec<f32>; AXES],
+    /// The binning, to turn bins back into actions.
+    pub bins: Bins,
+}
+
+impl ActionDistribution {
+    /// The most probable bin's centre on each axis.
+    pub fn mode(&self) -> [f32; AXES] {
+        std::array::from_fn(|a| self.bins.center(argmax(&self.probs[a])))
+    }
+
+    /// A sampled bin's centre on each axis.
+    pub fn sample(&self, rng: &mut impl Rng) -> [f32; AXES] {
+        std::array::from_fn(|a| {
+            let mut u: f32 = rng.random();
+            let p = &self.probs[a];
+            let i = p.iter().position(|&q| { u -= q; u <= 0.0 }).unwrap_or(p.len() - 1);
+            self.bins.center(i)
+        })
+    }
+}
+
+/// A loaded model, ready to encode instructions and act.
+pub struct Agent {
+    model: Groot,
+    config: ModelConfig,
+    tokenizer: WordPieces,
+    device: Device,
+    z: Option<Tensor<2>>,
+    memory: Memory,
+    steps: usize,
+}
+
+impl Agent {
+    /// Loads the latest checkpoint of a run onto the CPU.
+    pub fn load(run: &Path) -> anyhow::Result<Self> {
+        Self::load_on(run, &Device::flex())
+    }
+
+    /// Loads the latest checkpoint of a run onto `device`.
+    pub fn load_on(run: &Path, device: &Device) -> anyhow::Result<Self> {
+        let run = Run::open(run)?;
+        let (model, _) = run.load_model(device)?;
+        Ok(Self::new(model, run.config.model, run.tokenizer, device.clone()))
+    }
+
+    /// Wraps a model (on a device without autodiff).
+    pub fn new(model: Groot, config: ModelConfig, tokenizer: WordPieces, device: Device) -> Self {
+        Self { model, config, tokenizer, device, z: None, memory: Memory::default(), steps: 0 }
+    }
+
+    /// The model's sizes.
+    pub fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    /// The model itself.
+    pub fn model(&self) -> &Groot {
+        &self.model
+    }
+
+    /// e(z | o_1:N) of a reference video; videos longer than the encoder's limit are
+    /// subsampled evenly.
+    pub fn encode_video(&self, frames: &[Frame]) -> anyhow::Result<Latent> {
+        ensure!(!frames.is_empty(), "the reference video has no frames");
+        let picked = subsample(frames.len(), self.config.video_max_len);
+        let chosen: Vec<&Frame> = picked.iter().map(|&i| &frames[i]).collect();
+        let tokens = self.model.observe(self.patches(&chosen)?);
+        let video = Groot::video_tokens(tokens, 1);
+        let valid = Tensor::<2, Bool>::full([1, chosen.len()], true, &self.device);
+        Ok(to_latent(&self.model.posterior(video, valid)))
+    }
+
+    /// e(z | o_1), the prior given a first frame.
+    pub fn encode_prior(&self, frame: &Frame) -> anyhow::Result<Latent> {
+        let tokens = self.model.observe(self.patches(&[frame])?);
+        Ok(to_latent(&self.model.prior(Groot::video_tokens(tokens, 1))))
+    }
+
+    /// e(z | w) of a sentence.
+    pub fn encode_text(&self, text: &str) -> anyhow::Result<Latent> {
+        let ids = self.tokenizer.encode(text, self.config.text_max_len)?;
+        let len = ids.len();
+        let ids: Vec<i64> = ids.into_iter().map(i64::from).collect();
+        let ids = Tensor::<2, Int>::from_data(TensorData::new(ids, [1, len]), &self.device);
+        let valid = Tensor::<2, Bool>::full([1, len], true, &self.device);
+        Ok(to_latent(&self.model.encode_text(ids, valid)))
+    }
+
+    /// e(z | r) of a desired return.
+    pub fn encode_return(&self, value: f32) -> Latent {
+        let r = Tensor::<1>::from_data(TensorData::new(vec![value], [1]), &self.device);
+        to_latent(&self.model.encode_return(r))
+    }
+
+    /// Starts an episode conditioned on `z` (usually a latent's mean).
+    pub fn reset(&mut self, z: &[f32]) -> anyhow::Result<()> {
+        ensure!(z.len() == self.config.z_dim, "z has {} numbers, the model expects {}", z.len(), self.config.z_dim);
+        self.z = Some(Tensor::from_data(TensorData::new(z.to_vec(), [1, z.len()]), &self.device));
+        self.memory = Memory::default();
+        self.steps = 0;
+        Ok(())
+    }
+
+    /// Steps taken since the last reset.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// The action distribution at the next observation, advancing the decoder memory.
+    pub fn step(&mut self, observation: &Frame) -> anyhow::Result<ActionDistribution> {
+        let Some(z) = self.z.clone() else { bail!("Agent::step before Agent::reset") };
+        let tokens = self.model.observe(self.patches(&[observation])?);
+        let (log_probs, memory) = self.model.policy(z, tokens, &self.memory);
+        self.memory = memory;
+        self.steps += 1;
+        Ok(self.distribution(log_probs))
+    }
+
+    fn distribution(&self, log_probs: Tensor<4>) -> ActionDistribution {
+        let bins = Bins::of(&self.config);
+        let probs: Vec<f32> = softmax(log_probs.clone(), 3).try_into_vec_as::<f32>().expect("f32");
+        let logs: Vec<f32> = log_probs.try_into_vec_as::<f32>().expect("f32");
+        let n = bins.count;
+        ActionDistribution {
+            probs: std::array::from_fn(|a| probs[a * n..(a + 1) * n].to_vec()),
+            log_probs: std::array::from_fn(|a| logs[a * n..(a + 1) * n].to_vec()),
+            bins,
+        }
+    }
+
+    /// Patches of frames, checked against the model's image size.
+    pub fn patches(&self, frames: &[&Frame]) -> anyhow::Result<Tensor<3>> {
+        let size = self.config.image_size;
+        for f in frames {
+            ensure!(f.width as usize == size && f.height as usize == size,
+                "frame is {}x{}, the model expects {size}x{size}", f.width, f.height);
+        }
+        let rgb: Vec<&[u8]> = frames.iter().map(|f| f.rgb.as_slice()).collect();
+        let data = patchify(&rgb, size, self.config.patch_size);
+        let shape = [frames.len(), self.config.patches(), self.config.patch_dim()];
+        Ok(Tensor::from_data(TensorData::new(data, shape), &self.device))
+    }
+}
+
+/// Indices of `limit` frames spread evenly over `len` (all of them when `len <= limit`).
+pub fn subsample(len: usize, limit: usize) -> Vec<usize> {
+    if len <= limit {
+        return (0..len).collect();
+    }
+    (0..limit).map(|i| i * (len - 1) / (limit - 1).max(1)).collect()
+}
+
+fn to_latent(g: &Gaussian) -> Latent {
+    Latent {
+        mu: g.mu.try_to_vec_as::<f32>().expect("f32"),
+        log_var: g.log_var.try_to_vec_as::<f32>().expect("f32"),
+    }
+}
+
+fn argmax(p: &[f32]) -> usize {
+    p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |(i, _)| i)
+}

@@ -1,0 +1,220 @@
+//! Runs and checkpoints on disk (DESIGN §5).
+//!
+//! A run directory holds `config.toml`, `tokenizer.json`, `metrics.jsonl` and `checkpoint/`:
+//! `model.safetensors` (readable from Python), `optimizer.bpk` (burn's AdamW state, absent
+//! in exported checkpoints) and `state.json` (the step it was taken at). `checkpoint/` is
+//! replaced as a whole: written under a hidden name, then renamed into place.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use burn::module::{Module, ModuleMapper, Param, ParamId};
+use burn::optim::ModuleOptimizer;
+use burn::store::{FloatCastAdapter, ModuleSnapshot, SafetensorsStore};
+use burn::tensor::{DType, Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+use super::config::Config;
+use super::text::{TOKENIZER_FILE, WordPieces};
+use super::Groot;
+use crate::data::write::PendingDir;
+
+/// The run's config.
+pub const CONFIG_FILE: &str = "config.toml";
+/// The run's per-step metrics, one JSON object per line.
+pub const METRICS_FILE: &str = "metrics.jsonl";
+/// The latest checkpoint's directory inside a run.
+pub const CHECKPOINT_DIR: &str = "checkpoint";
+/// Weights inside a checkpoint.
+pub const WEIGHTS_FILE: &str = "model.safetensors";
+/// Optimiser state inside a checkpoint.
+pub const OPTIMIZER_FILE: &str = "optimizer.bpk";
+/// Step counter inside a checkpoint.
+pub const STATE_FILE: &str = "state.json";
+
+/// Where training stood when a checkpoint was written.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrainState {
+    /// Optimiser steps taken.
+    pub step: usize,
+    /// Segments trained on.
+    pub samples: u64,
+    /// Seconds spent training, over all resumptions.
+    pub seconds: f64,
+}
+
+/// What a run directory says about its model.
+pub struct Run {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// Its model and training config.
+    pub config: Config,
+    /// Its tokenizer.
+    pub tokenizer: WordPieces,
+}
+
+impl Run {
+    /// Reads a run's config and tokenizer.
+    pub fn open(dir: &Path) -> anyhow::Result<Self> {
+        if !dir.is_dir() {
+            bail!("{}: no such run directory", dir.display());
+        }
+        let config = Config::load(&dir.join(CONFIG_FILE))?;
+        let tokenizer = WordPieces::load(&dir.join(TOKENIZER_FILE))?;
+        Ok(Self { dir: dir.to_path_buf(), config, tokenizer })
+    }
+
+    /// The checkpoint directory, if one was written (also after a crash between the two
+    /// renames that replace it).
+    pub fn checkpoint(&self) -> Option<PathBuf> {
+        let current = self.dir.join(CHECKPOINT_DIR);
+        if current.join(STATE_FILE).is_file() {
+            return Some(current);
+        }
+        let prefix = format!(".{CHECKPOINT_DIR}.partial-");
+        std::fs::read_dir(&self.dir).ok()?.flatten().map(|e| e.path()).find(|p| {
+            let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            name.starts_with(&prefix) && name.ends_with(".old") && p.join(STATE_FILE).is_file()
+        })
+    }
+
+    /// The checkpoint directory, or an error saying there is none.
+    pub fn require_checkpoint(&self) -> anyhow::Result<PathBuf> {
+        self.checkpoint()
+            .ok_or_else(|| anyhow::anyhow!("{}: no checkpoint in this run", self.dir.display()))
+    }
+
+    /// A model with the latest checkpoint's weights, on `device`.
+    pub fn load_model(&self, device: &Device) -> anyhow::Result<(Groot, TrainState)> {
+        let ckpt = self.require_checkpoint()?;
+        let model = Groot::init(&self.config.model, self.tokenizer.vocab_size(), device);
+        let model = load_weights(model, &ckpt.join(WEIGHTS_FILE))?;
+        Ok((model, read_state(&ckpt)?))
+    }
+}
+
+impl Groot {
+    /// A new model whose parameter ids are derived from their paths, so that optimiser
+    /// state (keyed by id) matches the same parameter in another process.
+    pub fn init(config: &super::ModelConfig, vocab: usize, device: &Device) -> Self {
+        Groot::new(config, vocab, device).map(&mut StableIds::default())
+    }
+}
+
+/// Loads a checkpoint's optimiser state into `optimizer`.
+pub fn load_optimizer(optimizer: ModuleOptimizer, ckpt: &Path) -> anyhow::Result<ModuleOptimizer> {
+    let path = ckpt.join(OPTIMIZER_FILE);
+    if !path.is_file() {
+        bail!("{}: missing optimiser state (an exported checkpoint cannot be resumed)", path.display());
+    }
+    optimizer
+        .load(&path)
+        .map_err(|e| anyhow::anyhow!("{}: unreadable optimiser state: {}", path.display(), one_line(&e.to_string())))
+}
+
+/// Reads a checkpoint's `state.json`.
+pub fn read_state(ckpt: &Path) -> anyhow::Result<TrainState> {
+    let path = ckpt.join(STATE_FILE);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not a training state", path.display()))
+}
+
+/// Writes the weights as safetensors, in f16 when `half`.
+pub fn save_weights(model: &Groot, path: &Path, half: bool) -> anyhow::Result<()> {
+    let mut store = SafetensorsStore::from_file(path).metadata("format", "groot-weights");
+    if half {
+        store = store.with_to_adapter(FloatCastAdapter::to(DType::F16));
+    }
+    model
+        .save_into(&mut store)
+        .map_err(|e| anyhow::anyhow!("{}: cannot write weights: {e}", path.display()))
+}
+
+/// Loads safetensors weights into `model`, failing on any tensor that is missing, extra or
+/// of the wrong shape (a config that disagrees with the weights).
+pub fn load_weights(mut model: Groot, path: &Path) -> anyhow::Result<Groot> {
+    if !path.is_file() {
+        bail!("{}: missing weights file", path.display());
+    }
+    let mut store = SafetensorsStore::from_file(path).with_from_adapter(FloatCastAdapter::to(DType::F32));
+    let result = model.load_from(&mut store).map_err(|e| {
+        let message = e.to_string();
+        match first_mismatch(&message) {
+            Some(m) => anyhow::anyhow!("{}: weights disagree with the config: {m}", path.display()),
+            None => anyhow::anyhow!("{}: unreadable weights: {}", path.display(), one_line(&message)),
+        }
+    })?;
+    if let Some(e) = result.errors.first() {
+        bail!("{}: weights disagree with the config: {}", path.display(), one_line(&format!("{e:?}")));
+    }
+    if let Some((name, _)) = result.missing.first() {
+        bail!("{}: weights disagree with the config: tensor {name} is missing", path.display());
+    }
+    if let Some(name) = result.unused.first() {
+        bail!("{}: weights disagree with the config: unexpected tensor {name}", path.display());
+    }
+    Ok(model)
+}
+
+/// Writes a whole checkpoint into `run/checkpoint/`, replacing the previous one atomically.
+pub fn write_checkpoint(
+    run: &Path,
+    model: &Groot,
+    optimizer: Option<&ModuleOptimizer>,
+    state: &TrainState,
+) -> anyhow::Result<()> {
+    let pending = PendingDir::create(&run.join(CHECKPOINT_DIR), true)?;
+    save_weights(model, &pending.path().join(WEIGHTS_FILE), false)?;
+    if let Some(optimizer) = optimizer {
+        let path = pending.path().join(OPTIMIZER_FILE);
+        optimizer.save(&path).map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", path.display()))?;
+    }
+    pending.write_file(STATE_FILE, serde_json::to_string_pretty(state)?.as_bytes())?;
+    pending.commit()
+}
+
+/// Assigns each parameter an id hashed from its module path.
+#[derive(Default)]
+struct StableIds {
+    path: Vec<String>,
+}
+
+impl ModuleMapper for StableIds {
+    fn enter_module(&mut self, name: &str, _container_type: &str) {
+        self.path.push(name.to_string());
+    }
+
+    fn exit_module(&mut self, _name: &str, _container_type: &str) {
+        self.path.pop();
+    }
+
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let (_, value, mapper) = param.consume();
+        let id = crate::seed::mix(fnv1a(&self.path.join(".")));
+        Param::from_mapped_value(ParamId::from(id), value, mapper)
+    }
+}
+
+fn fnv1a(text: &str) -> u64 {
+    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
+}
+
+/// "tensor P is [..] in the file, the config makes [..] (and N more)" from a store error.
+fn first_mismatch(message: &str) -> Option<String> {
+    let count = message.matches("ShapeMismatch").count();
+    let at = message.find("ShapeMismatch")?;
+    let rest = &message[at..];
+    let path = rest.split('"').nth(1)?;
+    let dims = |key: &str| -> Option<String> {
+        let i = rest.find(key)?;
+        let open = rest[i..].find('[')? + i;
+        let close = rest[open..].find(']')? + open;
+        Some(rest[open..=close].to_string())
+    };
+    let more = if count > 1 { format!(" (and {} more)", count - 1) } else { String::new() };
+    Some(format!("tensor {path} is {} in the file, the config makes {}{more}", dims("found")?, dims("expected")?))
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}

@@ -1,0 +1,161 @@
+//! Model and training configuration: plain serde structs that mirror the TOML files in
+//! assets/configs/. Every size of the model comes from here.
+
+use std::path::Path;
+
+use anyhow::{Context, ensure};
+use serde::{Deserialize, Serialize};
+
+/// A whole config file: `[model]` and `[train]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Sizes of every module.
+    pub model: ModelConfig,
+    /// Objective, optimiser and schedule.
+    pub train: TrainConfig,
+}
+
+/// Sizes of the GROOT-2 modules (paper appendix A, scaled).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Frame side in pixels (frames are square).
+    pub image_size: usize,
+    /// ViT patch side in pixels; must divide `image_size`.
+    pub patch_size: usize,
+    /// Width of every token.
+    pub d_model: usize,
+    /// Attention heads in every transformer; must divide `d_model`.
+    pub heads: usize,
+    /// Hidden width of every MLP, as a multiple of `d_model`.
+    pub mlp_ratio: usize,
+    /// Blocks of the vision backbone.
+    pub vit_layers: usize,
+    /// Blocks of the text transformer (trained from scratch).
+    pub text_layers: usize,
+    /// Blocks of the non-causal instruction encoder.
+    pub encoder_layers: usize,
+    /// Blocks of the causal Transformer-XL decoder.
+    pub decoder_layers: usize,
+    /// Dimension of the latent z.
+    pub z_dim: usize,
+    /// Longest sentence, in word pieces; longer ones are truncated.
+    pub text_max_len: usize,
+    /// Longest instruction video, in frames; longer ones are subsampled evenly.
+    pub video_max_len: usize,
+    /// Transformer-XL memory: each step attends to itself and this many previous steps.
+    pub memory: usize,
+    /// Bins per action axis of the categorical action head.
+    pub action_bins: usize,
+    /// Actions are clipped to [-action_range, action_range] per axis before binning.
+    pub action_range: f32,
+}
+
+/// Which terms of the objective are on (DESIGN §5 ablations).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Objective {
+    /// GROOT-2: L_dem on unlabeled segments, L_lab on labeled ones (eq. 4).
+    Full,
+    /// Without L_lab: labeled segments are trained with L_dem, their labels unused.
+    NoLLab,
+    /// Without L_dem's constraint: unlabeled segments get BC from the posterior and no KL
+    /// (the autoencoder of the paper's ablation); labeled segments keep L_lab.
+    NoLDem,
+    /// GROOT-1 style: labels ignored, every segment gets the VAE ELBO of eq. 1 with a
+    /// standard-normal prior (k = 0).
+    SelfSupervised,
+    /// Labeled segments only, with L_lab; unlabeled segments are not sampled.
+    LanguageOnly,
+    /// Behaviour cloning with z = 0: no instruction at all.
+    Unconditioned,
+}
+
+/// Objective, optimiser and schedule.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Which terms of the loss are on.
+    pub objective: Objective,
+    /// Frames per training segment (paper: 128).
+    pub segment: usize,
+    /// Segments per batch.
+    pub batch: usize,
+    /// Peak learning rate.
+    pub lr: f64,
+    /// Linear warm-up steps from `lr / warmup` to `lr`.
+    pub warmup: usize,
+    /// AdamW decoupled weight decay (paper: 0.001).
+    pub weight_decay: f32,
+    /// AdamW epsilon (burn's default 1e-5 differs from PyTorch's 1e-8).
+    pub epsilon: f32,
+    /// Weight of KL(posterior || prior) in L_dem (eq. 2).
+    pub beta1: f32,
+    /// Weight of the alignment NLL in L_lab (eq. 3).
+    pub beta2: f32,
+    /// Global gradient-norm clip (over all parameters together, as PyTorch's).
+    pub clip_norm: f32,
+    /// Steps between checkpoints.
+    pub checkpoint_every: usize,
+    /// Seed of initialisation and of batch sampling.
+    pub seed: u64,
+    /// Fraction of episodes whose label is visible; absent means the dataset's own split.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label_fraction: Option<f64>,
+}
+
+impl Config {
+    /// Reads and checks a TOML config.
+    pub fn load(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("{}: cannot read config", path.display()))?;
+        let config: Config =
+            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {}", path.display(), one_line(&e.to_string())))?;
+        config.check().with_context(|| format!("{}", path.display()))?;
+        Ok(config)
+    }
+
+    /// The TOML text of this config.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("configs are plain data")
+    }
+
+    /// Rejects sizes the modules cannot be built with.
+    pub fn check(&self) -> anyhow::Result<()> {
+        let m = &self.model;
+        ensure!(m.patch_size > 0 && m.image_size % m.patch_size == 0,
+            "image_size {} is not a multiple of patch_size {}", m.image_size, m.patch_size);
+        ensure!(m.heads > 0 && m.d_model % m.heads == 0,
+            "d_model {} is not a multiple of heads {}", m.d_model, m.heads);
+        ensure!(m.z_dim > 0 && m.mlp_ratio > 0, "z_dim and mlp_ratio must be positive");
+        ensure!(m.action_bins >= 2, "action_bins must be at least 2, got {}", m.action_bins);
+        ensure!(m.action_range > 0.0, "action_range must be positive");
+        ensure!(m.memory >= 1 && m.video_max_len >= 1 && m.text_max_len >= 3,
+            "memory, video_max_len and text_max_len must be positive (text_max_len >= 3)");
+        let t = &self.train;
+        ensure!(t.segment >= 2 && t.segment <= m.video_max_len,
+            "segment {} must be in 2..=video_max_len ({})", t.segment, m.video_max_len);
+        ensure!(t.batch >= 1, "batch must be positive");
+        ensure!(t.lr > 0.0 && t.warmup >= 1, "lr and warmup must be positive");
+        ensure!(t.clip_norm > 0.0 && t.checkpoint_every >= 1,
+            "clip_norm and checkpoint_every must be positive");
+        Ok(())
+    }
+}
+
+impl ModelConfig {
+    /// Patches per frame.
+    pub fn patches(&self) -> usize {
+        (self.image_size / self.patch_size).pow(2)
+    }
+
+    /// Floats per patch (RGB).
+    pub fn patch_dim(&self) -> usize {
+        self.patch_size * self.patch_size * 3
+    }
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}

@@ -1,0 +1,121 @@
+//! The causal Transformer-XL decoder. Each layer caches the keys and values of the last
+//! `memory` steps, and every step attends to itself and that memory with a learned bias per
+//! head and relative distance. Training runs a whole segment as one chunk; inference runs
+//! chunks of one step, reusing the cache, so a step costs O(memory), not O(t).
+
+use burn::module::{Module, Param};
+use burn::nn::{LayerNorm, LayerNormConfig};
+use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
+
+use super::attention::KeyValue;
+use super::backbone::learned;
+use super::block::Block;
+use super::config::ModelConfig;
+
+/// One decoder layer: a block and its relative-position bias `[heads, memory + 1]`.
+#[derive(Module, Debug)]
+pub struct DecoderLayer {
+    block: Block,
+    bias: Param<Tensor<2>>,
+}
+
+/// The Transformer-XL stack.
+#[derive(Module, Debug)]
+pub struct Decoder {
+    layers: Vec<DecoderLayer>,
+    norm: LayerNorm,
+    memory: usize,
+}
+
+/// The cached keys and values of each layer, `[batch, heads, len, d_head]`, where `len` is
+/// at most the configured memory. Empty before the first step.
+#[derive(Clone, Debug, Default)]
+pub struct Memory {
+    layers: Vec<KeyValue>,
+}
+
+impl Memory {
+    /// Steps cached (0 when empty).
+    pub fn len(&self) -> usize {
+        self.layers.first().map_or(0, |kv| kv.key.dims()[2])
+    }
+
+    /// Whether nothing is cached yet.
+    pub fn is_empty(&self) -> bool {
+        self.layers.is_empty()
+    }
+}
+
+impl Decoder {
+    /// A decoder sized by `config`.
+    pub fn new(config: &ModelConfig, device: &Device) -> Self {
+        let d = config.d_model;
+        let layer = || DecoderLayer {
+            block: Block::new(d, config.heads, config.mlp_ratio, device),
+            bias: learned([config.heads, config.memory + 1], device),
+        };
+        Self {
+            layers: (0..config.decoder_layers).map(|_| layer()).collect(),
+            norm: LayerNormConfig::new(d).init(device),
+            memory: config.memory,
+        }
+    }
+
+    /// Decodes a chunk of steps that follows `memory`.
+    ///
+    /// # Shapes
+    /// - x: `[batch, chunk, d_model]`, the pre-fused tokens x^z
+    /// - returns `[batch, chunk, d_model]` and the memory after the chunk
+    pub fn forward(&self, mut x: Tensor<3>, memory: &Memory) -> (Tensor<3>, Memory) {
+        let [batch, chunk, _] = x.dims();
+        let past = memory.len();
+        let (distance, mask) = self.window(past, chunk, batch, &x.device());
+        let mut next = Memory::default();
+        for (l, layer) in self.layers.iter().enumerate() {
+            let h = layer.block.norm_attn.forward(x.clone());
+            let fresh = layer.block.attn.key_value(h.clone());
+            let kv = match memory.layers.get(l) {
+                Some(old) => KeyValue {
+                    key: Tensor::cat(vec![old.key.clone(), fresh.key], 2),
+                    value: Tensor::cat(vec![old.value.clone(), fresh.value], 2),
+                },
+                None => fresh,
+            };
+            let [heads, _] = layer.bias.dims();
+            let keys = past + chunk;
+            let bias = layer.bias.val().select(1, distance.clone()).reshape([heads, chunk, keys]);
+            x = x + layer.block.attn.attend(h, &kv, Some(bias), Some(mask.clone()));
+            x = layer.block.feed_forward(x);
+            next.layers.push(self.keep_last(kv));
+        }
+        (self.norm.forward(x), next)
+    }
+
+    /// Clamped distances (flattened `[chunk, keys]`) and the mask `[batch, chunk, keys]`
+    /// hiding keys in the future or more than `memory` steps back.
+    fn window(&self, past: usize, chunk: usize, batch: usize, device: &Device) -> (Tensor<1, Int>, Tensor<3, Bool>) {
+        let keys = past + chunk;
+        let mut distance = Vec::with_capacity(chunk * keys);
+        let mut hidden = Vec::with_capacity(chunk * keys);
+        for i in 0..chunk {
+            for j in 0..keys {
+                let d = (past + i) as i64 - j as i64;
+                distance.push(d.clamp(0, self.memory as i64));
+                hidden.push(d < 0 || d > self.memory as i64);
+            }
+        }
+        let distance = Tensor::from_data(TensorData::new(distance, [chunk * keys]), device);
+        let mask = Tensor::<3, Bool>::from_data(TensorData::new(hidden, [1, chunk, keys]), device)
+            .expand([batch, chunk, keys]);
+        (distance, mask)
+    }
+
+    fn keep_last(&self, kv: KeyValue) -> KeyValue {
+        let len = kv.key.dims()[2];
+        if len <= self.memory {
+            return kv;
+        }
+        let start = len - self.memory;
+        KeyValue { key: kv.key.narrow(2, start, self.memory), value: kv.value.narrow(2, start, self.memory) }
+    }
+}

@@ -1,0 +1,127 @@
+//! The GROOT-2 model (paper appendix A; DESIGN §5): a ViT backbone, a text transformer and a
+//! return MLP feeding one instruction encoder that outputs a Gaussian over z; pre-fusion of
+//! z with each frame; a causal Transformer-XL decoder; a categorical action head.
+
+pub mod action;
+pub mod agent;
+pub mod attention;
+pub mod backbone;
+pub mod block;
+pub mod checkpoint;
+pub mod config;
+pub mod decoder;
+pub mod encoder;
+pub mod fusion;
+pub mod gaussian;
+pub mod text;
+
+use burn::module::Module;
+use burn::tensor::{Bool, Device, Int, Tensor};
+
+pub use action::{AXES, ActionHead, Bins};
+pub use agent::Agent;
+pub use config::{Config, ModelConfig, Objective, TrainConfig};
+pub use decoder::Memory;
+pub use encoder::Modality;
+pub use gaussian::Gaussian;
+pub use text::WordPieces;
+
+use backbone::Backbone;
+use block::Mlp;
+use decoder::Decoder;
+use encoder::InstructionEncoder;
+use fusion::PreFusion;
+use text::TextEncoder;
+
+/// All of GROOT-2's learned modules.
+#[derive(Module, Debug)]
+pub struct Groot {
+    backbone: Backbone,
+    text: TextEncoder,
+    returns: Mlp,
+    encoder: InstructionEncoder,
+    pre_fusion: PreFusion,
+    decoder: Decoder,
+    action_head: ActionHead,
+}
+
+impl Groot {
+    /// A freshly initialised model; `vocab` is the tokenizer's vocabulary size.
+    pub fn new(config: &ModelConfig, vocab: usize, device: &Device) -> Self {
+        let d = config.d_model;
+        Self {
+            backbone: Backbone::new(config, device),
+            text: TextEncoder::new(config, vocab, device),
+            returns: Mlp::new(1, d * config.mlp_ratio, d, device),
+            encoder: InstructionEncoder::new(config, device),
+            pre_fusion: PreFusion::new(config, device),
+            decoder: Decoder::new(config, device),
+            action_head: ActionHead::new(config, device),
+        }
+    }
+
+    /// Patch tokens x^o of each frame.
+    ///
+    /// # Shapes
+    /// - patches: `[frames, patches, patch_dim]` -> `[frames, patches, d_model]`
+    pub fn observe(&self, patches: Tensor<3>) -> Tensor<3> {
+        self.backbone.forward(patches)
+    }
+
+    /// Video tokens x^v: the spatial mean of each frame's patch tokens.
+    ///
+    /// # Shapes
+    /// - patch_tokens: `[batch * time, patches, d_model]` -> `[batch, time, d_model]`
+    pub fn video_tokens(patch_tokens: Tensor<3>, batch: usize) -> Tensor<3> {
+        let [frames, _, d] = patch_tokens.dims();
+        patch_tokens.mean_dim(1).reshape([batch, frames / batch, d])
+    }
+
+    /// The posterior e(z | o_1:N) over a video.
+    ///
+    /// # Shapes
+    /// - video: `[batch, time, d_model]`; valid: `[batch, time]`
+    pub fn posterior(&self, video: Tensor<3>, valid: Tensor<2, Bool>) -> Gaussian {
+        self.encoder.forward(video, valid, Modality::Video)
+    }
+
+    /// The prior e(z | o_1): the same encoder on the first frame only.
+    pub fn prior(&self, video: Tensor<3>) -> Gaussian {
+        let [batch, _, d] = video.dims();
+        let first = video.slice([0..batch, 0..1, 0..d]);
+        let valid = Tensor::<2, Bool>::full([batch, 1], true, &first.device());
+        self.encoder.forward(first, valid, Modality::Video)
+    }
+
+    /// e(z | w_1:M) for tokenized sentences.
+    ///
+    /// # Shapes
+    /// - ids, valid: `[batch, len]`
+    pub fn encode_text(&self, ids: Tensor<2, Int>, valid: Tensor<2, Bool>) -> Gaussian {
+        let words = self.text.forward(ids, valid.clone());
+        self.encoder.forward(words, valid, Modality::Text)
+    }
+
+    /// e(z | r) for desired returns.
+    ///
+    /// # Shapes
+    /// - returns: `[batch]`
+    pub fn encode_return(&self, returns: Tensor<1>) -> Gaussian {
+        let [batch] = returns.dims();
+        let token = self.returns.forward(returns.reshape([batch, 1, 1]));
+        let valid = Tensor::<2, Bool>::full([batch, 1], true, &token.device());
+        self.encoder.forward(token, valid, Modality::Return)
+    }
+
+    /// pi(a_t | o_<=t, z) for a chunk of steps following `memory`: log-probabilities of
+    /// every action bin, and the memory after the chunk.
+    ///
+    /// # Shapes
+    /// - z: `[batch, z_dim]`; patch_tokens: `[batch * chunk, patches, d_model]`
+    /// - returns `[batch, chunk, AXES, bins]`
+    pub fn policy(&self, z: Tensor<2>, patch_tokens: Tensor<3>, memory: &Memory) -> (Tensor<4>, Memory) {
+        let fused = self.pre_fusion.forward(z, patch_tokens); // [batch, chunk, d_model]
+        let (hidden, memory) = self.decoder.forward(fused, memory);
+        (self.action_head.forward(hidden), memory)
+    }
+}

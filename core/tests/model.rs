@@ -1,0 +1,364 @@
+//! The model and its objectives: closed forms against Monte-Carlo estimates, where gradients
+//! flow, causality, stepping through memory, overfitting, and checkpoints.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use burn::module::Module;
+use burn::optim::GradientsParams;
+use burn::tensor::{Device, Distribution, Tensor, TensorData};
+use groot_core::data::Dataset;
+use groot_core::data::generate::{GenConfig, generate};
+use groot_core::env::Frame;
+use groot_core::env::tabletop::TabletopConfig;
+use groot_core::model::checkpoint::{self, Run, TrainState, WEIGHTS_FILE};
+use groot_core::model::{Agent, Config, Gaussian, Groot, Memory, Objective, WordPieces};
+use groot_core::train::optim::{adamw, grad_norms};
+use groot_core::train::{Corpus, Segment, TrainOptions, terms, train};
+
+fn tiny() -> Config {
+    Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/configs/tiny.toml")).unwrap()
+}
+
+/// A small 16x16 dataset shared by the tests of this file.
+fn dataset() -> &'static Path {
+    static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    &DIR.get_or_init(|| {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("data");
+        let config = GenConfig {
+            episodes: 12,
+            label_fraction: 0.5,
+            seed: 3,
+            tabletop: TabletopConfig { width: 16, height: 16, ..TabletopConfig::default() },
+            episodes_per_shard: 6,
+            ..GenConfig::default()
+        };
+        generate(&config, &dir, false, &|| {}).unwrap();
+        (tmp, dir)
+    })
+    .1
+}
+
+fn corpus(config: &Config) -> Corpus {
+    let data = Dataset::open(dataset()).unwrap();
+    Corpus::load(&data, &tokenizer(), &config.model).unwrap()
+}
+
+fn tokenizer() -> WordPieces {
+    WordPieces::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/tokenizer/tokenizer.json")).unwrap()
+}
+
+/// burn's CPU random generator is global: tests that initialise models take turns, so that
+/// seeded initialisation is reproducible.
+fn seeding() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn model(config: &Config, device: &Device) -> Groot {
+    let _turn = seeding();
+    device.seed(7);
+    Groot::init(&config.model, tokenizer().vocab_size(), device)
+}
+
+fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.try_into_vec_as::<f32>().unwrap()
+}
+
+fn gaussian(mu: &[f32], log_var: &[f32], device: &Device) -> Gaussian {
+    let n = mu.len();
+    Gaussian {
+        mu: Tensor::from_data(TensorData::new(mu.to_vec(), [1, n]), device),
+        log_var: Tensor::from_data(TensorData::new(log_var.to_vec(), [1, n]), device),
+    }
+}
+
+#[test]
+fn kl_matches_a_monte_carlo_estimate() {
+    let _turn = seeding();
+    let device = Device::flex();
+    let q = gaussian(&[0.3, -1.0, 2.0], &[-0.5, 0.4, 0.0], &device);
+    let p = gaussian(&[-0.2, 0.5, 1.0], &[0.3, -0.2, 0.8], &device);
+    let exact = values(q.kl(&p))[0];
+    let n = 200_000;
+    let eps = Tensor::<2>::random([n, 3], Distribution::Normal(0.0, 1.0), &device);
+    let wide = |g: &Gaussian| Gaussian { mu: g.mu.clone().expand([n, 3]), log_var: g.log_var.clone().expand([n, 3]) };
+    let (q, p) = (wide(&q), wide(&p));
+    let z = q.sample(eps);
+    let estimate = values((q.log_prob(z.clone()) - p.log_prob(z)).mean())[0];
+    assert!((exact - estimate).abs() < 0.02, "closed form {exact}, Monte Carlo {estimate}");
+    assert!(exact > 0.5, "the two Gaussians differ, so KL is well above 0: {exact}");
+}
+
+#[test]
+fn alignment_term_matches_a_monte_carlo_estimate() {
+    let _turn = seeding();
+    let device = Device::flex();
+    let video = gaussian(&[0.1, 0.7, -0.4], &[0.2, -0.6, 0.5], &device);
+    let label = gaussian(&[-0.5, 0.2, 0.3], &[-1.0, 0.1, -0.3], &device);
+    let exact = values(video.expected_nll(&label))[0];
+    let n = 200_000;
+    let z = Gaussian { mu: label.mu.clone().expand([n, 3]), log_var: label.log_var.clone().expand([n, 3]) }
+        .sample(Tensor::random([n, 3], Distribution::Normal(0.0, 1.0), &device));
+    let wide = Gaussian { mu: video.mu.clone().expand([n, 3]), log_var: video.log_var.clone().expand([n, 3]) };
+    let estimate = -values(wide.log_prob(z).mean())[0];
+    assert!((exact - estimate).abs() < 0.02, "closed form {exact}, Monte Carlo {estimate}");
+}
+
+/// A batch of fixed segments: the first `labeled` train through their label.
+fn batch(config: &Config, corpus: &Corpus, labeled: usize, device: &Device) -> groot_core::train::Batch {
+    let time = config.train.segment;
+    let segments: Vec<Segment> = (0..config.train.batch)
+        .map(|b| {
+            let episode = b * 3 % corpus.len();
+            let len = corpus.episode(episode).length().min(time);
+            Segment { episode, start: 0, len }
+        })
+        .collect();
+    let eps = vec![0.5; config.train.batch * config.model.z_dim];
+    corpus.batch(segments, labeled, &eps, time, &config.model, device)
+}
+
+#[test]
+fn alignment_gradients_reach_the_video_encoder_and_not_the_text_branch() {
+    let config = tiny();
+    let device = Device::flex().autodiff();
+    let model = model(&config, &device);
+    let corpus = corpus(&config);
+    let batch = batch(&config, &corpus, 2, &device);
+    let out = terms(&model, &batch, Objective::Full, &config.train);
+    let grads = out.align_nll.unwrap().sum().backward();
+    let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
+    let total = |prefix: &str| norms.iter().filter(|(p, _)| p.starts_with(prefix)).map(|(_, n)| n).sum::<f32>();
+    assert!(total("backbone") > 0.0, "the video path is trained: {norms:?}");
+    assert!(total("encoder") > 0.0, "the shared encoder is trained through the video");
+    assert_eq!(total("text"), 0.0, "sg[e(z|w)]: no gradient into the text transformer");
+
+    // The BC of the same labeled segments does train the text branch.
+    let out = terms(&model, &batch, Objective::Full, &config.train);
+    let grads = out.bc.sum().backward();
+    let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
+    assert!(norms.iter().any(|(p, n)| p.starts_with("text") && *n > 0.0));
+}
+
+fn frames(config: &Config, corpus: &Corpus, episode: usize, count: usize) -> Vec<Frame> {
+    let e = corpus.episode(episode);
+    assert!(e.length() + 1 >= count, "episode {episode} is too short");
+    let _ = config;
+    (0..count).map(|t| e.frame(t)).collect()
+}
+
+fn agent(config: &Config, model: Groot) -> Agent {
+    Agent::new(model, config.model.clone(), tokenizer(), Device::flex())
+}
+
+#[test]
+fn prior_ignores_frames_after_the_first() {
+    let config = tiny();
+    let corpus = corpus(&config);
+    let agent = agent(&config, model(&config, &Device::flex()));
+    let a = frames(&config, &corpus, 0, 8);
+    let mut b = a.clone();
+    for f in &mut b[1..] {
+        *f = corpus.episode(1).frame(3);
+    }
+    assert_eq!(agent.encode_prior(&a[0]).unwrap(), agent.encode_prior(&b[0]).unwrap());
+    let (pa, pb) = (agent.encode_video(&a).unwrap(), agent.encode_video(&b).unwrap());
+    assert_ne!(pa.mu, pb.mu, "the posterior does see the later frames");
+}
+
+/// Log-probabilities of the full causal forward over `frames`.
+fn full_forward(agent: &Agent, z: &[f32], frames: &[Frame]) -> Vec<f32> {
+    let refs: Vec<&Frame> = frames.iter().collect();
+    let tokens = agent.model().observe(agent.patches(&refs).unwrap());
+    let z = Tensor::from_data(TensorData::new(z.to_vec(), [1, z.len()]), &Device::flex());
+    values(agent.model().policy(z, tokens, &Memory::default()).0)
+}
+
+#[test]
+fn decoder_is_causal() {
+    let config = tiny();
+    let corpus = corpus(&config);
+    let agent = agent(&config, model(&config, &Device::flex()));
+    let z = vec![0.3; config.model.z_dim];
+    let a = frames(&config, &corpus, 0, 8);
+    let mut b = a.clone();
+    b[5] = corpus.episode(2).frame(4);
+    let (la, lb) = (full_forward(&agent, &z, &a), full_forward(&agent, &z, &b));
+    let per_step = la.len() / 8;
+    assert_eq!(la[..5 * per_step], lb[..5 * per_step], "steps before 5 do not see frame 5");
+    assert_ne!(la[5 * per_step..6 * per_step], lb[5 * per_step..6 * per_step]);
+}
+
+#[test]
+fn stepping_through_memory_matches_the_full_causal_forward() {
+    let config = tiny();
+    let corpus = corpus(&config);
+    let mut agent = agent(&config, model(&config, &Device::flex()));
+    // Longer than the memory, so the window slides.
+    let count = config.model.memory * 2 + 3;
+    let episode = (0..corpus.len()).find(|&e| corpus.episode(e).length() + 1 >= count).unwrap();
+    let video = frames(&config, &corpus, episode, count);
+    let z = agent.encode_text("push the red moon to the left").unwrap().mu;
+    let full = full_forward(&agent, &z, &video);
+    agent.reset(&z).unwrap();
+    let mut stepped = Vec::new();
+    for f in &video {
+        let d = agent.step(f).unwrap();
+        for axis in d.log_probs {
+            stepped.extend(axis);
+        }
+    }
+    let worst = full.iter().zip(&stepped).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert_eq!(full.len(), stepped.len());
+    assert!(worst < 1e-4, "stepping differs from the full forward by {worst}");
+}
+
+#[test]
+fn a_tiny_model_overfits_a_handful_of_segments() {
+    let config = tiny();
+    let device = Device::flex().autodiff();
+    let mut model = model(&config, &device);
+    let corpus = corpus(&config);
+    let batch = batch(&config, &corpus, 2, &device);
+    let steps: usize = batch.segments.iter().map(|s| s.len).sum();
+    let mut optimizer = adamw(&config.train);
+    let mut bc = f32::INFINITY;
+    let first = values(terms(&model, &batch, Objective::Full, &config.train).bc).iter().sum::<f32>() / steps as f32;
+    for _ in 0..800 {
+        let out = terms(&model, &batch, Objective::Full, &config.train);
+        bc = values(out.bc.clone()).iter().sum::<f32>() / steps as f32;
+        let grads = GradientsParams::from_grads(out.loss.backward(), &model);
+        model = optimizer.step(1e-3, model, grads);
+    }
+    assert!(first > 3.0, "an untrained model is near uniform over 11 bins per axis: {first}");
+    assert!(bc < 0.1, "BC per step after 800 steps: {bc} nats");
+}
+
+#[test]
+fn parameter_ids_are_distinct_and_stable_across_builds() {
+    let config = tiny();
+    let ids = |m: &Groot| {
+        let mut v = Vec::new();
+        struct Ids<'a>(&'a mut Vec<u64>);
+        impl burn::module::ModuleVisitor for Ids<'_> {
+            fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<Tensor<D>>) {
+                self.0.push(p.id.val());
+            }
+        }
+        m.visit(&mut Ids(&mut v));
+        v
+    };
+    let a = ids(&model(&config, &Device::flex()));
+    let b = ids(&model(&config, &Device::flex()));
+    let mut unique = a.clone();
+    unique.sort();
+    unique.dedup();
+    assert_eq!(unique.len(), a.len(), "every parameter has its own id");
+    assert_eq!(a, b, "optimiser state keyed by id finds its parameter in a new process");
+}
+
+fn train_options(out: &Path, steps: usize, resume: bool) -> TrainOptions {
+    TrainOptions {
+        data: dataset().to_path_buf(),
+        config: Some(tiny()),
+        out: out.to_path_buf(),
+        steps,
+        resume,
+        device: Device::flex(),
+    }
+}
+
+#[test]
+fn a_resumed_run_continues_the_same_loss_curve() {
+    let _turn = seeding();
+    let tmp = tempfile::tempdir().unwrap();
+    let straight = tmp.path().join("straight");
+    let mut expected = Vec::new();
+    train(&train_options(&straight, 10, false), |m| expected.push(m.loss)).unwrap();
+
+    let split = tmp.path().join("split");
+    let mut got = Vec::new();
+    // checkpoint_every is 5: stopping at 7 leaves a checkpoint at 5 and metrics up to 7.
+    train(&train_options(&split, 7, false), |m| got.push(m.loss)).unwrap();
+    let state = checkpoint::read_state(&split.join("checkpoint")).unwrap();
+    assert_eq!(state.step, 7);
+    std::fs::remove_dir_all(split.join("checkpoint")).unwrap();
+    // Put back the step-5 checkpoint by retraining 5 steps elsewhere (as if killed at 7).
+    let five = tmp.path().join("five");
+    train(&train_options(&five, 5, false), |_| {}).unwrap();
+    std::fs::rename(five.join("checkpoint"), split.join("checkpoint")).unwrap();
+    got.truncate(5);
+    train(&train_options(&split, 10, true), |m| got.push(m.loss)).unwrap();
+    assert_eq!(got, expected, "the resumed curve is the uninterrupted one");
+    let logged = groot_core::train::run::read_metrics(&split).unwrap();
+    let steps: Vec<usize> = logged.iter().map(|m| m.step).collect();
+    assert_eq!(steps, (0..10).collect::<Vec<_>>(), "metrics.jsonl is cut back and continued");
+}
+
+#[test]
+fn a_saved_and_loaded_checkpoint_gives_identical_outputs() {
+    let turn = seeding();
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    train(&train_options(&run, 3, false), |_| {}).unwrap();
+    drop(turn);
+    let corpus = corpus(&tiny());
+    let video = frames(&tiny(), &corpus, 0, 6);
+    let mut a = Agent::load(&run).unwrap();
+    let mut b = Agent::load(&run).unwrap();
+    let z = a.encode_video(&video).unwrap();
+    assert_eq!(z, b.encode_video(&video).unwrap());
+    a.reset(&z.mu).unwrap();
+    b.reset(&z.mu).unwrap();
+    for f in &video {
+        assert_eq!(a.step(f).unwrap(), b.step(f).unwrap());
+    }
+    // And the loaded weights are the trained ones, not a fresh initialisation.
+    let fresh = agent(&tiny(), model(&tiny(), &Device::flex()));
+    assert_ne!(fresh.encode_video(&video).unwrap(), z);
+}
+
+fn error(result: anyhow::Result<impl Sized>) -> String {
+    match result {
+        Ok(_) => panic!("expected an error"),
+        Err(e) => format!("{e:#}"),
+    }
+}
+
+#[test]
+fn bad_checkpoints_give_a_clear_error() {
+    let _turn = seeding();
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    train(&train_options(&run, 1, false), |_| {}).unwrap();
+    let weights = run.join("checkpoint").join(WEIGHTS_FILE);
+
+    let missing = tmp.path().join("nothing");
+    assert!(error(Agent::load(&missing)).contains("no such run directory"));
+
+    // A config that disagrees with the weights.
+    let other = tmp.path().join("other");
+    std::fs::create_dir(&other).unwrap();
+    for f in ["tokenizer.json", "checkpoint"] {
+        std::process::Command::new("cp").arg("-r").arg(run.join(f)).arg(&other).status().unwrap();
+    }
+    let mut config = tiny();
+    config.model.d_model = 48;
+    std::fs::write(other.join("config.toml"), config.to_toml()).unwrap();
+    let e = error(Agent::load(&other));
+    assert!(e.contains("disagree"), "{e}");
+
+    // A truncated weights file.
+    let bytes = std::fs::read(&weights).unwrap();
+    std::fs::write(&weights, &bytes[..bytes.len() / 2]).unwrap();
+    let e = error(Agent::load(&run));
+    assert!(e.contains("model.safetensors"), "{e}");
+
+    // No weights at all.
+    std::fs::remove_file(&weights).unwrap();
+    let e = error(Run::open(&run).unwrap().load_model(&Device::flex()));
+    assert!(e.contains("missing weights"), "{e}");
+    let _ = TrainState::default();
+}

@@ -1,0 +1,199 @@
+//! Training batches: fixed-length segments of episodes that inherit their episode's label,
+//! labeled and unlabeled mixed in the dataset's ratio (DESIGN §4).
+
+use anyhow::ensure;
+use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::data::dataset::{Dataset, Episode};
+use crate::model::backbone::patchify;
+use crate::model::{AXES, Bins, ModelConfig, Objective, WordPieces};
+use crate::seed::derive;
+
+/// Seed stream of batch sampling.
+const STREAM_BATCH: u64 = 0xba7c;
+
+/// A dataset held in memory for training.
+pub struct Corpus {
+    episodes: Vec<Episode>,
+    /// Word-piece ids of each episode's instruction.
+    tokens: Vec<Vec<u32>>,
+    labeled: Vec<usize>,
+    unlabeled: Vec<usize>,
+}
+
+/// Where one segment of a batch comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Segment {
+    /// Episode index.
+    pub episode: usize,
+    /// First step.
+    pub start: usize,
+    /// Steps (actions) in the segment; the rest of the row is padding.
+    pub len: usize,
+}
+
+/// One batch, labeled segments first.
+pub struct Batch {
+    /// Segments in the batch.
+    pub segments: Vec<Segment>,
+    /// How many leading segments train through their label (L_lab).
+    pub labeled: usize,
+    /// `[batch * time, patches, patch_dim]`.
+    pub patches: Tensor<3>,
+    /// `[batch, time]`: false on padding.
+    pub valid: Tensor<2, Bool>,
+    /// `[batch, time]`: 1 where the step counts in BC.
+    pub step_mask: Tensor<2>,
+    /// `[batch, time, AXES]`: the action bins.
+    pub actions: Tensor<3, Int>,
+    /// `[labeled, len]` word pieces (None when no segment is labeled).
+    pub text: Option<(Tensor<2, Int>, Tensor<2, Bool>)>,
+    /// `[batch, z_dim]` standard-normal noise for the reparameterised samples.
+    pub eps: Tensor<2>,
+}
+
+impl Corpus {
+    /// Loads every episode of `dataset` and tokenizes its instruction.
+    pub fn load(dataset: &Dataset, tokenizer: &WordPieces, model: &ModelConfig) -> anyhow::Result<Self> {
+        let shape = dataset.shape();
+        ensure!(shape.width == model.image_size && shape.height == model.image_size,
+            "{}: frames are {}x{}, the config's image_size is {}",
+            dataset.dir().display(), shape.width, shape.height, model.image_size);
+        ensure!(!dataset.is_empty(), "{}: the dataset has no episodes", dataset.dir().display());
+        let mut corpus = Self { episodes: Vec::new(), tokens: Vec::new(), labeled: Vec::new(), unlabeled: Vec::new() };
+        for i in 0..dataset.len() {
+            let episode = dataset.episode(i)?;
+            ensure!(episode.length() >= 1, "{}: episode {i} has no steps", dataset.dir().display());
+            corpus.tokens.push(tokenizer.encode(&episode.record.instruction, model.text_max_len)?);
+            if episode.record.labeled { corpus.labeled.push(i) } else { corpus.unlabeled.push(i) }
+            corpus.episodes.push(episode);
+        }
+        Ok(corpus)
+    }
+
+    /// Episodes held.
+    pub fn len(&self) -> usize {
+        self.episodes.len()
+    }
+
+    /// Whether no episode is held.
+    pub fn is_empty(&self) -> bool {
+        self.episodes.is_empty()
+    }
+
+    /// The fraction of episodes whose label is visible.
+    pub fn label_fraction(&self) -> f64 {
+        self.labeled.len() as f64 / self.episodes.len() as f64
+    }
+
+    /// An episode.
+    pub fn episode(&self, i: usize) -> &Episode {
+        &self.episodes[i]
+    }
+
+    /// How many of `batch` segments train through their label under `objective`.
+    pub fn labeled_per_batch(&self, objective: Objective, batch: usize) -> anyhow::Result<usize> {
+        let count = match objective {
+            Objective::LanguageOnly => batch,
+            Objective::Full | Objective::NoLDem => {
+                let n = (batch as f64 * self.label_fraction()).round() as usize;
+                if self.labeled.is_empty() { 0 } else { n.max(1).min(batch) }
+            }
+            _ => 0,
+        };
+        ensure!(count == 0 || !self.labeled.is_empty(),
+            "objective {objective:?} needs labeled episodes, and this split has none");
+        ensure!(count == batch || !self.unlabeled.is_empty() || uses_all(objective),
+            "this split labels every episode: use a label fraction below 1 or objective language_only");
+        Ok(count)
+    }
+
+    /// The segments of training step `step`, how many lead labeled, and `batch * z_dim`
+    /// noise draws: deterministic in (seed, step), so a resumed run
+    /// sees the same batches as an uninterrupted one.
+    pub fn sample(&self, seed: u64, step: usize, objective: Objective, batch: usize, time: usize, z_dim: usize) -> anyhow::Result<(Vec<Segment>, usize, Vec<f32>)> {
+        let labeled = self.labeled_per_batch(objective, batch)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(derive(seed, STREAM_BATCH, step as u64));
+        let all: Vec<usize> = (0..self.len()).collect();
+        let pool_rest = if uses_all(objective) { &all } else { &self.unlabeled };
+        let mut segments = Vec::with_capacity(batch);
+        for b in 0..batch {
+            let pool = if b < labeled { &self.labeled } else { pool_rest };
+            let episode = pool[rng.random_range(0..pool.len())];
+            let length = self.episodes[episode].length();
+            let start = rng.random_range(0..=length.saturating_sub(time));
+            segments.push(Segment { episode, start, len: time.min(length - start) });
+        }
+        let eps = (0..batch * z_dim).map(|_| normal(&mut rng)).collect();
+        Ok((segments, labeled, eps))
+    }
+
+    /// Builds the tensors of a batch of segments.
+    pub fn batch(&self, segments: Vec<Segment>, labeled: usize, eps: &[f32], time: usize, model: &ModelConfig, device: &Device) -> Batch {
+        let n = segments.len();
+        let frame_len = model.image_size * model.image_size * 3;
+        let blank = vec![0u8; frame_len];
+        let bins = Bins::of(model);
+        let mut frames: Vec<&[u8]> = Vec::with_capacity(n * time);
+        let (mut valid, mut mask, mut actions) = (Vec::new(), Vec::new(), Vec::new());
+        for s in &segments {
+            let e = &self.episodes[s.episode];
+            for t in 0..time {
+                let inside = t < s.len;
+                frames.push(if inside { row_frame(e, s.start + t, frame_len) } else { &blank });
+                valid.push(inside);
+                mask.push(if inside { 1.0f32 } else { 0.0 });
+                let a = if inside { e.action(s.start + t) } else { [0.0; AXES] };
+                actions.extend(a.iter().map(|&v| bins.index(v) as i64));
+            }
+        }
+        let patches = patchify(&frames, model.image_size, model.patch_size);
+        Batch {
+            labeled,
+            patches: Tensor::from_data(TensorData::new(patches, [n * time, model.patches(), model.patch_dim()]), device),
+            valid: Tensor::from_data(TensorData::new(valid, [n, time]), device),
+            step_mask: Tensor::from_data(TensorData::new(mask, [n, time]), device),
+            actions: Tensor::from_data(TensorData::new(actions, [n, time, AXES]), device),
+            text: self.text(&segments[..labeled], device),
+            eps: Tensor::from_data(TensorData::new(eps.to_vec(), [n, model.z_dim]), device),
+            segments,
+        }
+    }
+
+    fn text(&self, segments: &[Segment], device: &Device) -> Option<(Tensor<2, Int>, Tensor<2, Bool>)> {
+        if segments.is_empty() {
+            return None;
+        }
+        let len = segments.iter().map(|s| self.tokens[s.episode].len()).max().unwrap_or(1);
+        let (mut ids, mut valid) = (Vec::new(), Vec::new());
+        for s in segments {
+            let t = &self.tokens[s.episode];
+            for i in 0..len {
+                ids.push(t.get(i).map_or(0, |&v| v as i64));
+                valid.push(i < t.len());
+            }
+        }
+        Some((
+            Tensor::from_data(TensorData::new(ids, [segments.len(), len]), device),
+            Tensor::from_data(TensorData::new(valid, [segments.len(), len]), device),
+        ))
+    }
+}
+
+/// Whether the objective samples from every episode, labels unused.
+fn uses_all(objective: Objective) -> bool {
+    matches!(objective, Objective::NoLLab | Objective::SelfSupervised | Objective::Unconditioned)
+}
+
+fn row_frame(e: &Episode, t: usize, n: usize) -> &[u8] {
+    &e.rows.frames[t * n..(t + 1) * n]
+}
+
+/// A standard-normal draw (Box-Muller).
+pub fn normal(rng: &mut impl Rng) -> f32 {
+    let u: f64 = 1.0 - rng.random::<f64>();
+    let v: f64 = rng.random();
+    ((-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()) as f32
+}

@@ -1,0 +1,11 @@
+//! Training GROOT-2: batches, the objectives, the optimiser, and the resumable loop that
+//! writes checkpoints and metrics.jsonl.
+
+pub mod batch;
+pub mod objective;
+pub mod optim;
+pub mod run;
+
+pub use batch::{Batch, Corpus, Segment};
+pub use objective::{Terms, r_ratio, terms};
+pub use run::{StepMetrics, TrainOptions, train};

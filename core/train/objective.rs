@@ -1,0 +1,111 @@
+//! The two objectives of GROOT-2 (paper eqs. 2-4) and the DESIGN §5 ablations.
+//!
+//! Per segment, sums over its steps (as in the paper, not means):
+//! - unlabeled: L_dem = sum_t -log pi(a_t | o_<=t, z), z ~ e(z|o_1:N), + beta1 KL(e(z|o_1:N) || e(z|o_1))
+//! - labeled:   L_lab = sum_t -log pi(a_t | o_<=t, z), z ~ e(z|w),     + beta2 (-E_{z~sg[e(z|w)]} log e(z|o_1:N))
+//!
+//! The batch loss is the mean over its segments, so each objective is weighted by its share
+//! of the batch, which is the dataset's ratio (paper figure 3).
+
+use burn::tensor::Tensor;
+
+use super::batch::Batch;
+use crate::model::{Groot, Memory, Objective, TrainConfig};
+
+/// What the KL term of an unlabeled segment is taken against.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum KlTarget {
+    /// e(z | o_1), the learned first-frame prior (GROOT-2).
+    Prior,
+    /// N(0, I) (GROOT-1 style, eq. 1 with k = 0).
+    Standard,
+    /// No KL (the autoencoder ablation).
+    None,
+}
+
+impl Objective {
+    fn kl_target(self) -> KlTarget {
+        match self {
+            Objective::Full | Objective::NoLLab | Objective::LanguageOnly => KlTarget::Prior,
+            Objective::SelfSupervised => KlTarget::Standard,
+            Objective::NoLDem | Objective::Unconditioned => KlTarget::None,
+        }
+    }
+}
+
+/// The loss of one batch and its terms per segment.
+pub struct Terms {
+    /// The scalar to minimise.
+    pub loss: Tensor<1>,
+    /// BC of each segment: summed NLL of its actions, `[batch]`.
+    pub bc: Tensor<1>,
+    /// KL of each unlabeled segment (segments `labeled..`), when the objective has one.
+    pub kl: Option<Tensor<1>>,
+    /// Alignment NLL of each labeled segment (segments `..labeled`).
+    pub align_nll: Option<Tensor<1>>,
+}
+
+/// Computes the objective on a batch.
+pub fn terms(model: &Groot, batch: &Batch, objective: Objective, train: &TrainConfig) -> Terms {
+    let [n, _] = batch.valid.dims();
+    let tokens = model.observe(batch.patches.clone()); // [n * time, patches, d_model]
+    let video = Groot::video_tokens(tokens.clone(), n); // [n, time, d_model]
+    let (z, kl, align_nll) = if objective == Objective::Unconditioned {
+        (batch.eps.zeros_like(), None, None)
+    } else {
+        latents(model, batch, video, objective)
+    };
+    let (log_probs, _) = model.policy(z, tokens, &Memory::default()); // [n, time, axes, bins]
+    let bc = behaviour_cloning(log_probs, batch);
+    // The mean over segments of each segment's L_dem or L_lab.
+    let mut total = bc.clone().sum();
+    if let Some(align) = &align_nll {
+        total = total + align.clone().sum().mul_scalar(train.beta2);
+    }
+    if let Some(kl) = &kl {
+        total = total + kl.clone().sum().mul_scalar(train.beta1);
+    }
+    Terms { loss: total.div_scalar(n as f32), bc, kl, align_nll }
+}
+
+/// z for every segment (label latents first), the KL of the unlabeled ones and the
+/// alignment NLL of the labeled ones.
+fn latents(model: &Groot, batch: &Batch, video: Tensor<3>, objective: Objective) -> (Tensor<2>, Option<Tensor<1>>, Option<Tensor<1>>) {
+    let [n, time, d] = video.dims();
+    let labeled = batch.labeled;
+    let posterior = model.posterior(video.clone(), batch.valid.clone());
+    let mut z = Vec::new();
+    let mut align_nll = None;
+    if let Some((ids, valid)) = &batch.text {
+        let label = model.encode_text(ids.clone(), valid.clone());
+        z.push(label.sample(batch.eps.clone().slice(0..labeled)));
+        // eq. 3: alignment term, closed form for diagonal Gaussians; sg[] on the label.
+        align_nll = Some(posterior.rows(0, labeled).expected_nll(&label.detach()));
+    }
+    let mut kl = None;
+    if labeled < n {
+        let unlabeled = posterior.rows(labeled, n);
+        z.push(unlabeled.sample(batch.eps.clone().slice(labeled..n)));
+        kl = match objective.kl_target() {
+            KlTarget::Prior => {
+                let prior = model.prior(video.slice([labeled..n, 0..time, 0..d]));
+                Some(unlabeled.kl(&prior))
+            }
+            KlTarget::Standard => Some(unlabeled.kl(&unlabeled.standard_like())),
+            KlTarget::None => None,
+        };
+    }
+    (Tensor::cat(z, 0), kl, align_nll)
+}
+
+/// Summed -log pi(a_t | o_<=t, z) over the valid steps and both axes: `[batch]`.
+fn behaviour_cloning(log_probs: Tensor<4>, batch: &Batch) -> Tensor<1> {
+    let picked = log_probs.gather(3, batch.actions.clone().unsqueeze_dim(3)); // [n, time, axes, 1]
+    let per_step = picked.sum_dims_squeeze::<2, usize>(&[2, 3]).neg(); // [n, time]
+    (per_step * batch.step_mask.clone()).sum_dim(1).squeeze_dim(1)
+}
+
+/// R = BC / (BC + KL) of one segment: 0 is mechanical imitation, 1 posterior collapse.
+pub fn r_ratio(bc: f32, kl: f32) -> f32 {
+    bc / (bc + kl)
+}

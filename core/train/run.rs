@@ -1,0 +1,211 @@
+//! The resumable training loop. Batches depend only on (seed, step), checkpoints hold the
+//! weights and the optimiser state, and metrics.jsonl is cut back to the checkpoint on
+//! resume, so a run killed at any moment continues the same loss curve.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::tensor::Device;
+use serde::{Deserialize, Serialize};
+
+use super::batch::Corpus;
+use super::objective::{Terms, r_ratio, terms};
+use super::optim::{adamw, clip_global_norm, learning_rate};
+use crate::data::dataset::Dataset;
+use crate::model::checkpoint::{
+    CONFIG_FILE, METRICS_FILE, Run, TrainState, load_optimizer, load_weights, read_state,
+    write_checkpoint, WEIGHTS_FILE,
+};
+use crate::model::text::{TOKENIZER_FILE, WordPieces};
+use crate::model::{Config, Groot};
+
+/// What `groot train` was asked to do.
+pub struct TrainOptions {
+    /// The dataset directory.
+    pub data: PathBuf,
+    /// The config of a new run (None when resuming: the run's own is used).
+    pub config: Option<Config>,
+    /// The run directory.
+    pub out: PathBuf,
+    /// Train until this many steps have been taken in all.
+    pub steps: usize,
+    /// Continue the run in `out` from its last checkpoint.
+    pub resume: bool,
+    /// Where tensors live: `Device::flex()` or a GPU; autodiff is added here.
+    pub device: Device,
+}
+
+/// One line of metrics.jsonl.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StepMetrics {
+    /// 0-based step index.
+    pub step: usize,
+    /// The batch loss (mean over segments of L_dem or L_lab).
+    pub loss: f32,
+    /// Mean BC of a segment (summed NLL of its actions).
+    pub bc: f32,
+    /// BC divided by the steps it sums over: nats per action.
+    pub bc_per_step: f32,
+    /// Mean KL of the unlabeled segments, when the objective has a KL.
+    pub kl: Option<f32>,
+    /// Mean R = BC/(BC+KL) of the unlabeled segments.
+    pub r: Option<f32>,
+    /// Mean alignment NLL of the labeled segments.
+    pub align_nll: Option<f32>,
+    /// Learning rate used for this step.
+    pub lr: f64,
+    /// Global gradient norm before clipping.
+    pub grad_norm: f32,
+    /// Segments per second through this step (forward, backward, update).
+    pub samples_per_s: f32,
+    /// Labeled segments in the batch.
+    pub labeled: usize,
+}
+
+/// Trains (or resumes) a run; `on_step` sees every step's metrics as they are logged.
+pub fn train(opts: &TrainOptions, mut on_step: impl FnMut(&StepMetrics)) -> anyhow::Result<TrainState> {
+    let run = prepare_run(opts)?;
+    let config = &run.config;
+    let mut dataset = Dataset::open(&opts.data)?;
+    if let Some(f) = config.train.label_fraction {
+        dataset = dataset.with_label_fraction(f)?;
+    }
+    let corpus = Corpus::load(&dataset, &run.tokenizer, &config.model)?;
+    corpus.labeled_per_batch(config.train.objective, config.train.batch)?;
+    let device = opts.device.clone().autodiff();
+    device.seed(config.train.seed);
+    let mut model = Groot::init(&config.model, run.tokenizer.vocab_size(), &device);
+    let mut optimizer = adamw(&config.train);
+    let mut state = TrainState::default();
+    if let Some(ckpt) = run.checkpoint() {
+        model = load_weights(model, &ckpt.join(WEIGHTS_FILE))?;
+        optimizer = load_optimizer(optimizer, &ckpt)?;
+        state = read_state(&ckpt)?;
+    }
+    let mut metrics = MetricsLog::open(&run.dir, state.step)?;
+    let train = &config.train;
+    while state.step < opts.steps {
+        let started = Instant::now();
+        let (segments, labeled, eps) = corpus.sample(train.seed, state.step, train.objective, train.batch, train.segment, config.model.z_dim)?;
+        let batch = corpus.batch(segments, labeled, &eps, train.segment, &config.model, &device);
+        let terms = terms(&model, &batch, train.objective, train);
+        let lr = learning_rate(train, state.step);
+        let (next, grad_norm) = update(model, &mut optimizer, &terms, lr, train.clip_norm);
+        model = next;
+        let seconds = started.elapsed().as_secs_f64();
+        let steps_in_batch: usize = batch.segments.iter().map(|s| s.len).sum();
+        let line = summarise(&terms, labeled, steps_in_batch, state.step, lr, grad_norm, train.batch as f64 / seconds);
+        metrics.append(&line)?;
+        on_step(&line);
+        state.step += 1;
+        state.samples += train.batch as u64;
+        state.seconds += seconds;
+        if state.step % train.checkpoint_every == 0 || state.step == opts.steps {
+            write_checkpoint(&run.dir, &model, Some(&optimizer), &state)?;
+        }
+    }
+    Ok(state)
+}
+
+fn update(model: Groot, optimizer: &mut ModuleOptimizer, terms: &Terms, lr: f64, clip: f32) -> (Groot, f32) {
+    let grads = terms.loss.backward();
+    let mut grads = GradientsParams::from_grads(grads, &model);
+    let norm = clip_global_norm(&model, &mut grads, clip);
+    (optimizer.step(lr, model, grads), norm)
+}
+
+fn summarise(terms: &Terms, labeled: usize, steps: usize, step: usize, lr: f64, grad_norm: f32, samples_per_s: f64) -> StepMetrics {
+    let bc = values(&terms.bc);
+    let kl = terms.kl.as_ref().map(values);
+    let r = kl.as_ref().map(|kl| {
+        let rs: Vec<f32> = kl.iter().zip(&bc[labeled..]).map(|(&k, &b)| r_ratio(b, k)).collect();
+        mean(&rs)
+    });
+    StepMetrics {
+        step,
+        loss: terms.loss.clone().into_scalar::<f32>(),
+        bc: mean(&bc),
+        bc_per_step: bc.iter().sum::<f32>() / steps.max(1) as f32,
+        kl: kl.as_deref().map(mean),
+        r,
+        align_nll: terms.align_nll.as_ref().map(|a| mean(&values(a))),
+        lr,
+        grad_norm,
+        samples_per_s: samples_per_s as f32,
+        labeled,
+    }
+}
+
+fn values(t: &burn::tensor::Tensor<1>) -> Vec<f32> {
+    t.clone().detach().try_into_vec_as::<f32>().expect("f32")
+}
+
+fn mean(v: &[f32]) -> f32 {
+    v.iter().sum::<f32>() / v.len().max(1) as f32
+}
+
+/// Creates a new run directory, or opens one to resume.
+fn prepare_run(opts: &TrainOptions) -> anyhow::Result<Run> {
+    let out = &opts.out;
+    if opts.resume {
+        let run = Run::open(out)?;
+        if let Some(config) = &opts.config
+            && config != &run.config
+        {
+            bail!("{}: --config differs from the run's own {CONFIG_FILE}; resume without --config", out.display());
+        }
+        return Ok(run);
+    }
+    let Some(config) = &opts.config else { bail!("a new run needs --config") };
+    if out.exists() && std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(true) {
+        bail!("{}: already exists (pass --resume to continue it)", out.display());
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    write_atomic(&out.join(TOKENIZER_FILE), WordPieces::BUNDLED)?;
+    write_atomic(&out.join(CONFIG_FILE), config.to_toml().as_bytes())?;
+    Run::open(out)
+}
+
+/// Writes through a temporary name, then renames.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let tmp = path.with_extension("partial");
+    std::fs::write(&tmp, bytes).with_context(|| format!("{}: cannot write", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot rename", path.display()))
+}
+
+/// metrics.jsonl, cut back to the checkpoint's step on resume.
+struct MetricsLog {
+    file: std::fs::File,
+}
+
+impl MetricsLog {
+    fn open(run: &Path, step: usize) -> anyhow::Result<Self> {
+        let path = run.join(METRICS_FILE);
+        let old = std::fs::read_to_string(&path).unwrap_or_default();
+        let kept: String = old
+            .lines()
+            .filter(|l| serde_json::from_str::<StepMetrics>(l).is_ok_and(|m| m.step < step))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        write_atomic(&path, kept.as_bytes())?;
+        let file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .with_context(|| format!("{}: cannot open", path.display()))?;
+        Ok(Self { file })
+    }
+
+    fn append(&mut self, line: &StepMetrics) -> anyhow::Result<()> {
+        writeln!(self.file, "{}", serde_json::to_string(line)?).context("metrics.jsonl: cannot write")
+    }
+}
+
+/// Reads a run's metrics.jsonl (lines that do not parse are skipped).
+pub fn read_metrics(run: &Path) -> anyhow::Result<Vec<StepMetrics>> {
+    let path = run.join(METRICS_FILE);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
+    Ok(text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect())
+}
