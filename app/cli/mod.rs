@@ -4,6 +4,7 @@ mod data;
 mod generate;
 mod oracle;
 mod table;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -26,6 +27,8 @@ enum Command {
     /// Look inside a dataset.
     #[command(subcommand)]
     Data(data::DataCommand),
+    /// Train GROOT-2 on a dataset (L_dem on unlabeled segments, L_lab on labeled ones).
+    Train(train::TrainArgs),
 }
 
 /// Runs the parsed command.
@@ -34,5 +37,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Oracle(args) => oracle::run(args),
         Command::Gen(command) => generate::run(command),
         Command::Data(command) => data::run(command),
+        Command::Train(args) => train::run(args),
     }
 }

@@ -1,0 +1,123 @@
+//! `groot train`: GROOT-2's weakly supervised training on a dataset.
+
+use std::path::PathBuf;
+
+use anyhow::bail;
+use burn::tensor::Device;
+use clap::{Args, ValueEnum};
+use groot_core::data::split::check_fraction;
+use groot_core::model::Config;
+use groot_core::train::{StepMetrics, TrainOptions, train};
+
+use crate::progress;
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Dataset directory (from `groot gen`).
+    #[arg(long)]
+    data: PathBuf,
+    /// Model and training config: a TOML file, or a bundled one by name (cpu, tiny, paper).
+    /// Required for a new run; a resumed run uses its own.
+    #[arg(long)]
+    config: Option<String>,
+    /// Run directory: config, tokenizer, checkpoint and metrics.jsonl go here.
+    #[arg(long)]
+    out: PathBuf,
+    /// Train until this many optimiser steps have been taken in all.
+    #[arg(long, default_value_t = 5000)]
+    steps: usize,
+    /// Continue the run in --out from its last checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// Redraw the label split at this fraction (default: the dataset's own).
+    #[arg(long)]
+    label_fraction: Option<f64>,
+    /// Where to train.
+    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+    backend: Backend,
+}
+
+/// burn backends this binary can train on.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum Backend {
+    /// burn's flex backend on every core.
+    Cpu,
+    /// burn's wgpu backend on the default GPU (needs the `wgpu` cargo feature).
+    Wgpu,
+}
+
+impl Backend {
+    pub fn device(self) -> anyhow::Result<Device> {
+        match self {
+            Backend::Cpu => Ok(Device::flex()),
+            #[cfg(feature = "wgpu")]
+            Backend::Wgpu => Ok(Device::wgpu(Default::default())),
+            #[cfg(not(feature = "wgpu"))]
+            Backend::Wgpu => bail!("--backend wgpu: this groot was built without the `wgpu` feature"),
+        }
+    }
+}
+
+/// Bundled configs by name.
+pub fn bundled_config(name: &str) -> Option<&'static str> {
+    match name {
+        "cpu" => Some(include_str!("../../assets/configs/cpu.toml")),
+        "tiny" => Some(include_str!("../../assets/configs/tiny.toml")),
+        "paper" => Some(include_str!("../../assets/configs/paper.toml")),
+        _ => None,
+    }
+}
+
+fn load_config(arg: &str) -> anyhow::Result<Config> {
+    match bundled_config(arg) {
+        Some(text) => Config::parse(text).map_err(|e| anyhow::anyhow!("--config {arg}: {e}")),
+        None => Config::load(std::path::Path::new(arg)),
+    }
+}
+
+pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    let mut config = args.config.as_deref().map(load_config).transpose()?;
+    if let Some(f) = args.label_fraction {
+        check_fraction(f).map_err(|e| anyhow::anyhow!("--label-fraction: {e}"))?;
+        match config.as_mut() {
+            Some(c) => c.train.label_fraction = Some(f),
+            None => bail!("--label-fraction applies to a new run; a resumed run keeps its own"),
+        }
+    }
+    if !args.resume && config.is_none() {
+        bail!("--config is required for a new run (a file, or one of cpu, tiny, paper)");
+    }
+    let options = TrainOptions {
+        data: args.data,
+        config,
+        out: args.out.clone(),
+        steps: args.steps,
+        resume: args.resume,
+        device: args.backend.device()?,
+    };
+    let bar = progress::bar(args.steps, "steps");
+    let mut first = true;
+    let state = train(&options, |m| {
+        if first {
+            bar.set_position(m.step as u64);
+            first = false;
+        }
+        bar.inc(1);
+        bar.set_message(summary(m));
+    })?;
+    bar.finish_and_clear();
+    println!(
+        "{}: {} steps, {} segments, {:.0} s of training; checkpoint in {}/checkpoint",
+        args.out.display(),
+        state.step,
+        state.samples,
+        state.seconds,
+        args.out.display()
+    );
+    Ok(())
+}
+
+fn summary(m: &StepMetrics) -> String {
+    let r = m.r.map_or(String::new(), |r| format!(" R {r:.2}"));
+    format!("loss {:.1} bc/step {:.3}{r} {:.1} seg/s", m.loss, m.bc_per_step, m.samples_per_s)
+}
