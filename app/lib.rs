@@ -4,5 +4,6 @@
 
 pub mod cli;
 pub mod clip;
+pub mod plot;
 pub mod progress;
 pub mod text;

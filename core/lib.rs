@@ -9,3 +9,4 @@ pub mod env;
 pub mod seed;
 pub mod model;
 pub mod train;
+pub mod eval;

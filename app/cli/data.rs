@@ -17,6 +17,23 @@ pub enum DataCommand {
     Gif(GifArgs),
     /// Replay every episode from its seed and actions and compare every frame and state.
     Verify(VerifyArgs),
+    /// Copy the first episodes of a dataset, labels kept, into a new one-shard dataset.
+    Slice(SliceArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct SliceArgs {
+    /// The dataset directory to cut from.
+    dir: PathBuf,
+    /// How many leading episodes to copy.
+    #[arg(long)]
+    episodes: usize,
+    /// Output directory (must not exist, unless --force).
+    #[arg(long)]
+    out: PathBuf,
+    /// Replace an existing output directory once the new one is complete.
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Args, Debug)]
@@ -60,7 +77,23 @@ pub fn run(command: DataCommand) -> anyhow::Result<()> {
         DataCommand::Info(args) => info(args),
         DataCommand::Gif(args) => gif(args),
         DataCommand::Verify(args) => verify(args),
+        DataCommand::Slice(args) => slice(args),
     }
+}
+
+fn slice(args: SliceArgs) -> anyhow::Result<()> {
+    let dataset = Dataset::open(&args.dir)?;
+    anyhow::ensure!(
+        args.episodes >= 1 && args.episodes <= dataset.len(),
+        "--episodes must be in 1..={}, got {}",
+        dataset.len(),
+        args.episodes
+    );
+    let indices: Vec<usize> = (0..args.episodes).collect();
+    let manifest = groot_core::data::slice::slice(&dataset, &indices, &args.out, args.force)?;
+    let labeled = manifest.episodes.iter().filter(|e| e.labeled).count();
+    println!("wrote {} episodes ({labeled} labeled) to {}", manifest.episodes.len(), args.out.display());
+    Ok(())
 }
 
 #[derive(Serialize)]

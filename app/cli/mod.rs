@@ -1,8 +1,10 @@
 //! The command line: one subcommand per job, each a thin layer over `groot-core`.
 
 mod data;
+mod eval;
 mod generate;
 mod oracle;
+mod plot;
 mod table;
 mod train;
 
@@ -29,6 +31,10 @@ enum Command {
     Data(data::DataCommand),
     /// Train GROOT-2 on a dataset (L_dem on unlabeled segments, L_lab on labeled ones).
     Train(train::TrainArgs),
+    /// Roll a checkpoint out on fresh layouts and print its success per family.
+    Eval(eval::EvalArgs),
+    /// Draw a run's training curves (BC, KL, R, alignment NLL) to a PNG.
+    Plot(plot::PlotArgs),
 }
 
 /// Runs the parsed command.
@@ -38,5 +44,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Gen(command) => generate::run(command),
         Command::Data(command) => data::run(command),
         Command::Train(args) => train::run(args),
+        Command::Eval(args) => eval::run(args),
+        Command::Plot(args) => plot::run(args),
     }
 }

@@ -11,6 +11,7 @@ pub mod dataset;
 pub mod generate;
 pub mod manifest;
 pub mod shard;
+pub mod slice;
 pub mod split;
 pub mod verify;
 pub mod write;

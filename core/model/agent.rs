@@ -55,7 +55,9 @@ impl ActionDistribution {
     }
 }
 
-/// A loaded model, ready to encode instructions and act.
+/// A loaded model, ready to encode instructions and act. Cloning is cheap (tensors are
+/// shared), so each worker thread can hold its own.
+#[derive(Clone)]
 pub struct Agent {
     model: Groot,
     config: ModelConfig,

@@ -43,6 +43,14 @@ impl WordPieces {
         Ok(Self { tokenizer })
     }
 
+    /// The bundled tokenizer.
+    pub fn load_bundled() -> Self {
+        let mut tokenizer = tokenizers::Tokenizer::from_bytes(Self::BUNDLED).expect("the bundled tokenizer parses");
+        tokenizer.with_padding(None);
+        tokenizer.with_truncation(None).expect("no truncation is valid");
+        Self { tokenizer }
+    }
+
     /// Word pieces in the vocabulary.
     pub fn vocab_size(&self) -> usize {
         self.tokenizer.get_vocab_size(true)

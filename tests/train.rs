@@ -1,0 +1,85 @@
+//! `groot train`, `groot eval` and `groot plot` on a freshly generated dataset, the way a user
+//! runs them: the checkpoint `train` writes is one `Agent` loads and steps.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn groot(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_groot")).args(args).output().expect("the groot binary runs")
+}
+
+fn ok(out: Output) -> String {
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn one_line_error(out: &Output) -> String {
+    assert!(!out.status.success(), "expected failure");
+    let err = String::from_utf8_lossy(&out.stderr).trim().to_string();
+    assert_eq!(err.lines().count(), 1, "error is not one line: {err}");
+    err
+}
+
+fn p(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+#[test]
+fn train_resume_eval_and_plot_a_tiny_model() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, run) = (tmp.path().join("data"), tmp.path().join("run"));
+    ok(groot(&["gen", "tabletop", "--episodes", "10", "--image-size", "16", "--seed", "5", "--out", p(&data)]));
+    let out = ok(groot(&["train", "--data", p(&data), "--config", "tiny", "--out", p(&run), "--steps", "4"]));
+    assert!(out.contains("4 steps"), "{out}");
+    ok(groot(&["train", "--data", p(&data), "--out", p(&run), "--steps", "6", "--resume"]));
+    let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    let steps: Vec<u64> = metrics.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["step"].as_u64().unwrap()).collect();
+    assert_eq!(steps, vec![0, 1, 2, 3, 4, 5]);
+    for line in metrics.lines() {
+        let m: serde_json::Value = serde_json::from_str(line).unwrap();
+        for key in ["bc", "kl", "r", "align_nll", "lr", "samples_per_s"] {
+            assert!(m[key].is_number(), "{key} missing in {line}");
+        }
+    }
+
+    // The checkpoint is one an Agent loads and steps.
+    let mut agent = groot_core::model::Agent::load(&run).unwrap();
+    let dataset = groot_core::data::Dataset::open(&data).unwrap();
+    let episode = dataset.episode(0).unwrap();
+    let z = agent.encode_text(&episode.record.instruction).unwrap();
+    agent.reset(&z.mu).unwrap();
+    let d = agent.step(&episode.frame(0)).unwrap();
+    assert!((d.probs[0].iter().sum::<f32>() - 1.0).abs() < 1e-4);
+
+    for instruction in ["text", "video"] {
+        let json = ok(groot(&["eval", "--ckpt", p(&run), "--instruction", instruction, "--episodes", "1", "--json"]));
+        let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
+        for key in ["block_to_block", "separate", "overall"] {
+            let rate = v[key].as_f64().unwrap();
+            assert!((0.0..=1.0).contains(&rate), "{key}: {rate}");
+        }
+    }
+    ok(groot(&["plot", p(&run)]));
+    let png = image::open(run.join("curves.png")).unwrap();
+    assert!(png.width() > 500 && png.height() > 500);
+}
+
+#[test]
+fn bad_training_input_is_one_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    ok(groot(&["gen", "tabletop", "--episodes", "4", "--image-size", "32", "--out", p(&data)]));
+    let run = tmp.path().join("run");
+    let e = one_line_error(&groot(&["train", "--data", p(&data), "--out", p(&run)]));
+    assert!(e.contains("--config"), "{e}");
+    let e = one_line_error(&groot(&["train", "--data", p(&data), "--config", "tiny", "--out", p(&run), "--steps", "1"]));
+    assert!(e.contains("32x32") && e.contains("image_size"), "{e}");
+    let bad = tmp.path().join("bad.toml");
+    std::fs::write(&bad, "[model]\nimage_size = 16\n").unwrap();
+    let e = one_line_error(&groot(&["train", "--data", p(&data), "--config", p(&bad), "--out", p(&run)]));
+    assert!(e.contains("bad.toml"), "{e}");
+    let e = one_line_error(&groot(&["eval", "--ckpt", p(&tmp.path().join("none"))]));
+    assert!(e.contains("--ckpt") && e.contains("none"), "{e}");
+    let e = one_line_error(&groot(&["train", "--data", p(&data), "--config", "tiny", "--out", p(&run), "--label-fraction", "2"]));
+    assert!(e.contains("--label-fraction"), "{e}");
+}
