@@ -10,3 +10,4 @@ pub mod seed;
 pub mod model;
 pub mod train;
 pub mod eval;
+pub mod latent;

@@ -83,3 +83,32 @@ fn bad_training_input_is_one_line() {
     let e = one_line_error(&groot(&["train", "--data", p(&data), "--config", "tiny", "--out", p(&run), "--label-fraction", "2"]));
     assert!(e.contains("--label-fraction"), "{e}");
 }
+
+#[test]
+fn an_exported_half_precision_run_loads_and_a_slice_keeps_labels() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, run, small) = (tmp.path().join("data"), tmp.path().join("run"), tmp.path().join("small"));
+    ok(groot(&["gen", "tabletop", "--episodes", "10", "--image-size", "16", "--label-fraction", "0.5", "--out", p(&data)]));
+    ok(groot(&["train", "--data", p(&data), "--config", "tiny", "--out", p(&run), "--steps", "2"]));
+    let half = tmp.path().join("half");
+    ok(groot(&["export", p(&run), "--out", p(&half), "--half"]));
+    assert!(!half.join("checkpoint/optimizer.bpk").exists());
+    let full_size = std::fs::metadata(run.join("checkpoint/model.safetensors")).unwrap().len();
+    let half_size = std::fs::metadata(half.join("checkpoint/model.safetensors")).unwrap().len();
+    assert!(half_size * 10 < full_size * 6, "f16 weights: {half_size} vs {full_size} bytes");
+    let (a, b) = (groot_core::model::Agent::load(&run).unwrap(), groot_core::model::Agent::load(&half).unwrap());
+    let (za, zb) = (a.encode_text("push the red moon left").unwrap(), b.encode_text("push the red moon left").unwrap());
+    let worst = za.mu.iter().zip(&zb.mu).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 0.05, "f16 weights change z by {worst}");
+
+    ok(groot(&["data", "slice", p(&data), "--episodes", "4", "--out", p(&small)]));
+    ok(groot(&["data", "verify", p(&small)]));
+    let (big, cut) = (groot_core::data::Dataset::open(&data).unwrap(), groot_core::data::Dataset::open(&small).unwrap());
+    assert_eq!(cut.len(), 4);
+    for i in 0..4 {
+        let (x, y) = (&big.manifest().episodes[i], &cut.manifest().episodes[i]);
+        assert_eq!((x.labeled, &x.instruction, x.length), (y.labeled, &y.instruction, y.length));
+    }
+    let summary = ok(groot(&["spectrum", "--ckpt", p(&run), "--data", p(&small)]));
+    assert!(summary.contains("labeled") && summary.contains("BC per action"), "{summary}");
+}

@@ -2,9 +2,11 @@
 
 mod data;
 mod eval;
+mod export;
 mod generate;
 mod oracle;
 mod plot;
+mod spectrum;
 mod table;
 mod train;
 
@@ -35,6 +37,10 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Draw a run's training curves (BC, KL, R, alignment NLL) to a PNG.
     Plot(plot::PlotArgs),
+    /// Score dataset segments with a checkpoint: BC, KL and R = BC/(BC+KL).
+    Spectrum(spectrum::SpectrumArgs),
+    /// Copy a run's latest checkpoint without optimiser state, optionally in f16.
+    Export(export::ExportArgs),
 }
 
 /// Runs the parsed command.
@@ -46,5 +52,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Train(args) => train::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Plot(args) => plot::run(args),
+        Command::Spectrum(args) => spectrum::run(args),
+        Command::Export(args) => export::run(args),
     }
 }

@@ -29,7 +29,7 @@ impl Backbone {
     /// Patch tokens of each frame.
     ///
     /// # Shapes
-    /// - patches: `[frames, patches, patch_dim]` (RGB in [0, 1], see [`patchify`])
+    /// - patches: `[frames, patches, patch_dim]` (normalised RGB, see [`patchify`])
     /// - returns `[frames, patches, d_model]`
     pub fn forward(&self, patches: Tensor<3>) -> Tensor<3> {
         let x = self.patch_embed.forward(patches) + self.position.val().unsqueeze_dim(0);
@@ -42,7 +42,12 @@ pub fn learned(shape: [usize; 2], device: &Device) -> Param<Tensor<2>> {
     Param::from_tensor(Tensor::random(shape, Distribution::Normal(0.0, 0.02), device))
 }
 
-/// Cuts RGB frames (u8, row-major `H x W x 3` each) into flattened patches, scaled to [0, 1]:
+/// Pixels are centred and scaled so that patch embeddings start near unit scale.
+const PIXEL_MEAN: f32 = 0.2;
+/// See [`PIXEL_MEAN`].
+const PIXEL_STD: f32 = 0.1;
+
+/// Cuts RGB frames (u8, row-major `H x W x 3` each) into flattened patches, normalised ((v/255 - 0.5) / 0.25):
 /// `frames * patches * patch_dim` floats, patches in raster order, pixels in raster order
 /// within a patch.
 pub fn patchify(frames: &[&[u8]], size: usize, patch: usize) -> Vec<f32> {
@@ -54,7 +59,7 @@ pub fn patchify(frames: &[&[u8]], size: usize, patch: usize) -> Vec<f32> {
             for px in 0..per_side {
                 for y in py * patch..(py + 1) * patch {
                     let row = &frame[(y * size + px * patch) * 3..(y * size + (px + 1) * patch) * 3];
-                    out.extend(row.iter().map(|&v| v as f32 / 255.0));
+                    out.extend(row.iter().map(|&v| (v as f32 / 255.0 - PIXEL_MEAN) / PIXEL_STD));
                 }
             }
         }

@@ -218,3 +218,25 @@ fn first_mismatch(message: &str) -> Option<String> {
 fn one_line(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
+
+/// Copies a run's latest checkpoint into a new run directory for sharing: config,
+/// tokenizer, metrics and weights (in f16 when `half`), without the optimiser state, so it
+/// loads and steps but does not resume.
+pub fn export(run: &Run, out: &Path, half: bool) -> anyhow::Result<TrainState> {
+    let ckpt = run.require_checkpoint()?;
+    let state = read_state(&ckpt)?;
+    let (model, _) = run.load_model(&Device::flex())?;
+    let pending = PendingDir::create(out, true)?;
+    for name in [CONFIG_FILE, TOKENIZER_FILE, METRICS_FILE] {
+        let from = run.dir.join(name);
+        let bytes = std::fs::read(&from).with_context(|| format!("{}: cannot read", from.display()))?;
+        pending.write_file(name, &bytes)?;
+    }
+    let inner = pending.path().join(CHECKPOINT_DIR);
+    std::fs::create_dir(&inner).with_context(|| format!("{}: cannot create", inner.display()))?;
+    save_weights(&model, &inner.join(WEIGHTS_FILE), half)?;
+    std::fs::write(inner.join(STATE_FILE), serde_json::to_string_pretty(&state)?)
+        .with_context(|| format!("{}: cannot write", inner.display()))?;
+    pending.commit()?;
+    Ok(state)
+}

@@ -44,6 +44,11 @@ pub struct ModelConfig {
     pub text_max_len: usize,
     /// Longest instruction video, in frames; longer ones are subsampled evenly.
     pub video_max_len: usize,
+    /// Add a linear readout of the whole patch grid to each pre-fused token. The paper pools
+    /// frames only by cross-attention from z; with a ViT trained from scratch that pooling
+    /// averages away where the effector is, and BC stays at the actions' marginal entropy.
+    #[serde(default)]
+    pub spatial_readout: bool,
     /// Transformer-XL memory: each step attends to itself and this many previous steps.
     pub memory: usize,
     /// Bins per action axis of the categorical action head.

@@ -362,3 +362,4 @@ fn bad_checkpoints_give_a_clear_error() {
     assert!(e.contains("missing weights"), "{e}");
     let _ = TrainState::default();
 }
+

@@ -99,7 +99,7 @@ fn latents(model: &Groot, batch: &Batch, video: Tensor<3>, objective: Objective)
 }
 
 /// Summed -log pi(a_t | o_<=t, z) over the valid steps and both axes: `[batch]`.
-fn behaviour_cloning(log_probs: Tensor<4>, batch: &Batch) -> Tensor<1> {
+pub fn behaviour_cloning(log_probs: Tensor<4>, batch: &Batch) -> Tensor<1> {
     let picked = log_probs.gather(3, batch.actions.clone().unsqueeze_dim(3)); // [n, time, axes, 1]
     let per_step = picked.sum_dims_squeeze::<2, usize>(&[2, 3]).neg(); // [n, time]
     (per_step * batch.step_mask.clone()).sum_dim(1).squeeze_dim(1)
