@@ -6,8 +6,8 @@
 
 pub mod data;
 pub mod env;
-pub mod seed;
-pub mod model;
-pub mod train;
 pub mod eval;
 pub mod latent;
+pub mod model;
+pub mod seed;
+pub mod train;

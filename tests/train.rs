@@ -5,11 +5,18 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 fn groot(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_groot")).args(args).output().expect("the groot binary runs")
+    Command::new(env!("CARGO_BIN_EXE_groot"))
+        .args(args)
+        .output()
+        .expect("the groot binary runs")
 }
 
 fn ok(out: Output) -> String {
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
@@ -28,12 +35,49 @@ fn p(path: &Path) -> &str {
 fn train_resume_eval_and_plot_a_tiny_model() {
     let tmp = tempfile::tempdir().unwrap();
     let (data, run) = (tmp.path().join("data"), tmp.path().join("run"));
-    ok(groot(&["gen", "tabletop", "--episodes", "10", "--image-size", "16", "--seed", "5", "--out", p(&data)]));
-    let out = ok(groot(&["train", "--data", p(&data), "--config", "tiny", "--out", p(&run), "--steps", "4"]));
+    ok(groot(&[
+        "gen",
+        "tabletop",
+        "--episodes",
+        "10",
+        "--image-size",
+        "16",
+        "--seed",
+        "5",
+        "--out",
+        p(&data),
+    ]));
+    let out = ok(groot(&[
+        "train",
+        "--data",
+        p(&data),
+        "--config",
+        "tiny",
+        "--out",
+        p(&run),
+        "--steps",
+        "4",
+    ]));
     assert!(out.contains("4 steps"), "{out}");
-    ok(groot(&["train", "--data", p(&data), "--out", p(&run), "--steps", "6", "--resume"]));
+    ok(groot(&[
+        "train",
+        "--data",
+        p(&data),
+        "--out",
+        p(&run),
+        "--steps",
+        "6",
+        "--resume",
+    ]));
     let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
-    let steps: Vec<u64> = metrics.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["step"].as_u64().unwrap()).collect();
+    let steps: Vec<u64> = metrics
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["step"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
     assert_eq!(steps, vec![0, 1, 2, 3, 4, 5]);
     for line in metrics.lines() {
         let m: serde_json::Value = serde_json::from_str(line).unwrap();
@@ -52,7 +96,16 @@ fn train_resume_eval_and_plot_a_tiny_model() {
     assert!((d.probs[0].iter().sum::<f32>() - 1.0).abs() < 1e-4);
 
     for instruction in ["text", "video"] {
-        let json = ok(groot(&["eval", "--ckpt", p(&run), "--instruction", instruction, "--episodes", "1", "--json"]));
+        let json = ok(groot(&[
+            "eval",
+            "--ckpt",
+            p(&run),
+            "--instruction",
+            instruction,
+            "--episodes",
+            "1",
+            "--json",
+        ]));
         let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
         for key in ["block_to_block", "separate", "overall"] {
             let rate = v[key].as_f64().unwrap();
@@ -68,47 +121,144 @@ fn train_resume_eval_and_plot_a_tiny_model() {
 fn bad_training_input_is_one_line() {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");
-    ok(groot(&["gen", "tabletop", "--episodes", "4", "--image-size", "32", "--out", p(&data)]));
+    ok(groot(&[
+        "gen",
+        "tabletop",
+        "--episodes",
+        "4",
+        "--image-size",
+        "32",
+        "--out",
+        p(&data),
+    ]));
     let run = tmp.path().join("run");
     let e = one_line_error(&groot(&["train", "--data", p(&data), "--out", p(&run)]));
     assert!(e.contains("--config"), "{e}");
-    let e = one_line_error(&groot(&["train", "--data", p(&data), "--config", "tiny", "--out", p(&run), "--steps", "1"]));
+    let e = one_line_error(&groot(&[
+        "train",
+        "--data",
+        p(&data),
+        "--config",
+        "tiny",
+        "--out",
+        p(&run),
+        "--steps",
+        "1",
+    ]));
     assert!(e.contains("32x32") && e.contains("image_size"), "{e}");
     let bad = tmp.path().join("bad.toml");
     std::fs::write(&bad, "[model]\nimage_size = 16\n").unwrap();
-    let e = one_line_error(&groot(&["train", "--data", p(&data), "--config", p(&bad), "--out", p(&run)]));
+    let e = one_line_error(&groot(&[
+        "train",
+        "--data",
+        p(&data),
+        "--config",
+        p(&bad),
+        "--out",
+        p(&run),
+    ]));
     assert!(e.contains("bad.toml"), "{e}");
     let e = one_line_error(&groot(&["eval", "--ckpt", p(&tmp.path().join("none"))]));
     assert!(e.contains("--ckpt") && e.contains("none"), "{e}");
-    let e = one_line_error(&groot(&["train", "--data", p(&data), "--config", "tiny", "--out", p(&run), "--label-fraction", "2"]));
+    let e = one_line_error(&groot(&[
+        "train",
+        "--data",
+        p(&data),
+        "--config",
+        "tiny",
+        "--out",
+        p(&run),
+        "--label-fraction",
+        "2",
+    ]));
     assert!(e.contains("--label-fraction"), "{e}");
 }
 
 #[test]
 fn an_exported_half_precision_run_loads_and_a_slice_keeps_labels() {
     let tmp = tempfile::tempdir().unwrap();
-    let (data, run, small) = (tmp.path().join("data"), tmp.path().join("run"), tmp.path().join("small"));
-    ok(groot(&["gen", "tabletop", "--episodes", "10", "--image-size", "16", "--label-fraction", "0.5", "--out", p(&data)]));
-    ok(groot(&["train", "--data", p(&data), "--config", "tiny", "--out", p(&run), "--steps", "2"]));
+    let (data, run, small) = (
+        tmp.path().join("data"),
+        tmp.path().join("run"),
+        tmp.path().join("small"),
+    );
+    ok(groot(&[
+        "gen",
+        "tabletop",
+        "--episodes",
+        "10",
+        "--image-size",
+        "16",
+        "--label-fraction",
+        "0.5",
+        "--out",
+        p(&data),
+    ]));
+    ok(groot(&[
+        "train",
+        "--data",
+        p(&data),
+        "--config",
+        "tiny",
+        "--out",
+        p(&run),
+        "--steps",
+        "2",
+    ]));
     let half = tmp.path().join("half");
     ok(groot(&["export", p(&run), "--out", p(&half), "--half"]));
     assert!(!half.join("checkpoint/optimizer.bpk").exists());
-    let full_size = std::fs::metadata(run.join("checkpoint/model.safetensors")).unwrap().len();
-    let half_size = std::fs::metadata(half.join("checkpoint/model.safetensors")).unwrap().len();
-    assert!(half_size * 10 < full_size * 6, "f16 weights: {half_size} vs {full_size} bytes");
-    let (a, b) = (groot_core::model::Agent::load(&run).unwrap(), groot_core::model::Agent::load(&half).unwrap());
-    let (za, zb) = (a.encode_text("push the red moon left").unwrap(), b.encode_text("push the red moon left").unwrap());
-    let worst = za.mu.iter().zip(&zb.mu).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    let full_size = std::fs::metadata(run.join("checkpoint/model.safetensors"))
+        .unwrap()
+        .len();
+    let half_size = std::fs::metadata(half.join("checkpoint/model.safetensors"))
+        .unwrap()
+        .len();
+    assert!(
+        half_size * 10 < full_size * 6,
+        "f16 weights: {half_size} vs {full_size} bytes"
+    );
+    let (a, b) = (
+        groot_core::model::Agent::load(&run).unwrap(),
+        groot_core::model::Agent::load(&half).unwrap(),
+    );
+    let (za, zb) = (
+        a.encode_text("push the red moon left").unwrap(),
+        b.encode_text("push the red moon left").unwrap(),
+    );
+    let worst = za
+        .mu
+        .iter()
+        .zip(&zb.mu)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
     assert!(worst < 0.05, "f16 weights change z by {worst}");
 
-    ok(groot(&["data", "slice", p(&data), "--episodes", "4", "--out", p(&small)]));
+    ok(groot(&[
+        "data",
+        "slice",
+        p(&data),
+        "--episodes",
+        "4",
+        "--out",
+        p(&small),
+    ]));
     ok(groot(&["data", "verify", p(&small)]));
-    let (big, cut) = (groot_core::data::Dataset::open(&data).unwrap(), groot_core::data::Dataset::open(&small).unwrap());
+    let (big, cut) = (
+        groot_core::data::Dataset::open(&data).unwrap(),
+        groot_core::data::Dataset::open(&small).unwrap(),
+    );
     assert_eq!(cut.len(), 4);
     for i in 0..4 {
         let (x, y) = (&big.manifest().episodes[i], &cut.manifest().episodes[i]);
-        assert_eq!((x.labeled, &x.instruction, x.length), (y.labeled, &y.instruction, y.length));
+        assert_eq!(
+            (x.labeled, &x.instruction, x.length),
+            (y.labeled, &y.instruction, y.length)
+        );
     }
     let summary = ok(groot(&["spectrum", "--ckpt", p(&run), "--data", p(&small)]));
-    assert!(summary.contains("labeled") && summary.contains("BC per action"), "{summary}");
+    assert!(
+        summary.contains("labeled") && summary.contains("BC per action"),
+        "{summary}"
+    );
 }

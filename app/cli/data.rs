@@ -92,7 +92,11 @@ fn slice(args: SliceArgs) -> anyhow::Result<()> {
     let indices: Vec<usize> = (0..args.episodes).collect();
     let manifest = groot_core::data::slice::slice(&dataset, &indices, &args.out, args.force)?;
     let labeled = manifest.episodes.iter().filter(|e| e.labeled).count();
-    println!("wrote {} episodes ({labeled} labeled) to {}", manifest.episodes.len(), args.out.display());
+    println!(
+        "wrote {} episodes ({labeled} labeled) to {}",
+        manifest.episodes.len(),
+        args.out.display()
+    );
     Ok(())
 }
 

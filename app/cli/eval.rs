@@ -43,13 +43,26 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     let families = args.table.families()?;
     let agent = Agent::load(&args.ckpt).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
     let size = agent.config().image_size as u32;
-    let tabletop = TabletopConfig { block_set: args.table.block_set(), width: size, height: size, ..TabletopConfig::default() };
+    let tabletop = TabletopConfig {
+        block_set: args.table.block_set(),
+        width: size,
+        height: size,
+        ..TabletopConfig::default()
+    };
     let kind = match args.instruction {
         Instruction::Text => InstructionKind::Text,
         Instruction::Video => InstructionKind::Video,
     };
     let bar = progress::bar(families.len() * args.episodes, "episodes");
-    let results = eval::evaluate(&agent, &tabletop, kind, &families, args.episodes, args.seed, &|| bar.inc(1))?;
+    let results = eval::evaluate(
+        &agent,
+        &tabletop,
+        kind,
+        &families,
+        args.episodes,
+        args.seed,
+        &|| bar.inc(1),
+    )?;
     bar.finish_and_clear();
     if args.json {
         println!("{}", json(&results));
@@ -60,9 +73,19 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
 }
 
 fn json(results: &[FamilyResult]) -> serde_json::Value {
-    let mut object: serde_json::Map<String, serde_json::Value> =
-        results.iter().map(|r| (r.family.name().to_string(), serde_json::json!(r.score.rate()))).collect();
-    object.insert("overall".into(), serde_json::json!(eval::overall(results).rate()));
+    let mut object: serde_json::Map<String, serde_json::Value> = results
+        .iter()
+        .map(|r| {
+            (
+                r.family.name().to_string(),
+                serde_json::json!(r.score.rate()),
+            )
+        })
+        .collect();
+    object.insert(
+        "overall".into(),
+        serde_json::json!(eval::overall(results).rate()),
+    );
     serde_json::Value::Object(object)
 }
 
@@ -70,7 +93,10 @@ fn json(results: &[FamilyResult]) -> serde_json::Value {
 fn markdown(results: &[FamilyResult], kind: InstructionKind) -> String {
     let mut out = format!("| family ({kind:?} instructions) | success | rate |\n|---|---:|---:|\n");
     let overall = eval::overall(results);
-    let rows = results.iter().map(|r| (r.family.name(), r.score)).chain([("overall", overall)]);
+    let rows = results
+        .iter()
+        .map(|r| (r.family.name(), r.score))
+        .chain([("overall", overall)]);
     for (name, s) in rows {
         out += &format!(
             "| {name} | {}/{} | {:.1}% ± {:.1} |\n",

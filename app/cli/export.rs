@@ -20,6 +20,11 @@ pub struct ExportArgs {
 pub fn run(args: ExportArgs) -> anyhow::Result<()> {
     let run = Run::open(&args.run)?;
     let state = export(&run, &args.out, args.half)?;
-    println!("exported step {} of {} to {} (no optimiser state)", state.step, args.run.display(), args.out.display());
+    println!(
+        "exported step {} of {} to {} (no optimiser state)",
+        state.step,
+        args.run.display(),
+        args.out.display()
+    );
     Ok(())
 }

@@ -19,15 +19,25 @@ pub fn run(args: PlotArgs) -> anyhow::Result<()> {
     let mut runs = Vec::new();
     for dir in &args.runs {
         let metrics = read_metrics(dir)?;
-        anyhow::ensure!(!metrics.is_empty(), "{}: metrics.jsonl has no steps yet", dir.display());
-        let name = dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into_owned());
+        anyhow::ensure!(
+            !metrics.is_empty(),
+            "{}: metrics.jsonl has no steps yet",
+            dir.display()
+        );
+        let name = dir.file_name().map_or_else(
+            || dir.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
         runs.push((name, metrics));
     }
     let out = args.out.unwrap_or_else(|| args.runs[0].join("curves.png"));
     let image = crate::plot::curves(&runs);
     let tmp = out.with_extension("partial.png");
-    image.save(&tmp).map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, &out).map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", out.display()))?;
+    image
+        .save(&tmp)
+        .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, &out)
+        .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", out.display()))?;
     println!("wrote {}", out.display());
     Ok(())
 }

@@ -36,23 +36,43 @@ pub fn run(args: SpectrumArgs) -> anyhow::Result<()> {
     };
     let corpus = Corpus::load(&dataset, &run.tokenizer, &run.config.model)?;
     let episodes: Vec<usize> = (0..args.episodes.min(corpus.len())).collect();
-    let points = spectrum(&model, &run.config.model, &corpus, &episodes, run.config.train.segment, 16, &device);
+    let points = spectrum(
+        &model,
+        &run.config.model,
+        &corpus,
+        &episodes,
+        run.config.train.segment,
+        16,
+        &device,
+    );
     if args.json {
         for p in &points {
             println!("{}", serde_json::to_string(p)?);
         }
         return Ok(());
     }
-    println!("{} at step {}, first {}-step segment of {} episodes:", args.ckpt.display(), state.step, run.config.train.segment, points.len());
-    println!("{:<10} {:>9} {:>14} {:>9} {:>8} {:>16}", "segments", "count", "BC per action", "KL", "R", "BC/action, z=0");
+    println!(
+        "{} at step {}, first {}-step segment of {} episodes:",
+        args.ckpt.display(),
+        state.step,
+        run.config.train.segment,
+        points.len()
+    );
+    println!(
+        "{:<10} {:>9} {:>14} {:>9} {:>8} {:>16}",
+        "segments", "count", "BC per action", "KL", "R", "BC/action, z=0"
+    );
     for (name, labeled) in [("labeled", true), ("unlabeled", false)] {
         let mine: Vec<&SegmentPoint> = points.iter().filter(|p| p.labeled == labeled).collect();
         if mine.is_empty() {
             continue;
         }
         let steps: usize = mine.iter().map(|p| p.len).sum();
-        let mean = |f: fn(&SegmentPoint) -> f32| mine.iter().map(|p| f(p)).sum::<f32>() / mine.len() as f32;
-        let per_action = |f: fn(&SegmentPoint) -> f32| mine.iter().map(|p| f(p)).sum::<f32>() / steps as f32;
+        let mean = |f: fn(&SegmentPoint) -> f32| {
+            mine.iter().map(|p| f(p)).sum::<f32>() / mine.len() as f32
+        };
+        let per_action =
+            |f: fn(&SegmentPoint) -> f32| mine.iter().map(|p| f(p)).sum::<f32>() / steps as f32;
         println!(
             "{name:<10} {:>9} {:>14.3} {:>9.3} {:>8.3} {:>16.3}",
             mine.len(),

@@ -53,7 +53,9 @@ impl Backend {
             #[cfg(feature = "wgpu")]
             Backend::Wgpu => Ok(Device::wgpu(Default::default())),
             #[cfg(not(feature = "wgpu"))]
-            Backend::Wgpu => bail!("--backend wgpu: this groot was built without the `wgpu` feature"),
+            Backend::Wgpu => {
+                bail!("--backend wgpu: this groot was built without the `wgpu` feature")
+            }
         }
     }
 }
@@ -119,5 +121,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
 
 fn summary(m: &StepMetrics) -> String {
     let r = m.r.map_or(String::new(), |r| format!(" R {r:.2}"));
-    format!("loss {:.1} bc/step {:.3}{r} {:.1} seg/s", m.loss, m.bc_per_step, m.samples_per_s)
+    format!(
+        "loss {:.1} bc/step {:.3}{r} {:.1} seg/s",
+        m.loss, m.bc_per_step, m.samples_per_s
+    )
 }

@@ -19,9 +19,18 @@ fn cpu_config() -> Config {
 }
 
 fn corpus(config: &Config, dir: &Path) -> Corpus {
-    let gen = GenConfig { episodes: 60, seed: 1, ..GenConfig::default() };
-    generate(&gen, dir, false, &|| {}).unwrap();
-    Corpus::load(&Dataset::open(dir).unwrap(), &WordPieces::load_bundled(), &config.model).unwrap()
+    let data = GenConfig {
+        episodes: 60,
+        seed: 1,
+        ..GenConfig::default()
+    };
+    generate(&data, dir, false, &|| {}).unwrap();
+    Corpus::load(
+        &Dataset::open(dir).unwrap(),
+        &WordPieces::load_bundled(),
+        &config.model,
+    )
+    .unwrap()
 }
 
 fn training(c: &mut Criterion) {
@@ -29,15 +38,30 @@ fn training(c: &mut Criterion) {
     let tmp = tempfile::tempdir().unwrap();
     let corpus = corpus(&config, &tmp.path().join("data"));
     let device = Device::flex().autodiff();
-    let mut model = Groot::init(&config.model, WordPieces::load_bundled().vocab_size(), &device);
+    let mut model = Groot::init(
+        &config.model,
+        WordPieces::load_bundled().vocab_size(),
+        &device,
+    );
     let mut optimizer = adamw(&config.train);
     let t = &config.train;
     let mut step = 0;
     let mut group = c.benchmark_group("train_step");
-    group.sample_size(10).throughput(Throughput::Elements(t.batch as u64));
+    group
+        .sample_size(10)
+        .throughput(Throughput::Elements(t.batch as u64));
     group.bench_function("cpu_config", |b| {
         b.iter(|| {
-            let (segments, labeled, eps) = corpus.sample(t.seed, step, t.objective, t.batch, t.segment, config.model.z_dim).unwrap();
+            let (segments, labeled, eps) = corpus
+                .sample(
+                    t.seed,
+                    step,
+                    t.objective,
+                    t.batch,
+                    t.segment,
+                    config.model.z_dim,
+                )
+                .unwrap();
             step += 1;
             let batch = corpus.batch(segments, labeled, &eps, t.segment, &config.model, &device);
             let out = terms(&model, &batch, t.objective, t);
@@ -54,9 +78,23 @@ fn policy(c: &mut Criterion) {
     let tmp = tempfile::tempdir().unwrap();
     let corpus = corpus(&config, &tmp.path().join("data"));
     let device = Device::flex();
-    let model = Groot::init(&config.model, WordPieces::load_bundled().vocab_size(), &device);
-    let mut agent = Agent::new(model, config.model.clone(), WordPieces::load_bundled(), device.clone());
-    let frames: Vec<Frame> = (0..200).map(|t| { let e = corpus.episode(t % corpus.len()); e.frame(t % e.length()) }).collect();
+    let model = Groot::init(
+        &config.model,
+        WordPieces::load_bundled().vocab_size(),
+        &device,
+    );
+    let mut agent = Agent::new(
+        model,
+        config.model.clone(),
+        WordPieces::load_bundled(),
+        device.clone(),
+    );
+    let frames: Vec<Frame> = (0..200)
+        .map(|t| {
+            let e = corpus.episode(t % corpus.len());
+            e.frame(t % e.length())
+        })
+        .collect();
     let z = vec![0.1; config.model.z_dim];
     let mut group = c.benchmark_group("policy_step");
     for t in [1usize, 200] {
@@ -65,14 +103,22 @@ fn policy(c: &mut Criterion) {
             agent.step(f).unwrap();
         }
         group.bench_function(format!("memory/t={t}"), |b| {
-            b.iter_batched(|| agent.clone(), |mut a| a.step(&frames[t - 1]).unwrap(), BatchSize::SmallInput)
+            b.iter_batched(
+                || agent.clone(),
+                |mut a| a.step(&frames[t - 1]).unwrap(),
+                BatchSize::SmallInput,
+            )
         });
         let history: Vec<&Frame> = frames[..t].iter().collect();
         group.bench_function(format!("recompute/t={t}"), |b| {
             b.iter(|| {
                 let tokens = agent.model().observe(agent.patches(&history).unwrap());
                 let z = Tensor::<2>::from_data(TensorData::new(z.clone(), [1, z.len()]), &device);
-                agent.model().policy(z, tokens, &Memory::default()).0.into_data()
+                agent
+                    .model()
+                    .policy(z, tokens, &Memory::default())
+                    .0
+                    .into_data()
             })
         });
     }

@@ -13,14 +13,23 @@ use super::write::PendingDir;
 /// Copies episodes `indices` of `dataset` into a new dataset at `out`, in one shard. Labels
 /// are kept: label ranks are renumbered in their original order, so the labeled episodes
 /// still come first and `with_label_fraction` redraws splits nested as before.
-pub fn slice(dataset: &Dataset, indices: &[usize], out: &Path, force: bool) -> anyhow::Result<Manifest> {
+pub fn slice(
+    dataset: &Dataset,
+    indices: &[usize],
+    out: &Path,
+    force: bool,
+) -> anyhow::Result<Manifest> {
     ensure!(!indices.is_empty(), "a slice needs at least one episode");
     let pending = PendingDir::create(out, force)?;
     let mut manifest = dataset.manifest().clone();
     let mut rows = Rows::default();
     let mut episodes = Vec::with_capacity(indices.len());
     for (new, &i) in indices.iter().enumerate() {
-        ensure!(i < dataset.len(), "episode {i} is not in the dataset ({} episodes)", dataset.len());
+        ensure!(
+            i < dataset.len(),
+            "episode {i} is not in the dataset ({} episodes)",
+            dataset.len()
+        );
         let episode = dataset.episode(i)?;
         let mut record = episode.record.clone();
         record.index = new;
@@ -38,7 +47,10 @@ pub fn slice(dataset: &Dataset, indices: &[usize], out: &Path, force: bool) -> a
     manifest.label_fraction = labeled as f64 / episodes.len() as f64;
     let file = "episodes-00000.safetensors".to_string();
     rows.write(&pending.path().join(&file), dataset.shape())?;
-    manifest.shards = vec![ShardRecord { file, rows: rows.len() }];
+    manifest.shards = vec![ShardRecord {
+        file,
+        rows: rows.len(),
+    }];
     manifest.episodes = episodes;
     manifest.validate().context("the sliced manifest")?;
     pending.write_file(MANIFEST, &serde_json::to_vec_pretty(&manifest)?)?;

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::tabletop::oracle::{Oracle, OracleConfig};
 use crate::env::tabletop::tasks::Family;
-use crate::env::tabletop::{MAX_STEPS, TabletopConfig, TaskSpec, Tabletop};
+use crate::env::tabletop::{MAX_STEPS, Tabletop, TabletopConfig, TaskSpec};
 use crate::env::{Environment, Frame};
 use crate::model::Agent;
 use crate::seed::{derive, mix};
@@ -82,11 +82,19 @@ pub fn evaluate(
     progress: &(dyn Fn() + Sync),
 ) -> anyhow::Result<Vec<FamilyResult>> {
     Tabletop::new(tabletop.clone())?;
-    let jobs: Vec<(Family, usize)> = families.iter().flat_map(|f| (0..episodes).map(move |i| (*f, i))).collect();
+    let jobs: Vec<(Family, usize)> = families
+        .iter()
+        .flat_map(|f| (0..episodes).map(move |i| (*f, i)))
+        .collect();
     let outcomes = jobs
         .par_iter()
         .map_init(
-            || (agent.clone(), Tabletop::new(tabletop.clone()).expect("checked above")),
+            || {
+                (
+                    agent.clone(),
+                    Tabletop::new(tabletop.clone()).expect("checked above"),
+                )
+            },
             |(agent, env), &(family, index)| {
                 let success = episode(agent, env, kind, family, eval_seed(seed, family, index))?;
                 progress();
@@ -97,15 +105,28 @@ pub fn evaluate(
     Ok(families
         .iter()
         .map(|&family| {
-            let mine: Vec<bool> = outcomes.iter().filter(|(f, _)| *f == family).map(|(_, s)| *s).collect();
-            let score = Score { successes: mine.iter().filter(|s| **s).count(), episodes: mine.len() };
+            let mine: Vec<bool> = outcomes
+                .iter()
+                .filter(|(f, _)| *f == family)
+                .map(|(_, s)| *s)
+                .collect();
+            let score = Score {
+                successes: mine.iter().filter(|s| **s).count(),
+                episodes: mine.len(),
+            };
             FamilyResult { family, score }
         })
         .collect())
 }
 
 /// One evaluation episode: reset, instruct, roll out.
-fn episode(agent: &mut Agent, env: &mut Tabletop, kind: InstructionKind, family: Family, seed: u64) -> anyhow::Result<bool> {
+fn episode(
+    agent: &mut Agent,
+    env: &mut Tabletop,
+    kind: InstructionKind,
+    family: Family,
+    seed: u64,
+) -> anyhow::Result<bool> {
     let first = env.reset(seed, TaskSpec::Family(family))?;
     let latent = match kind {
         InstructionKind::Text => agent.encode_text(env.instruction())?,
@@ -119,7 +140,11 @@ fn episode(agent: &mut Agent, env: &mut Tabletop, kind: InstructionKind, family:
 }
 
 /// An oracle demonstration of `task` from a layout other than the evaluation one.
-pub fn reference_video(env: &mut Tabletop, task: TaskSpec, seed: u64) -> anyhow::Result<Vec<Frame>> {
+pub fn reference_video(
+    env: &mut Tabletop,
+    task: TaskSpec,
+    seed: u64,
+) -> anyhow::Result<Vec<Frame>> {
     for attempt in 0..REFERENCE_ATTEMPTS {
         let layout = derive(seed, STREAM_REFERENCE, attempt);
         let mut frames = vec![env.reset(layout, task.clone())?];
@@ -136,7 +161,10 @@ pub fn reference_video(env: &mut Tabletop, task: TaskSpec, seed: u64) -> anyhow:
             }
         }
     }
-    anyhow::bail!("the oracle could not demonstrate {:?} in {REFERENCE_ATTEMPTS} layouts", task)
+    anyhow::bail!(
+        "the oracle could not demonstrate {:?} in {REFERENCE_ATTEMPTS} layouts",
+        task
+    )
 }
 
 /// All families' successes over all their episodes.

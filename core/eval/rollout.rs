@@ -33,7 +33,14 @@ pub struct Rollout {
 
 /// Acts in `env` (already reset, with `first` its observation) under `z` until the episode
 /// ends or `max_steps` actions, keeping every step when `record`.
-pub fn rollout(agent: &mut Agent, env: &mut Tabletop, first: Frame, z: &[f32], max_steps: usize, record: bool) -> anyhow::Result<Rollout> {
+pub fn rollout(
+    agent: &mut Agent,
+    env: &mut Tabletop,
+    first: Frame,
+    z: &[f32],
+    max_steps: usize,
+    record: bool,
+) -> anyhow::Result<Rollout> {
     agent.reset(z)?;
     let mut observation = first;
     let mut steps = Vec::new();
@@ -54,8 +61,16 @@ pub fn rollout(agent: &mut Agent, env: &mut Tabletop, first: Frame, z: &[f32], m
             observation = transition.observation;
         }
         if outcome.done {
-            return Ok(Rollout { steps, success: outcome.success, length: t + 1 });
+            return Ok(Rollout {
+                steps,
+                success: outcome.success,
+                length: t + 1,
+            });
         }
     }
-    Ok(Rollout { steps, success: env.success(), length: max_steps })
+    Ok(Rollout {
+        steps,
+        success: env.success(),
+        length: max_steps,
+    })
 }

@@ -32,12 +32,24 @@ pub struct SegmentPoint {
 
 /// The spectrum over the first `len`-step segment of each episode in `episodes`, in batches
 /// of `batch`.
-pub fn spectrum(model: &Groot, config: &ModelConfig, corpus: &Corpus, episodes: &[usize], len: usize, batch: usize, device: &Device) -> Vec<SegmentPoint> {
+pub fn spectrum(
+    model: &Groot,
+    config: &ModelConfig,
+    corpus: &Corpus,
+    episodes: &[usize],
+    len: usize,
+    batch: usize,
+    device: &Device,
+) -> Vec<SegmentPoint> {
     let mut out = Vec::with_capacity(episodes.len());
     for chunk in episodes.chunks(batch.max(1)) {
         let segments: Vec<Segment> = chunk
             .iter()
-            .map(|&episode| Segment { episode, start: 0, len: corpus.episode(episode).length().min(len) })
+            .map(|&episode| Segment {
+                episode,
+                start: 0,
+                len: corpus.episode(episode).length().min(len),
+            })
             .collect();
         let eps = vec![0.0; segments.len() * config.z_dim];
         let batch = corpus.batch(segments, 0, &eps, len, config, device);
@@ -52,7 +64,12 @@ fn points(model: &Groot, corpus: &Corpus, batch: &Batch) -> Vec<SegmentPoint> {
     let video = Groot::video_tokens(tokens.clone(), n);
     let posterior = model.posterior(video.clone(), batch.valid.clone());
     let kl = values(posterior.kl(&model.prior(video)));
-    let bc_with = |z: Tensor<2>| values(behaviour_cloning(model.policy(z, tokens.clone(), &Memory::default()).0, batch));
+    let bc_with = |z: Tensor<2>| {
+        values(behaviour_cloning(
+            model.policy(z, tokens.clone(), &Memory::default()).0,
+            batch,
+        ))
+    };
     let bc = bc_with(posterior.mu.clone());
     let bc_without_z = bc_with(posterior.mu.zeros_like());
     batch

@@ -34,7 +34,12 @@ impl ActionHead {
     /// - x: `[batch, time, d_model]` -> `[batch, time, AXES, bins]`
     pub fn forward(&self, x: Tensor<3>) -> Tensor<4> {
         let [batch, time, _] = x.dims();
-        log_softmax(self.logits.forward(x).reshape([batch, time, AXES, self.bins]), 3)
+        log_softmax(
+            self.logits
+                .forward(x)
+                .reshape([batch, time, AXES, self.bins]),
+            3,
+        )
     }
 }
 
@@ -50,7 +55,10 @@ pub struct Bins {
 impl Bins {
     /// The binning `config` asks for.
     pub fn of(config: &ModelConfig) -> Self {
-        Self { count: config.action_bins, range: config.action_range }
+        Self {
+            count: config.action_bins,
+            range: config.action_range,
+        }
     }
 
     /// The nearest bin to `value` (clipped to the range).

@@ -8,6 +8,7 @@ use burn::tensor::activation::softmax;
 use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
 use rand::Rng;
 
+use super::Groot;
 use super::action::{AXES, Bins};
 use super::backbone::patchify;
 use super::checkpoint::Run;
@@ -15,7 +16,6 @@ use super::config::ModelConfig;
 use super::decoder::Memory;
 use super::gaussian::Gaussian;
 use super::text::WordPieces;
-use super::Groot;
 use crate::env::Frame;
 
 /// A Gaussian over z as plain numbers.
@@ -49,7 +49,13 @@ impl ActionDistribution {
         std::array::from_fn(|a| {
             let mut u: f32 = rng.random();
             let p = &self.probs[a];
-            let i = p.iter().position(|&q| { u -= q; u <= 0.0 }).unwrap_or(p.len() - 1);
+            let i = p
+                .iter()
+                .position(|&q| {
+                    u -= q;
+                    u <= 0.0
+                })
+                .unwrap_or(p.len() - 1);
             self.bins.center(i)
         })
     }
@@ -78,12 +84,25 @@ impl Agent {
     pub fn load_on(run: &Path, device: &Device) -> anyhow::Result<Self> {
         let run = Run::open(run)?;
         let (model, _) = run.load_model(device)?;
-        Ok(Self::new(model, run.config.model, run.tokenizer, device.clone()))
+        Ok(Self::new(
+            model,
+            run.config.model,
+            run.tokenizer,
+            device.clone(),
+        ))
     }
 
     /// Wraps a model (on a device without autodiff).
     pub fn new(model: Groot, config: ModelConfig, tokenizer: WordPieces, device: Device) -> Self {
-        Self { model, config, tokenizer, device, z: None, memory: Memory::default(), steps: 0 }
+        Self {
+            model,
+            config,
+            tokenizer,
+            device,
+            z: None,
+            memory: Memory::default(),
+            steps: 0,
+        }
     }
 
     /// The model's sizes.
@@ -132,8 +151,16 @@ impl Agent {
 
     /// Starts an episode conditioned on `z` (usually a latent's mean).
     pub fn reset(&mut self, z: &[f32]) -> anyhow::Result<()> {
-        ensure!(z.len() == self.config.z_dim, "z has {} numbers, the model expects {}", z.len(), self.config.z_dim);
-        self.z = Some(Tensor::from_data(TensorData::new(z.to_vec(), [1, z.len()]), &self.device));
+        ensure!(
+            z.len() == self.config.z_dim,
+            "z has {} numbers, the model expects {}",
+            z.len(),
+            self.config.z_dim
+        );
+        self.z = Some(Tensor::from_data(
+            TensorData::new(z.to_vec(), [1, z.len()]),
+            &self.device,
+        ));
         self.memory = Memory::default();
         self.steps = 0;
         Ok(())
@@ -146,7 +173,9 @@ impl Agent {
 
     /// The action distribution at the next observation, advancing the decoder memory.
     pub fn step(&mut self, observation: &Frame) -> anyhow::Result<ActionDistribution> {
-        let Some(z) = self.z.clone() else { bail!("Agent::step before Agent::reset") };
+        let Some(z) = self.z.clone() else {
+            bail!("Agent::step before Agent::reset")
+        };
         let tokens = self.model.observe(self.patches(&[observation])?);
         let (log_probs, memory) = self.model.policy(z, tokens, &self.memory);
         self.memory = memory;
@@ -156,7 +185,9 @@ impl Agent {
 
     fn distribution(&self, log_probs: Tensor<4>) -> ActionDistribution {
         let bins = Bins::of(&self.config);
-        let probs: Vec<f32> = softmax(log_probs.clone(), 3).try_into_vec_as::<f32>().expect("f32");
+        let probs: Vec<f32> = softmax(log_probs.clone(), 3)
+            .try_into_vec_as::<f32>()
+            .expect("f32");
         let logs: Vec<f32> = log_probs.try_into_vec_as::<f32>().expect("f32");
         let n = bins.count;
         ActionDistribution {
@@ -170,13 +201,20 @@ impl Agent {
     pub fn patches(&self, frames: &[&Frame]) -> anyhow::Result<Tensor<3>> {
         let size = self.config.image_size;
         for f in frames {
-            ensure!(f.width as usize == size && f.height as usize == size,
-                "frame is {}x{}, the model expects {size}x{size}", f.width, f.height);
+            ensure!(
+                f.width as usize == size && f.height as usize == size,
+                "frame is {}x{}, the model expects {size}x{size}",
+                f.width,
+                f.height
+            );
         }
         let rgb: Vec<&[u8]> = frames.iter().map(|f| f.rgb.as_slice()).collect();
         let data = patchify(&rgb, size, self.config.patch_size);
         let shape = [frames.len(), self.config.patches(), self.config.patch_dim()];
-        Ok(Tensor::from_data(TensorData::new(data, shape), &self.device))
+        Ok(Tensor::from_data(
+            TensorData::new(data, shape),
+            &self.device,
+        ))
     }
 }
 
@@ -185,7 +223,9 @@ pub fn subsample(len: usize, limit: usize) -> Vec<usize> {
     if len <= limit {
         return (0..len).collect();
     }
-    (0..limit).map(|i| i * (len - 1) / (limit - 1).max(1)).collect()
+    (0..limit)
+        .map(|i| i * (len - 1) / (limit - 1).max(1))
+        .collect()
 }
 
 fn to_latent(g: &Gaussian) -> Latent {
@@ -196,5 +236,8 @@ fn to_latent(g: &Gaussian) -> Latent {
 }
 
 fn argmax(p: &[f32]) -> usize {
-    p.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |(i, _)| i)
+    p.iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .map_or(0, |(i, _)| i)
 }

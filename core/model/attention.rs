@@ -32,7 +32,13 @@ impl Attention {
     /// Projections for `d_model`-wide tokens split into `heads`.
     pub fn new(d_model: usize, heads: usize, device: &Device) -> Self {
         let linear = || LinearConfig::new(d_model, d_model).init(device);
-        Self { query: linear(), key: linear(), value: linear(), output: linear(), heads }
+        Self {
+            query: linear(),
+            key: linear(),
+            value: linear(),
+            output: linear(),
+            heads,
+        }
     }
 
     /// Keys and values of `context`.
@@ -51,7 +57,12 @@ impl Attention {
     /// # Shapes
     /// - x: `[batch, time_q, d_model]`, context: `[batch, time_k, d_model]`
     /// - mask: `[batch, time_q, time_k]`, true where a key is hidden from a query
-    pub fn forward(&self, x: Tensor<3>, context: Tensor<3>, mask: Option<Tensor<3, Bool>>) -> Tensor<3> {
+    pub fn forward(
+        &self,
+        x: Tensor<3>,
+        context: Tensor<3>,
+        mask: Option<Tensor<3, Bool>>,
+    ) -> Tensor<3> {
         let kv = self.key_value(context);
         self.attend(x, &kv, None, mask)
     }
@@ -89,6 +100,7 @@ impl Attention {
 
     fn split(&self, x: Tensor<3>) -> Tensor<4> {
         let [batch, time, d_model] = x.dims();
-        x.reshape([batch, time, self.heads, d_model / self.heads]).swap_dims(1, 2)
+        x.reshape([batch, time, self.heads, d_model / self.heads])
+            .swap_dims(1, 2)
     }
 }

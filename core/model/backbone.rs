@@ -39,7 +39,11 @@ impl Backbone {
 
 /// A learned table initialised like ViT's position embeddings (N(0, 0.02)).
 pub fn learned(shape: [usize; 2], device: &Device) -> Param<Tensor<2>> {
-    Param::from_tensor(Tensor::random(shape, Distribution::Normal(0.0, 0.02), device))
+    Param::from_tensor(Tensor::random(
+        shape,
+        Distribution::Normal(0.0, 0.02),
+        device,
+    ))
 }
 
 /// Pixels are centred and scaled so that patch embeddings start near unit scale.
@@ -54,12 +58,20 @@ pub fn patchify(frames: &[&[u8]], size: usize, patch: usize) -> Vec<f32> {
     let per_side = size / patch;
     let mut out = Vec::with_capacity(frames.len() * size * size * 3);
     for frame in frames {
-        assert_eq!(frame.len(), size * size * 3, "frame is not {size}x{size} RGB");
+        assert_eq!(
+            frame.len(),
+            size * size * 3,
+            "frame is not {size}x{size} RGB"
+        );
         for py in 0..per_side {
             for px in 0..per_side {
                 for y in py * patch..(py + 1) * patch {
-                    let row = &frame[(y * size + px * patch) * 3..(y * size + (px + 1) * patch) * 3];
-                    out.extend(row.iter().map(|&v| (v as f32 / 255.0 - PIXEL_MEAN) / PIXEL_STD));
+                    let row =
+                        &frame[(y * size + px * patch) * 3..(y * size + (px + 1) * patch) * 3];
+                    out.extend(
+                        row.iter()
+                            .map(|&v| (v as f32 / 255.0 - PIXEL_MEAN) / PIXEL_STD),
+                    );
                 }
             }
         }

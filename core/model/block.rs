@@ -77,9 +77,17 @@ pub struct Stack {
 
 impl Stack {
     /// `layers` blocks of width `d_model`.
-    pub fn new(layers: usize, d_model: usize, heads: usize, mlp_ratio: usize, device: &Device) -> Self {
+    pub fn new(
+        layers: usize,
+        d_model: usize,
+        heads: usize,
+        mlp_ratio: usize,
+        device: &Device,
+    ) -> Self {
         Self {
-            blocks: (0..layers).map(|_| Block::new(d_model, heads, mlp_ratio, device)).collect(),
+            blocks: (0..layers)
+                .map(|_| Block::new(d_model, heads, mlp_ratio, device))
+                .collect(),
             norm: LayerNormConfig::new(d_model).init(device),
         }
     }
@@ -97,5 +105,8 @@ impl Stack {
 /// is padding.
 pub fn padding_mask(valid: Tensor<2, Bool>) -> Tensor<3, Bool> {
     let [batch, time] = valid.dims();
-    valid.bool_not().unsqueeze_dim::<3>(1).expand([batch, time, time])
+    valid
+        .bool_not()
+        .unsqueeze_dim::<3>(1)
+        .expand([batch, time, time])
 }

@@ -14,9 +14,9 @@ use burn::store::{FloatCastAdapter, ModuleSnapshot, SafetensorsStore};
 use burn::tensor::{DType, Device, Tensor};
 use serde::{Deserialize, Serialize};
 
+use super::Groot;
 use super::config::Config;
 use super::text::{TOKENIZER_FILE, WordPieces};
-use super::Groot;
 use crate::data::write::PendingDir;
 
 /// The run's config.
@@ -61,7 +61,11 @@ impl Run {
         }
         let config = Config::load(&dir.join(CONFIG_FILE))?;
         let tokenizer = WordPieces::load(&dir.join(TOKENIZER_FILE))?;
-        Ok(Self { dir: dir.to_path_buf(), config, tokenizer })
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            config,
+            tokenizer,
+        })
     }
 
     /// The checkpoint directory, if one was written (also after a crash between the two
@@ -72,10 +76,17 @@ impl Run {
             return Some(current);
         }
         let prefix = format!(".{CHECKPOINT_DIR}.partial-");
-        std::fs::read_dir(&self.dir).ok()?.flatten().map(|e| e.path()).find(|p| {
-            let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-            name.starts_with(&prefix) && name.ends_with(".old") && p.join(STATE_FILE).is_file()
-        })
+        std::fs::read_dir(&self.dir)
+            .ok()?
+            .flatten()
+            .map(|e| e.path())
+            .find(|p| {
+                let name = p
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_default();
+                name.starts_with(&prefix) && name.ends_with(".old") && p.join(STATE_FILE).is_file()
+            })
     }
 
     /// The checkpoint directory, or an error saying there is none.
@@ -105,17 +116,25 @@ impl Groot {
 pub fn load_optimizer(optimizer: ModuleOptimizer, ckpt: &Path) -> anyhow::Result<ModuleOptimizer> {
     let path = ckpt.join(OPTIMIZER_FILE);
     if !path.is_file() {
-        bail!("{}: missing optimiser state (an exported checkpoint cannot be resumed)", path.display());
+        bail!(
+            "{}: missing optimiser state (an exported checkpoint cannot be resumed)",
+            path.display()
+        );
     }
-    optimizer
-        .load(&path)
-        .map_err(|e| anyhow::anyhow!("{}: unreadable optimiser state: {}", path.display(), one_line(&e.to_string())))
+    optimizer.load(&path).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: unreadable optimiser state: {}",
+            path.display(),
+            one_line(&e.to_string())
+        )
+    })
 }
 
 /// Reads a checkpoint's `state.json`.
 pub fn read_state(ckpt: &Path) -> anyhow::Result<TrainState> {
     let path = ckpt.join(STATE_FILE);
-    let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("{}: not a training state", path.display()))
 }
 
@@ -136,22 +155,37 @@ pub fn load_weights(mut model: Groot, path: &Path) -> anyhow::Result<Groot> {
     if !path.is_file() {
         bail!("{}: missing weights file", path.display());
     }
-    let mut store = SafetensorsStore::from_file(path).with_from_adapter(FloatCastAdapter::to(DType::F32));
+    let mut store =
+        SafetensorsStore::from_file(path).with_from_adapter(FloatCastAdapter::to(DType::F32));
     let result = model.load_from(&mut store).map_err(|e| {
         let message = e.to_string();
         match first_mismatch(&message) {
             Some(m) => anyhow::anyhow!("{}: weights disagree with the config: {m}", path.display()),
-            None => anyhow::anyhow!("{}: unreadable weights: {}", path.display(), one_line(&message)),
+            None => anyhow::anyhow!(
+                "{}: unreadable weights: {}",
+                path.display(),
+                one_line(&message)
+            ),
         }
     })?;
     if let Some(e) = result.errors.first() {
-        bail!("{}: weights disagree with the config: {}", path.display(), one_line(&format!("{e:?}")));
+        bail!(
+            "{}: weights disagree with the config: {}",
+            path.display(),
+            one_line(&format!("{e:?}"))
+        );
     }
     if let Some((name, _)) = result.missing.first() {
-        bail!("{}: weights disagree with the config: tensor {name} is missing", path.display());
+        bail!(
+            "{}: weights disagree with the config: tensor {name} is missing",
+            path.display()
+        );
     }
     if let Some(name) = result.unused.first() {
-        bail!("{}: weights disagree with the config: unexpected tensor {name}", path.display());
+        bail!(
+            "{}: weights disagree with the config: unexpected tensor {name}",
+            path.display()
+        );
     }
     Ok(model)
 }
@@ -167,7 +201,9 @@ pub fn write_checkpoint(
     save_weights(model, &pending.path().join(WEIGHTS_FILE), false)?;
     if let Some(optimizer) = optimizer {
         let path = pending.path().join(OPTIMIZER_FILE);
-        optimizer.save(&path).map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", path.display()))?;
+        optimizer
+            .save(&path)
+            .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", path.display()))?;
     }
     pending.write_file(STATE_FILE, serde_json::to_string_pretty(state)?.as_bytes())?;
     pending.commit()
@@ -196,7 +232,9 @@ impl ModuleMapper for StableIds {
 }
 
 fn fnv1a(text: &str) -> u64 {
-    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
+    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    })
 }
 
 /// "tensor P is [..] in the file, the config makes [..] (and N more)" from a store error.
@@ -211,8 +249,16 @@ fn first_mismatch(message: &str) -> Option<String> {
         let close = rest[open..].find(']')? + open;
         Some(rest[open..=close].to_string())
     };
-    let more = if count > 1 { format!(" (and {} more)", count - 1) } else { String::new() };
-    Some(format!("tensor {path} is {} in the file, the config makes {}{more}", dims("found")?, dims("expected")?))
+    let more = if count > 1 {
+        format!(" (and {} more)", count - 1)
+    } else {
+        String::new()
+    };
+    Some(format!(
+        "tensor {path} is {} in the file, the config makes {}{more}",
+        dims("found")?,
+        dims("expected")?
+    ))
 }
 
 fn one_line(s: &str) -> String {
@@ -229,14 +275,18 @@ pub fn export(run: &Run, out: &Path, half: bool) -> anyhow::Result<TrainState> {
     let pending = PendingDir::create(out, true)?;
     for name in [CONFIG_FILE, TOKENIZER_FILE, METRICS_FILE] {
         let from = run.dir.join(name);
-        let bytes = std::fs::read(&from).with_context(|| format!("{}: cannot read", from.display()))?;
+        let bytes =
+            std::fs::read(&from).with_context(|| format!("{}: cannot read", from.display()))?;
         pending.write_file(name, &bytes)?;
     }
     let inner = pending.path().join(CHECKPOINT_DIR);
     std::fs::create_dir(&inner).with_context(|| format!("{}: cannot create", inner.display()))?;
     save_weights(&model, &inner.join(WEIGHTS_FILE), half)?;
-    std::fs::write(inner.join(STATE_FILE), serde_json::to_string_pretty(&state)?)
-        .with_context(|| format!("{}: cannot write", inner.display()))?;
+    std::fs::write(
+        inner.join(STATE_FILE),
+        serde_json::to_string_pretty(&state)?,
+    )
+    .with_context(|| format!("{}: cannot write", inner.display()))?;
     pending.commit()?;
     Ok(state)
 }

@@ -120,7 +120,8 @@ impl Config {
 
     /// Parses and checks TOML text.
     pub fn parse(text: &str) -> anyhow::Result<Self> {
-        let config: Config = toml::from_str(text).map_err(|e| anyhow::anyhow!("{}", one_line(&e.to_string())))?;
+        let config: Config =
+            toml::from_str(text).map_err(|e| anyhow::anyhow!("{}", one_line(&e.to_string())))?;
         config.check()?;
         Ok(config)
     }
@@ -133,22 +134,48 @@ impl Config {
     /// Rejects sizes the modules cannot be built with.
     pub fn check(&self) -> anyhow::Result<()> {
         let m = &self.model;
-        ensure!(m.patch_size > 0 && m.image_size % m.patch_size == 0,
-            "image_size {} is not a multiple of patch_size {}", m.image_size, m.patch_size);
-        ensure!(m.heads > 0 && m.d_model % m.heads == 0,
-            "d_model {} is not a multiple of heads {}", m.d_model, m.heads);
-        ensure!(m.z_dim > 0 && m.mlp_ratio > 0, "z_dim and mlp_ratio must be positive");
-        ensure!(m.action_bins >= 2, "action_bins must be at least 2, got {}", m.action_bins);
+        ensure!(
+            m.patch_size > 0 && m.image_size.is_multiple_of(m.patch_size),
+            "image_size {} is not a multiple of patch_size {}",
+            m.image_size,
+            m.patch_size
+        );
+        ensure!(
+            m.heads > 0 && m.d_model.is_multiple_of(m.heads),
+            "d_model {} is not a multiple of heads {}",
+            m.d_model,
+            m.heads
+        );
+        ensure!(
+            m.z_dim > 0 && m.mlp_ratio > 0,
+            "z_dim and mlp_ratio must be positive"
+        );
+        ensure!(
+            m.action_bins >= 2,
+            "action_bins must be at least 2, got {}",
+            m.action_bins
+        );
         ensure!(m.action_range > 0.0, "action_range must be positive");
-        ensure!(m.memory >= 1 && m.video_max_len >= 1 && m.text_max_len >= 3,
-            "memory, video_max_len and text_max_len must be positive (text_max_len >= 3)");
+        ensure!(
+            m.memory >= 1 && m.video_max_len >= 1 && m.text_max_len >= 3,
+            "memory, video_max_len and text_max_len must be positive (text_max_len >= 3)"
+        );
         let t = &self.train;
-        ensure!(t.segment >= 2 && t.segment <= m.video_max_len,
-            "segment {} must be in 2..=video_max_len ({})", t.segment, m.video_max_len);
+        ensure!(
+            t.segment >= 2 && t.segment <= m.video_max_len,
+            "segment {} must be in 2..=video_max_len ({})",
+            t.segment,
+            m.video_max_len
+        );
         ensure!(t.batch >= 1, "batch must be positive");
-        ensure!(t.lr > 0.0 && t.warmup >= 1, "lr and warmup must be positive");
-        ensure!(t.clip_norm > 0.0 && t.checkpoint_every >= 1,
-            "clip_norm and checkpoint_every must be positive");
+        ensure!(
+            t.lr > 0.0 && t.warmup >= 1,
+            "lr and warmup must be positive"
+        );
+        ensure!(
+            t.clip_norm > 0.0 && t.checkpoint_every >= 1,
+            "clip_norm and checkpoint_every must be positive"
+        );
         Ok(())
     }
 }

@@ -83,8 +83,15 @@ impl Decoder {
             };
             let [heads, _] = layer.bias.dims();
             let keys = past + chunk;
-            let bias = layer.bias.val().select(1, distance.clone()).reshape([heads, chunk, keys]);
-            x = x + layer.block.attn.attend(h, &kv, Some(bias), Some(mask.clone()));
+            let bias = layer
+                .bias
+                .val()
+                .select(1, distance.clone())
+                .reshape([heads, chunk, keys]);
+            x = x + layer
+                .block
+                .attn
+                .attend(h, &kv, Some(bias), Some(mask.clone()));
             x = layer.block.feed_forward(x);
             next.layers.push(self.keep_last(kv));
         }
@@ -93,7 +100,13 @@ impl Decoder {
 
     /// Clamped distances (flattened `[chunk, keys]`) and the mask `[batch, chunk, keys]`
     /// hiding keys in the future or more than `memory` steps back.
-    fn window(&self, past: usize, chunk: usize, batch: usize, device: &Device) -> (Tensor<1, Int>, Tensor<3, Bool>) {
+    fn window(
+        &self,
+        past: usize,
+        chunk: usize,
+        batch: usize,
+        device: &Device,
+    ) -> (Tensor<1, Int>, Tensor<3, Bool>) {
         let keys = past + chunk;
         let mut distance = Vec::with_capacity(chunk * keys);
         let mut hidden = Vec::with_capacity(chunk * keys);
@@ -116,6 +129,9 @@ impl Decoder {
             return kv;
         }
         let start = len - self.memory;
-        KeyValue { key: kv.key.narrow(2, start, self.memory), value: kv.value.narrow(2, start, self.memory) }
+        KeyValue {
+            key: kv.key.narrow(2, start, self.memory),
+            value: kv.value.narrow(2, start, self.memory),
+        }
     }
 }

@@ -41,7 +41,13 @@ impl InstructionEncoder {
             markers: learned([3, d], device),
             position: learned([max_len, d], device),
             summary: learned([1, d], device),
-            stack: Stack::new(config.encoder_layers, d, config.heads, config.mlp_ratio, device),
+            stack: Stack::new(
+                config.encoder_layers,
+                d,
+                config.heads,
+                config.mlp_ratio,
+                device,
+            ),
             head: LinearConfig::new(d, 2 * config.z_dim).init(device),
         }
     }
@@ -51,24 +57,47 @@ impl InstructionEncoder {
     /// # Shapes
     /// - tokens: `[batch, len, d_model]`; valid: `[batch, len]` (false on padding)
     /// - returns mu and log-variance, `[batch, z_dim]` each
-    pub fn forward(&self, tokens: Tensor<3>, valid: Tensor<2, Bool>, modality: Modality) -> Gaussian {
+    pub fn forward(
+        &self,
+        tokens: Tensor<3>,
+        valid: Tensor<2, Bool>,
+        modality: Modality,
+    ) -> Gaussian {
         let [batch, len, d] = tokens.dims();
         let m = modality as usize;
         let marker = self.markers.val().slice(m..m + 1).unsqueeze_dim::<3>(0);
         let position = self.position.val().slice(0..len).unsqueeze_dim(0);
         let x = tokens + marker + position;
-        let summary = self.summary.val().unsqueeze_dim::<3>(0).expand([batch, 1, d]);
+        let summary = self
+            .summary
+            .val()
+            .unsqueeze_dim::<3>(0)
+            .expand([batch, 1, d]);
         let x = Tensor::cat(vec![summary, x], 1); // [batch, 1 + len, d]
-        let valid = Tensor::cat(vec![Tensor::<2, Bool>::full([batch, 1], true, &valid.device()), valid], 1);
+        let valid = Tensor::cat(
+            vec![
+                Tensor::<2, Bool>::full([batch, 1], true, &valid.device()),
+                valid,
+            ],
+            1,
+        );
         let out = self.stack.forward(x, Some(padding_mask(valid)));
-        let params = self.head.forward(out.slice([0..batch, 0..1]).squeeze_dim::<2>(1));
+        let params = self
+            .head
+            .forward(out.slice([0..batch, 0..1]).squeeze_dim::<2>(1));
         let [mu, log_var] = split_half(params);
-        Gaussian { mu, log_var: log_var.clamp(LOG_VAR_MIN, LOG_VAR_MAX) }
+        Gaussian {
+            mu,
+            log_var: log_var.clamp(LOG_VAR_MIN, LOG_VAR_MAX),
+        }
     }
 }
 
 fn split_half(x: Tensor<2>) -> [Tensor<2>; 2] {
     let [batch, width] = x.dims();
     let half = width / 2;
-    [x.clone().slice([0..batch, 0..half]), x.slice([0..batch, half..width])]
+    [
+        x.clone().slice([0..batch, 0..half]),
+        x.slice([0..batch, half..width]),
+    ]
 }

@@ -27,7 +27,9 @@ impl PreFusion {
             query: LinearConfig::new(config.z_dim, d).init(device),
             norm_kv: LayerNormConfig::new(d).init(device),
             attn: Attention::new(d, config.heads, device),
-            spatial: config.spatial_readout.then(|| LinearConfig::new(config.patches() * d, d).init(device)),
+            spatial: config
+                .spatial_readout
+                .then(|| LinearConfig::new(config.patches() * d, d).init(device)),
             norm: LayerNormConfig::new(d).init(device),
         }
     }
@@ -41,7 +43,11 @@ impl PreFusion {
         let [batch, _] = z.dims();
         let [frames, _, d] = patch_tokens.dims();
         let time = frames / batch;
-        let q = self.query.forward(z).unsqueeze_dim::<3>(1).expand([batch, time, d]);
+        let q = self
+            .query
+            .forward(z)
+            .unsqueeze_dim::<3>(1)
+            .expand([batch, time, d]);
         let q = q.reshape([frames, 1, d]);
         let [_, patches, _] = patch_tokens.dims();
         let kv = self.norm_kv.forward(patch_tokens);

@@ -23,7 +23,10 @@ pub struct Gaussian {
 impl Gaussian {
     /// The standard normal, shaped like `self`.
     pub fn standard_like(&self) -> Self {
-        Self { mu: self.mu.zeros_like(), log_var: self.log_var.zeros_like() }
+        Self {
+            mu: self.mu.zeros_like(),
+            log_var: self.log_var.zeros_like(),
+        }
     }
 
     /// The reparameterised sample `mu + sigma * eps`, with `eps ~ N(0, I)` given.
@@ -33,12 +36,18 @@ impl Gaussian {
 
     /// The same distributions with gradients stopped (the paper's sg[.]).
     pub fn detach(&self) -> Self {
-        Self { mu: self.mu.clone().detach(), log_var: self.log_var.clone().detach() }
+        Self {
+            mu: self.mu.clone().detach(),
+            log_var: self.log_var.clone().detach(),
+        }
     }
 
     /// Rows `start..end` of the batch.
     pub fn rows(&self, start: usize, end: usize) -> Self {
-        Self { mu: self.mu.clone().slice(start..end), log_var: self.log_var.clone().slice(start..end) }
+        Self {
+            mu: self.mu.clone().slice(start..end),
+            log_var: self.log_var.clone().slice(start..end),
+        }
     }
 
     /// KL(self || other) per row, in nats: `[batch]`.
@@ -63,8 +72,9 @@ impl Gaussian {
     /// `log self(z)` per row, for given points `z`: `[batch]`.
     pub fn log_prob(&self, z: Tensor<2>) -> Tensor<1> {
         let var = self.log_var.clone().exp();
-        let per_dim = ((z - self.mu.clone()).square() / var + self.log_var.clone().add_scalar(LN_2PI))
-            .mul_scalar(-0.5);
+        let per_dim = ((z - self.mu.clone()).square() / var
+            + self.log_var.clone().add_scalar(LN_2PI))
+        .mul_scalar(-0.5);
         per_dim.sum_dim(1).squeeze_dim(1)
     }
 }

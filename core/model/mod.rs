@@ -119,7 +119,12 @@ impl Groot {
     /// # Shapes
     /// - z: `[batch, z_dim]`; patch_tokens: `[batch * chunk, patches, d_model]`
     /// - returns `[batch, chunk, AXES, bins]`
-    pub fn policy(&self, z: Tensor<2>, patch_tokens: Tensor<3>, memory: &Memory) -> (Tensor<4>, Memory) {
+    pub fn policy(
+        &self,
+        z: Tensor<2>,
+        patch_tokens: Tensor<3>,
+        memory: &Memory,
+    ) -> (Tensor<4>, Memory) {
         let fused = self.pre_fusion.forward(z, patch_tokens); // [batch, chunk, d_model]
         let (hidden, memory) = self.decoder.forward(fused, memory);
         (self.action_head.forward(hidden), memory)

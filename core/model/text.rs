@@ -45,9 +45,12 @@ impl WordPieces {
 
     /// The bundled tokenizer.
     pub fn load_bundled() -> Self {
-        let mut tokenizer = tokenizers::Tokenizer::from_bytes(Self::BUNDLED).expect("the bundled tokenizer parses");
+        let mut tokenizer =
+            tokenizers::Tokenizer::from_bytes(Self::BUNDLED).expect("the bundled tokenizer parses");
         tokenizer.with_padding(None);
-        tokenizer.with_truncation(None).expect("no truncation is valid");
+        tokenizer
+            .with_truncation(None)
+            .expect("no truncation is valid");
         Self { tokenizer }
     }
 
@@ -88,7 +91,13 @@ impl TextEncoder {
         Self {
             embedding: EmbeddingConfig::new(vocab, d).init(device),
             position: learned([config.text_max_len, d], device),
-            stack: Stack::new(config.text_layers, d, config.heads, config.mlp_ratio, device),
+            stack: Stack::new(
+                config.text_layers,
+                d,
+                config.heads,
+                config.mlp_ratio,
+                device,
+            ),
         }
     }
 

@@ -17,7 +17,8 @@ use groot_core::train::optim::{adamw, grad_norms};
 use groot_core::train::{Corpus, Segment, TrainOptions, terms, train};
 
 fn tiny() -> Config {
-    Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/configs/tiny.toml")).unwrap()
+    Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/configs/tiny.toml"))
+        .unwrap()
 }
 
 /// A small 16x16 dataset shared by the tests of this file.
@@ -30,7 +31,11 @@ fn dataset() -> &'static Path {
             episodes: 12,
             label_fraction: 0.5,
             seed: 3,
-            tabletop: TabletopConfig { width: 16, height: 16, ..TabletopConfig::default() },
+            tabletop: TabletopConfig {
+                width: 16,
+                height: 16,
+                ..TabletopConfig::default()
+            },
             episodes_per_shard: 6,
             ..GenConfig::default()
         };
@@ -46,7 +51,10 @@ fn corpus(config: &Config) -> Corpus {
 }
 
 fn tokenizer() -> WordPieces {
-    WordPieces::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/tokenizer/tokenizer.json")).unwrap()
+    WordPieces::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/tokenizer/tokenizer.json"),
+    )
+    .unwrap()
 }
 
 /// burn's CPU random generator is global: tests that initialise models take turns, so that
@@ -83,12 +91,21 @@ fn kl_matches_a_monte_carlo_estimate() {
     let exact = values(q.kl(&p))[0];
     let n = 200_000;
     let eps = Tensor::<2>::random([n, 3], Distribution::Normal(0.0, 1.0), &device);
-    let wide = |g: &Gaussian| Gaussian { mu: g.mu.clone().expand([n, 3]), log_var: g.log_var.clone().expand([n, 3]) };
+    let wide = |g: &Gaussian| Gaussian {
+        mu: g.mu.clone().expand([n, 3]),
+        log_var: g.log_var.clone().expand([n, 3]),
+    };
     let (q, p) = (wide(&q), wide(&p));
     let z = q.sample(eps);
     let estimate = values((q.log_prob(z.clone()) - p.log_prob(z)).mean())[0];
-    assert!((exact - estimate).abs() < 0.02, "closed form {exact}, Monte Carlo {estimate}");
-    assert!(exact > 0.5, "the two Gaussians differ, so KL is well above 0: {exact}");
+    assert!(
+        (exact - estimate).abs() < 0.02,
+        "closed form {exact}, Monte Carlo {estimate}"
+    );
+    assert!(
+        exact > 0.5,
+        "the two Gaussians differ, so KL is well above 0: {exact}"
+    );
 }
 
 #[test]
@@ -99,21 +116,43 @@ fn alignment_term_matches_a_monte_carlo_estimate() {
     let label = gaussian(&[-0.5, 0.2, 0.3], &[-1.0, 0.1, -0.3], &device);
     let exact = values(video.expected_nll(&label))[0];
     let n = 200_000;
-    let z = Gaussian { mu: label.mu.clone().expand([n, 3]), log_var: label.log_var.clone().expand([n, 3]) }
-        .sample(Tensor::random([n, 3], Distribution::Normal(0.0, 1.0), &device));
-    let wide = Gaussian { mu: video.mu.clone().expand([n, 3]), log_var: video.log_var.clone().expand([n, 3]) };
+    let z = Gaussian {
+        mu: label.mu.clone().expand([n, 3]),
+        log_var: label.log_var.clone().expand([n, 3]),
+    }
+    .sample(Tensor::random(
+        [n, 3],
+        Distribution::Normal(0.0, 1.0),
+        &device,
+    ));
+    let wide = Gaussian {
+        mu: video.mu.clone().expand([n, 3]),
+        log_var: video.log_var.clone().expand([n, 3]),
+    };
     let estimate = -values(wide.log_prob(z).mean())[0];
-    assert!((exact - estimate).abs() < 0.02, "closed form {exact}, Monte Carlo {estimate}");
+    assert!(
+        (exact - estimate).abs() < 0.02,
+        "closed form {exact}, Monte Carlo {estimate}"
+    );
 }
 
 /// A batch of fixed segments: the first `labeled` train through their label.
-fn batch(config: &Config, corpus: &Corpus, labeled: usize, device: &Device) -> groot_core::train::Batch {
+fn batch(
+    config: &Config,
+    corpus: &Corpus,
+    labeled: usize,
+    device: &Device,
+) -> groot_core::train::Batch {
     let time = config.train.segment;
     let segments: Vec<Segment> = (0..config.train.batch)
         .map(|b| {
             let episode = b * 3 % corpus.len();
             let len = corpus.episode(episode).length().min(time);
-            Segment { episode, start: 0, len }
+            Segment {
+                episode,
+                start: 0,
+                len,
+            }
         })
         .collect();
     let eps = vec![0.5; config.train.batch * config.model.z_dim];
@@ -130,10 +169,26 @@ fn alignment_gradients_reach_the_video_encoder_and_not_the_text_branch() {
     let out = terms(&model, &batch, Objective::Full, &config.train);
     let grads = out.align_nll.unwrap().sum().backward();
     let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
-    let total = |prefix: &str| norms.iter().filter(|(p, _)| p.starts_with(prefix)).map(|(_, n)| n).sum::<f32>();
-    assert!(total("backbone") > 0.0, "the video path is trained: {norms:?}");
-    assert!(total("encoder") > 0.0, "the shared encoder is trained through the video");
-    assert_eq!(total("text"), 0.0, "sg[e(z|w)]: no gradient into the text transformer");
+    let total = |prefix: &str| {
+        norms
+            .iter()
+            .filter(|(p, _)| p.starts_with(prefix))
+            .map(|(_, n)| n)
+            .sum::<f32>()
+    };
+    assert!(
+        total("backbone") > 0.0,
+        "the video path is trained: {norms:?}"
+    );
+    assert!(
+        total("encoder") > 0.0,
+        "the shared encoder is trained through the video"
+    );
+    assert_eq!(
+        total("text"),
+        0.0,
+        "sg[e(z|w)]: no gradient into the text transformer"
+    );
 
     // The BC of the same labeled segments does train the text branch.
     let out = terms(&model, &batch, Objective::Full, &config.train);
@@ -163,8 +218,14 @@ fn prior_ignores_frames_after_the_first() {
     for f in &mut b[1..] {
         *f = corpus.episode(1).frame(3);
     }
-    assert_eq!(agent.encode_prior(&a[0]).unwrap(), agent.encode_prior(&b[0]).unwrap());
-    let (pa, pb) = (agent.encode_video(&a).unwrap(), agent.encode_video(&b).unwrap());
+    assert_eq!(
+        agent.encode_prior(&a[0]).unwrap(),
+        agent.encode_prior(&b[0]).unwrap()
+    );
+    let (pa, pb) = (
+        agent.encode_video(&a).unwrap(),
+        agent.encode_video(&b).unwrap(),
+    );
     assert_ne!(pa.mu, pb.mu, "the posterior does see the later frames");
 }
 
@@ -187,8 +248,15 @@ fn decoder_is_causal() {
     b[5] = corpus.episode(2).frame(4);
     let (la, lb) = (full_forward(&agent, &z, &a), full_forward(&agent, &z, &b));
     let per_step = la.len() / 8;
-    assert_eq!(la[..5 * per_step], lb[..5 * per_step], "steps before 5 do not see frame 5");
-    assert_ne!(la[5 * per_step..6 * per_step], lb[5 * per_step..6 * per_step]);
+    assert_eq!(
+        la[..5 * per_step],
+        lb[..5 * per_step],
+        "steps before 5 do not see frame 5"
+    );
+    assert_ne!(
+        la[5 * per_step..6 * per_step],
+        lb[5 * per_step..6 * per_step]
+    );
 }
 
 #[test]
@@ -198,9 +266,14 @@ fn stepping_through_memory_matches_the_full_causal_forward() {
     let mut agent = agent(&config, model(&config, &Device::flex()));
     // Longer than the memory, so the window slides.
     let count = config.model.memory * 2 + 3;
-    let episode = (0..corpus.len()).find(|&e| corpus.episode(e).length() + 1 >= count).unwrap();
+    let episode = (0..corpus.len())
+        .find(|&e| corpus.episode(e).length() + 1 >= count)
+        .unwrap();
     let video = frames(&config, &corpus, episode, count);
-    let z = agent.encode_text("push the red moon to the left").unwrap().mu;
+    let z = agent
+        .encode_text("push the red moon to the left")
+        .unwrap()
+        .mu;
     let full = full_forward(&agent, &z, &video);
     agent.reset(&z).unwrap();
     let mut stepped = Vec::new();
@@ -210,9 +283,16 @@ fn stepping_through_memory_matches_the_full_causal_forward() {
             stepped.extend(axis);
         }
     }
-    let worst = full.iter().zip(&stepped).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    let worst = full
+        .iter()
+        .zip(&stepped)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
     assert_eq!(full.len(), stepped.len());
-    assert!(worst < 1e-4, "stepping differs from the full forward by {worst}");
+    assert!(
+        worst < 1e-4,
+        "stepping differs from the full forward by {worst}"
+    );
 }
 
 #[test]
@@ -225,14 +305,20 @@ fn a_tiny_model_overfits_a_handful_of_segments() {
     let steps: usize = batch.segments.iter().map(|s| s.len).sum();
     let mut optimizer = adamw(&config.train);
     let mut bc = f32::INFINITY;
-    let first = values(terms(&model, &batch, Objective::Full, &config.train).bc).iter().sum::<f32>() / steps as f32;
+    let first = values(terms(&model, &batch, Objective::Full, &config.train).bc)
+        .iter()
+        .sum::<f32>()
+        / steps as f32;
     for _ in 0..800 {
         let out = terms(&model, &batch, Objective::Full, &config.train);
         bc = values(out.bc.clone()).iter().sum::<f32>() / steps as f32;
         let grads = GradientsParams::from_grads(out.loss.backward(), &model);
         model = optimizer.step(1e-3, model, grads);
     }
-    assert!(first > 3.0, "an untrained model is near uniform over 11 bins per axis: {first}");
+    assert!(
+        first > 3.0,
+        "an untrained model is near uniform over 11 bins per axis: {first}"
+    );
     assert!(bc < 0.1, "BC per step after 800 steps: {bc} nats");
 }
 
@@ -256,7 +342,10 @@ fn parameter_ids_are_distinct_and_stable_across_builds() {
     unique.sort();
     unique.dedup();
     assert_eq!(unique.len(), a.len(), "every parameter has its own id");
-    assert_eq!(a, b, "optimiser state keyed by id finds its parameter in a new process");
+    assert_eq!(
+        a, b,
+        "optimiser state keyed by id finds its parameter in a new process"
+    );
 }
 
 fn train_options(out: &Path, steps: usize, resume: bool) -> TrainOptions {
@@ -276,7 +365,10 @@ fn a_resumed_run_continues_the_same_loss_curve() {
     let tmp = tempfile::tempdir().unwrap();
     let straight = tmp.path().join("straight");
     let mut expected = Vec::new();
-    train(&train_options(&straight, 10, false), |m| expected.push(m.loss)).unwrap();
+    train(&train_options(&straight, 10, false), |m| {
+        expected.push(m.loss)
+    })
+    .unwrap();
 
     let split = tmp.path().join("split");
     let mut got = Vec::new();
@@ -294,7 +386,11 @@ fn a_resumed_run_continues_the_same_loss_curve() {
     assert_eq!(got, expected, "the resumed curve is the uninterrupted one");
     let logged = groot_core::train::run::read_metrics(&split).unwrap();
     let steps: Vec<usize> = logged.iter().map(|m| m.step).collect();
-    assert_eq!(steps, (0..10).collect::<Vec<_>>(), "metrics.jsonl is cut back and continued");
+    assert_eq!(
+        steps,
+        (0..10).collect::<Vec<_>>(),
+        "metrics.jsonl is cut back and continued"
+    );
 }
 
 #[test]
@@ -342,7 +438,12 @@ fn bad_checkpoints_give_a_clear_error() {
     let other = tmp.path().join("other");
     std::fs::create_dir(&other).unwrap();
     for f in ["tokenizer.json", "checkpoint"] {
-        std::process::Command::new("cp").arg("-r").arg(run.join(f)).arg(&other).status().unwrap();
+        std::process::Command::new("cp")
+            .arg("-r")
+            .arg(run.join(f))
+            .arg(&other)
+            .status()
+            .unwrap();
     }
     let mut config = tiny();
     config.model.d_model = 48;
@@ -362,4 +463,3 @@ fn bad_checkpoints_give_a_clear_error() {
     assert!(e.contains("missing weights"), "{e}");
     let _ = TrainState::default();
 }
-

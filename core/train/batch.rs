@@ -56,18 +56,46 @@ pub struct Batch {
 
 impl Corpus {
     /// Loads every episode of `dataset` and tokenizes its instruction.
-    pub fn load(dataset: &Dataset, tokenizer: &WordPieces, model: &ModelConfig) -> anyhow::Result<Self> {
+    pub fn load(
+        dataset: &Dataset,
+        tokenizer: &WordPieces,
+        model: &ModelConfig,
+    ) -> anyhow::Result<Self> {
         let shape = dataset.shape();
-        ensure!(shape.width == model.image_size && shape.height == model.image_size,
+        ensure!(
+            shape.width == model.image_size && shape.height == model.image_size,
             "{}: frames are {}x{}, the config's image_size is {}",
-            dataset.dir().display(), shape.width, shape.height, model.image_size);
-        ensure!(!dataset.is_empty(), "{}: the dataset has no episodes", dataset.dir().display());
-        let mut corpus = Self { episodes: Vec::new(), tokens: Vec::new(), labeled: Vec::new(), unlabeled: Vec::new() };
+            dataset.dir().display(),
+            shape.width,
+            shape.height,
+            model.image_size
+        );
+        ensure!(
+            !dataset.is_empty(),
+            "{}: the dataset has no episodes",
+            dataset.dir().display()
+        );
+        let mut corpus = Self {
+            episodes: Vec::new(),
+            tokens: Vec::new(),
+            labeled: Vec::new(),
+            unlabeled: Vec::new(),
+        };
         for i in 0..dataset.len() {
             let episode = dataset.episode(i)?;
-            ensure!(episode.length() >= 1, "{}: episode {i} has no steps", dataset.dir().display());
-            corpus.tokens.push(tokenizer.encode(&episode.record.instruction, model.text_max_len)?);
-            if episode.record.labeled { corpus.labeled.push(i) } else { corpus.unlabeled.push(i) }
+            ensure!(
+                episode.length() >= 1,
+                "{}: episode {i} has no steps",
+                dataset.dir().display()
+            );
+            corpus
+                .tokens
+                .push(tokenizer.encode(&episode.record.instruction, model.text_max_len)?);
+            if episode.record.labeled {
+                corpus.labeled.push(i)
+            } else {
+                corpus.unlabeled.push(i)
+            }
             corpus.episodes.push(episode);
         }
         Ok(corpus)
@@ -99,39 +127,75 @@ impl Corpus {
             Objective::LanguageOnly => batch,
             Objective::Full | Objective::NoLDem => {
                 let n = (batch as f64 * self.label_fraction()).round() as usize;
-                if self.labeled.is_empty() { 0 } else { n.max(1).min(batch) }
+                if self.labeled.is_empty() {
+                    0
+                } else {
+                    n.max(1).min(batch)
+                }
             }
             _ => 0,
         };
-        ensure!(count == 0 || !self.labeled.is_empty(),
-            "objective {objective:?} needs labeled episodes, and this split has none");
-        ensure!(count == batch || !self.unlabeled.is_empty() || uses_all(objective),
-            "this split labels every episode: use a label fraction below 1 or objective language_only");
+        ensure!(
+            count == 0 || !self.labeled.is_empty(),
+            "objective {objective:?} needs labeled episodes, and this split has none"
+        );
+        ensure!(
+            count == batch || !self.unlabeled.is_empty() || uses_all(objective),
+            "this split labels every episode: use a label fraction below 1 or objective language_only"
+        );
         Ok(count)
     }
 
     /// The segments of training step `step`, how many lead labeled, and `batch * z_dim`
     /// noise draws: deterministic in (seed, step), so a resumed run
     /// sees the same batches as an uninterrupted one.
-    pub fn sample(&self, seed: u64, step: usize, objective: Objective, batch: usize, time: usize, z_dim: usize) -> anyhow::Result<(Vec<Segment>, usize, Vec<f32>)> {
+    pub fn sample(
+        &self,
+        seed: u64,
+        step: usize,
+        objective: Objective,
+        batch: usize,
+        time: usize,
+        z_dim: usize,
+    ) -> anyhow::Result<(Vec<Segment>, usize, Vec<f32>)> {
         let labeled = self.labeled_per_batch(objective, batch)?;
         let mut rng = ChaCha8Rng::seed_from_u64(derive(seed, STREAM_BATCH, step as u64));
         let all: Vec<usize> = (0..self.len()).collect();
-        let pool_rest = if uses_all(objective) { &all } else { &self.unlabeled };
+        let pool_rest = if uses_all(objective) {
+            &all
+        } else {
+            &self.unlabeled
+        };
         let mut segments = Vec::with_capacity(batch);
         for b in 0..batch {
-            let pool = if b < labeled { &self.labeled } else { pool_rest };
+            let pool = if b < labeled {
+                &self.labeled
+            } else {
+                pool_rest
+            };
             let episode = pool[rng.random_range(0..pool.len())];
             let length = self.episodes[episode].length();
             let start = rng.random_range(0..=length.saturating_sub(time));
-            segments.push(Segment { episode, start, len: time.min(length - start) });
+            segments.push(Segment {
+                episode,
+                start,
+                len: time.min(length - start),
+            });
         }
         let eps = (0..batch * z_dim).map(|_| normal(&mut rng)).collect();
         Ok((segments, labeled, eps))
     }
 
     /// Builds the tensors of a batch of segments.
-    pub fn batch(&self, segments: Vec<Segment>, labeled: usize, eps: &[f32], time: usize, model: &ModelConfig, device: &Device) -> Batch {
+    pub fn batch(
+        &self,
+        segments: Vec<Segment>,
+        labeled: usize,
+        eps: &[f32],
+        time: usize,
+        model: &ModelConfig,
+        device: &Device,
+    ) -> Batch {
         let n = segments.len();
         let frame_len = model.image_size * model.image_size * 3;
         let blank = vec![0u8; frame_len];
@@ -142,17 +206,28 @@ impl Corpus {
             let e = &self.episodes[s.episode];
             for t in 0..time {
                 let inside = t < s.len;
-                frames.push(if inside { row_frame(e, s.start + t, frame_len) } else { &blank });
+                frames.push(if inside {
+                    row_frame(e, s.start + t, frame_len)
+                } else {
+                    &blank
+                });
                 valid.push(inside);
                 mask.push(if inside { 1.0f32 } else { 0.0 });
-                let a = if inside { e.action(s.start + t) } else { [0.0; AXES] };
+                let a = if inside {
+                    e.action(s.start + t)
+                } else {
+                    [0.0; AXES]
+                };
                 actions.extend(a.iter().map(|&v| bins.index(v) as i64));
             }
         }
         let patches = patchify(&frames, model.image_size, model.patch_size);
         Batch {
             labeled,
-            patches: Tensor::from_data(TensorData::new(patches, [n * time, model.patches(), model.patch_dim()]), device),
+            patches: Tensor::from_data(
+                TensorData::new(patches, [n * time, model.patches(), model.patch_dim()]),
+                device,
+            ),
             valid: Tensor::from_data(TensorData::new(valid, [n, time]), device),
             step_mask: Tensor::from_data(TensorData::new(mask, [n, time]), device),
             actions: Tensor::from_data(TensorData::new(actions, [n, time, AXES]), device),
@@ -162,11 +237,19 @@ impl Corpus {
         }
     }
 
-    fn text(&self, segments: &[Segment], device: &Device) -> Option<(Tensor<2, Int>, Tensor<2, Bool>)> {
+    fn text(
+        &self,
+        segments: &[Segment],
+        device: &Device,
+    ) -> Option<(Tensor<2, Int>, Tensor<2, Bool>)> {
         if segments.is_empty() {
             return None;
         }
-        let len = segments.iter().map(|s| self.tokens[s.episode].len()).max().unwrap_or(1);
+        let len = segments
+            .iter()
+            .map(|s| self.tokens[s.episode].len())
+            .max()
+            .unwrap_or(1);
         let (mut ids, mut valid) = (Vec::new(), Vec::new());
         for s in segments {
             let t = &self.tokens[s.episode];
@@ -184,7 +267,10 @@ impl Corpus {
 
 /// Whether the objective samples from every episode, labels unused.
 fn uses_all(objective: Objective) -> bool {
-    matches!(objective, Objective::NoLLab | Objective::SelfSupervised | Objective::Unconditioned)
+    matches!(
+        objective,
+        Objective::NoLLab | Objective::SelfSupervised | Objective::Unconditioned
+    )
 }
 
 fn row_frame(e: &Episode, t: usize, n: usize) -> &[u8] {

@@ -65,12 +65,22 @@ pub fn terms(model: &Groot, batch: &Batch, objective: Objective, train: &TrainCo
     if let Some(kl) = &kl {
         total = total + kl.clone().sum().mul_scalar(train.beta1);
     }
-    Terms { loss: total.div_scalar(n as f32), bc, kl, align_nll }
+    Terms {
+        loss: total.div_scalar(n as f32),
+        bc,
+        kl,
+        align_nll,
+    }
 }
 
 /// z for every segment (label latents first), the KL of the unlabeled ones and the
 /// alignment NLL of the labeled ones.
-fn latents(model: &Groot, batch: &Batch, video: Tensor<3>, objective: Objective) -> (Tensor<2>, Option<Tensor<1>>, Option<Tensor<1>>) {
+fn latents(
+    model: &Groot,
+    batch: &Batch,
+    video: Tensor<3>,
+    objective: Objective,
+) -> (Tensor<2>, Option<Tensor<1>>, Option<Tensor<1>>) {
     let [n, time, d] = video.dims();
     let labeled = batch.labeled;
     let posterior = model.posterior(video.clone(), batch.valid.clone());
@@ -102,7 +112,9 @@ fn latents(model: &Groot, batch: &Batch, video: Tensor<3>, objective: Objective)
 pub fn behaviour_cloning(log_probs: Tensor<4>, batch: &Batch) -> Tensor<1> {
     let picked = log_probs.gather(3, batch.actions.clone().unsqueeze_dim(3)); // [n, time, axes, 1]
     let per_step = picked.sum_dims_squeeze::<2, usize>(&[2, 3]).neg(); // [n, time]
-    (per_step * batch.step_mask.clone()).sum_dim(1).squeeze_dim(1)
+    (per_step * batch.step_mask.clone())
+        .sum_dim(1)
+        .squeeze_dim(1)
 }
 
 /// R = BC / (BC + KL) of one segment: 0 is mechanical imitation, 1 posterior collapse.

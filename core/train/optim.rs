@@ -31,7 +31,10 @@ pub fn clip_global_norm(model: &Groot, grads: &mut GradientsParams, max_norm: f3
     model.visit(&mut squares);
     let norm = squares.total.sqrt() as f32;
     if norm > max_norm {
-        let mut scale = Scale { grads, factor: max_norm / (norm + 1e-6) };
+        let mut scale = Scale {
+            grads,
+            factor: max_norm / (norm + 1e-6),
+        };
         model.visit(&mut scale);
     }
     norm
@@ -66,7 +69,11 @@ impl ModuleVisitor for Scale<'_> {
 /// The L2 norm of each parameter's gradient, by module path (`backbone.stack...weight`);
 /// parameters without a gradient are absent.
 pub fn grad_norms(model: &Groot, grads: &GradientsParams) -> Vec<(String, f32)> {
-    let mut visitor = Norms { grads, path: Vec::new(), out: Vec::new() };
+    let mut visitor = Norms {
+        grads,
+        path: Vec::new(),
+        out: Vec::new(),
+    };
     model.visit(&mut visitor);
     visitor.out
 }

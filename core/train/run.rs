@@ -16,8 +16,8 @@ use super::objective::{Terms, r_ratio, terms};
 use super::optim::{adamw, clip_global_norm, learning_rate};
 use crate::data::dataset::Dataset;
 use crate::model::checkpoint::{
-    CONFIG_FILE, METRICS_FILE, Run, TrainState, load_optimizer, load_weights, read_state,
-    write_checkpoint, WEIGHTS_FILE,
+    CONFIG_FILE, METRICS_FILE, Run, TrainState, WEIGHTS_FILE, load_optimizer, load_weights,
+    read_state, write_checkpoint,
 };
 use crate::model::text::{TOKENIZER_FILE, WordPieces};
 use crate::model::{Config, Groot};
@@ -66,7 +66,10 @@ pub struct StepMetrics {
 }
 
 /// Trains (or resumes) a run; `on_step` sees every step's metrics as they are logged.
-pub fn train(opts: &TrainOptions, mut on_step: impl FnMut(&StepMetrics)) -> anyhow::Result<TrainState> {
+pub fn train(
+    opts: &TrainOptions,
+    mut on_step: impl FnMut(&StepMetrics),
+) -> anyhow::Result<TrainState> {
     let run = prepare_run(opts)?;
     let config = &run.config;
     let mut dataset = Dataset::open(&opts.data)?;
@@ -89,15 +92,37 @@ pub fn train(opts: &TrainOptions, mut on_step: impl FnMut(&StepMetrics)) -> anyh
     let train = &config.train;
     while state.step < opts.steps {
         let started = Instant::now();
-        let (segments, labeled, eps) = corpus.sample(train.seed, state.step, train.objective, train.batch, train.segment, config.model.z_dim)?;
-        let batch = corpus.batch(segments, labeled, &eps, train.segment, &config.model, &device);
+        let (segments, labeled, eps) = corpus.sample(
+            train.seed,
+            state.step,
+            train.objective,
+            train.batch,
+            train.segment,
+            config.model.z_dim,
+        )?;
+        let batch = corpus.batch(
+            segments,
+            labeled,
+            &eps,
+            train.segment,
+            &config.model,
+            &device,
+        );
         let terms = terms(&model, &batch, train.objective, train);
         let lr = learning_rate(train, state.step);
         let (next, grad_norm) = update(model, &mut optimizer, &terms, lr, train.clip_norm);
         model = next;
         let seconds = started.elapsed().as_secs_f64();
         let steps_in_batch: usize = batch.segments.iter().map(|s| s.len).sum();
-        let line = summarise(&terms, labeled, steps_in_batch, state.step, lr, grad_norm, train.batch as f64 / seconds);
+        let line = summarise(
+            &terms,
+            labeled,
+            steps_in_batch,
+            state.step,
+            lr,
+            grad_norm,
+            train.batch as f64 / seconds,
+        );
         metrics.append(&line)?;
         on_step(&line);
         state.step += 1;
@@ -110,18 +135,36 @@ pub fn train(opts: &TrainOptions, mut on_step: impl FnMut(&StepMetrics)) -> anyh
     Ok(state)
 }
 
-fn update(model: Groot, optimizer: &mut ModuleOptimizer, terms: &Terms, lr: f64, clip: f32) -> (Groot, f32) {
+fn update(
+    model: Groot,
+    optimizer: &mut ModuleOptimizer,
+    terms: &Terms,
+    lr: f64,
+    clip: f32,
+) -> (Groot, f32) {
     let grads = terms.loss.backward();
     let mut grads = GradientsParams::from_grads(grads, &model);
     let norm = clip_global_norm(&model, &mut grads, clip);
     (optimizer.step(lr, model, grads), norm)
 }
 
-fn summarise(terms: &Terms, labeled: usize, steps: usize, step: usize, lr: f64, grad_norm: f32, samples_per_s: f64) -> StepMetrics {
+fn summarise(
+    terms: &Terms,
+    labeled: usize,
+    steps: usize,
+    step: usize,
+    lr: f64,
+    grad_norm: f32,
+    samples_per_s: f64,
+) -> StepMetrics {
     let bc = values(&terms.bc);
     let kl = terms.kl.as_ref().map(values);
     let r = kl.as_ref().map(|kl| {
-        let rs: Vec<f32> = kl.iter().zip(&bc[labeled..]).map(|(&k, &b)| r_ratio(b, k)).collect();
+        let rs: Vec<f32> = kl
+            .iter()
+            .zip(&bc[labeled..])
+            .map(|(&k, &b)| r_ratio(b, k))
+            .collect();
         mean(&rs)
     });
     StepMetrics {
@@ -155,13 +198,25 @@ fn prepare_run(opts: &TrainOptions) -> anyhow::Result<Run> {
         if let Some(config) = &opts.config
             && config != &run.config
         {
-            bail!("{}: --config differs from the run's own {CONFIG_FILE}; resume without --config", out.display());
+            bail!(
+                "{}: --config differs from the run's own {CONFIG_FILE}; resume without --config",
+                out.display()
+            );
         }
         return Ok(run);
     }
-    let Some(config) = &opts.config else { bail!("a new run needs --config") };
-    if out.exists() && std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(true) {
-        bail!("{}: already exists (pass --resume to continue it)", out.display());
+    let Some(config) = &opts.config else {
+        bail!("a new run needs --config")
+    };
+    if out.exists()
+        && std::fs::read_dir(out)
+            .map(|mut d| d.next().is_some())
+            .unwrap_or(true)
+    {
+        bail!(
+            "{}: already exists (pass --resume to continue it)",
+            out.display()
+        );
     }
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
     write_atomic(&out.join(TOKENIZER_FILE), WordPieces::BUNDLED)?;
@@ -199,13 +254,18 @@ impl MetricsLog {
     }
 
     fn append(&mut self, line: &StepMetrics) -> anyhow::Result<()> {
-        writeln!(self.file, "{}", serde_json::to_string(line)?).context("metrics.jsonl: cannot write")
+        writeln!(self.file, "{}", serde_json::to_string(line)?)
+            .context("metrics.jsonl: cannot write")
     }
 }
 
 /// Reads a run's metrics.jsonl (lines that do not parse are skipped).
 pub fn read_metrics(run: &Path) -> anyhow::Result<Vec<StepMetrics>> {
     let path = run.join(METRICS_FILE);
-    let text = std::fs::read_to_string(&path).with_context(|| format!("{}: cannot read", path.display()))?;
-    Ok(text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect())
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    Ok(text
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect())
 }
