@@ -1,6 +1,7 @@
 //! The command line: one subcommand per job, each a thin layer over `groot-core`.
 
 mod data;
+mod embed;
 mod eval;
 mod export;
 mod generate;
@@ -41,6 +42,8 @@ enum Command {
     Spectrum(spectrum::SpectrumArgs),
     /// Copy a run's latest checkpoint without optimiser state, optionally in f16.
     Export(export::ExportArgs),
+    /// Embed dataset videos and their instructions; report retrieval; t-SNE them to JSON.
+    Embed(embed::EmbedArgs),
 }
 
 /// Runs the parsed command.
@@ -54,5 +57,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Plot(args) => plot::run(args),
         Command::Spectrum(args) => spectrum::run(args),
         Command::Export(args) => export::run(args),
+        Command::Embed(args) => embed::run(args),
     }
 }

@@ -1,6 +1,10 @@
-//! Looking inside the latent space: the R spectrum per segment (t-SNE of latents comes with
-//! the inspector).
+//! Looking inside the latent space: latents of dataset videos and their instructions, their
+//! t-SNE, and the R spectrum per segment.
 
+pub mod embed;
 pub mod spectrum;
+pub mod tsne;
 
+pub use embed::{LatentPoint, embed_dataset};
 pub use spectrum::{SegmentPoint, spectrum};
+pub use tsne::{TsneOptions, tsne};
