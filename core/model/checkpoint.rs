@@ -209,6 +209,20 @@ pub fn write_checkpoint(
     pending.commit()
 }
 
+/// The lines of a metrics.jsonl logged before step `step` (the steps a checkpoint taken at
+/// `step` has seen); lines that do not parse are dropped.
+pub fn metrics_before(text: &str, step: usize) -> String {
+    text.lines()
+        .filter(|l| {
+            serde_json::from_str::<serde_json::Value>(l)
+                .ok()
+                .and_then(|v| v["step"].as_u64())
+                .is_some_and(|s| (s as usize) < step)
+        })
+        .map(|l| format!("{l}\n"))
+        .collect()
+}
+
 /// Assigns each parameter an id hashed from its module path.
 #[derive(Default)]
 struct StableIds {

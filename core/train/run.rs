@@ -17,7 +17,7 @@ use super::optim::{adamw, clip_global_norm, learning_rate};
 use crate::data::dataset::Dataset;
 use crate::model::checkpoint::{
     CONFIG_FILE, METRICS_FILE, Run, TrainState, WEIGHTS_FILE, load_optimizer, load_weights,
-    read_state, write_checkpoint,
+    metrics_before, read_state, write_checkpoint,
 };
 use crate::model::text::{TOKENIZER_FILE, WordPieces};
 use crate::model::{Config, Groot};
@@ -240,12 +240,7 @@ impl MetricsLog {
     fn open(run: &Path, step: usize) -> anyhow::Result<Self> {
         let path = run.join(METRICS_FILE);
         let old = std::fs::read_to_string(&path).unwrap_or_default();
-        let kept: String = old
-            .lines()
-            .filter(|l| serde_json::from_str::<StepMetrics>(l).is_ok_and(|m| m.step < step))
-            .map(|l| format!("{l}\n"))
-            .collect();
-        write_atomic(&path, kept.as_bytes())?;
+        write_atomic(&path, metrics_before(&old, step).as_bytes())?;
         let file = std::fs::OpenOptions::new()
             .append(true)
             .open(&path)
