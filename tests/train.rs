@@ -206,8 +206,29 @@ fn an_exported_half_precision_run_loads_and_a_slice_keeps_labels() {
         "2",
     ]));
     let half = tmp.path().join("half");
+    // As if killed after logging steps past the checkpoint: those are not exported.
+    let metrics = run.join("metrics.jsonl");
+    let logged = std::fs::read_to_string(&metrics).unwrap();
+    std::fs::write(
+        &metrics,
+        format!(
+            "{logged}{}\n",
+            logged
+                .lines()
+                .last()
+                .unwrap()
+                .replacen("\"step\":1", "\"step\":2", 1)
+        ),
+    )
+    .unwrap();
     ok(groot(&["export", p(&run), "--out", p(&half), "--half"]));
     assert!(!half.join("checkpoint/optimizer.bpk").exists());
+    let exported = std::fs::read_to_string(half.join("metrics.jsonl")).unwrap();
+    assert_eq!(
+        exported.lines().count(),
+        2,
+        "only the steps the checkpoint has seen: {exported}"
+    );
     let full_size = std::fs::metadata(run.join("checkpoint/model.safetensors"))
         .unwrap()
         .len();

@@ -1,5 +1,6 @@
-//! t-SNE of latent means (Barnes-Hut, parallel; bhtsne 0.7, see DESIGN §2), seeded so the same
-//! points give the same picture.
+//! t-SNE of latent means (Barnes-Hut, parallel; bhtsne 0.7, see DESIGN §2). The initial
+//! layout is seeded, but the parallel Barnes-Hut sums are not reduced in a fixed order, so two
+//! runs on the same points differ slightly (measured: the same clusters, other coordinates).
 
 use anyhow::ensure;
 use rand::SeedableRng;

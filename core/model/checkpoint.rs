@@ -289,8 +289,11 @@ pub fn export(run: &Run, out: &Path, half: bool) -> anyhow::Result<TrainState> {
     let pending = PendingDir::create(out, true)?;
     for name in [CONFIG_FILE, TOKENIZER_FILE, METRICS_FILE] {
         let from = run.dir.join(name);
-        let bytes =
+        let mut bytes =
             std::fs::read(&from).with_context(|| format!("{}: cannot read", from.display()))?;
+        if name == METRICS_FILE {
+            bytes = metrics_before(&String::from_utf8_lossy(&bytes), state.step).into_bytes();
+        }
         pending.write_file(name, &bytes)?;
     }
     let inner = pending.path().join(CHECKPOINT_DIR);

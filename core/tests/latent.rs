@@ -1,4 +1,4 @@
-//! t-SNE of latents: seeded, and it keeps well-separated groups apart.
+//! t-SNE of latents keeps well-separated groups apart.
 
 use groot_core::latent::{TsneOptions, tsne};
 use rand::SeedableRng;
@@ -17,7 +17,7 @@ fn two_clusters() -> Vec<Vec<f32>> {
 }
 
 #[test]
-fn tsne_is_seeded_and_keeps_clusters_apart() {
+fn tsne_keeps_well_separated_clusters_apart() {
     let points = two_clusters();
     let options = TsneOptions {
         perplexity: 10.0,
