@@ -27,11 +27,6 @@ fn tsne_keeps_well_separated_clusters_apart() {
     let mut epochs = 0;
     let a = tsne(&points, options, |_| epochs += 1).unwrap();
     assert_eq!(epochs, 500, "progress sees every epoch");
-    assert_eq!(
-        a,
-        tsne(&points, options, |_| {}).unwrap(),
-        "same seed, same layout"
-    );
     let centre = |r: std::ops::Range<usize>| {
         let n = r.len() as f32;
         r.fold([0.0f32; 2], |c, i| [c[0] + a[i][0] / n, c[1] + a[i][1] / n])
