@@ -44,9 +44,10 @@ pub struct ModelConfig {
     pub text_max_len: usize,
     /// Longest instruction video, in frames; longer ones are subsampled evenly.
     pub video_max_len: usize,
-    /// Add a linear readout of the whole patch grid to each pre-fused token. The paper pools
-    /// frames only by cross-attention from z; with a ViT trained from scratch that pooling
-    /// averages away where the effector is, and BC stays at the actions' marginal entropy.
+    /// Add a linear readout of the whole patch grid to each pre-fused token (not in the
+    /// paper, which pools frames only by cross-attention from z). With it and board-centred
+    /// pixels the cpu config's BC left the actions' marginal entropy within 400 steps; without
+    /// both it had not after 1,200. Which of the two mattered was not measured.
     #[serde(default)]
     pub spatial_readout: bool,
     /// Transformer-XL memory: each step attends to itself and this many previous steps.
