@@ -4,10 +4,9 @@
 
 pub mod rollout;
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::env::tabletop::oracle::{Oracle, OracleConfig};
+use crate::env::tabletop::oracle::{Oracle, OracleConfig, per_family_episode};
 use crate::env::tabletop::tasks::Family;
 use crate::env::tabletop::{MAX_STEPS, Tabletop, TabletopConfig, TaskSpec};
 use crate::env::{Environment, Frame};
@@ -82,26 +81,21 @@ pub fn evaluate(
     progress: &(dyn Fn() + Sync),
 ) -> anyhow::Result<Vec<FamilyResult>> {
     Tabletop::new(tabletop.clone())?;
-    let jobs: Vec<(Family, usize)> = families
-        .iter()
-        .flat_map(|f| (0..episodes).map(move |i| (*f, i)))
-        .collect();
-    let outcomes = jobs
-        .par_iter()
-        .map_init(
-            || {
-                (
-                    agent.clone(),
-                    Tabletop::new(tabletop.clone()).expect("checked above"),
-                )
-            },
-            |(agent, env), &(family, index)| {
-                let success = episode(agent, env, kind, family, eval_seed(seed, family, index))?;
-                progress();
-                Ok((family, success))
-            },
-        )
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let outcomes = per_family_episode(
+        families,
+        episodes,
+        || {
+            (
+                agent.clone(),
+                Tabletop::new(tabletop.clone()).expect("checked above"),
+            )
+        },
+        |(agent, env), family, index| {
+            let success = episode(agent, env, kind, family, eval_seed(seed, family, index))?;
+            progress();
+            Ok(success)
+        },
+    )?;
     Ok(families
         .iter()
         .map(|&family| {

@@ -402,6 +402,25 @@ pub fn evaluation_seed(seed: u64, family: Family, index: usize) -> u64 {
     derive(seed, family as u64, index as u64)
 }
 
+/// Runs `job(state, family, index)` for `episodes` indices of every family in parallel, each
+/// rayon worker holding its own state made by `init`; results come back as (family, result).
+pub fn per_family_episode<S, T: Send>(
+    families: &[Family],
+    episodes: usize,
+    init: impl Fn() -> S + Sync + Send,
+    job: impl Fn(&mut S, Family, usize) -> anyhow::Result<T> + Sync + Send,
+) -> anyhow::Result<Vec<(Family, T)>> {
+    let jobs: Vec<(Family, usize)> = families
+        .iter()
+        .flat_map(|f| (0..episodes).map(move |i| (*f, i)))
+        .collect();
+    jobs.par_iter()
+        .map_init(init, |state, &(family, index)| {
+            Ok((family, job(state, family, index)?))
+        })
+        .collect()
+}
+
 /// Runs `episodes` seeded episodes of each family in parallel, calling `progress` after
 /// each, and scores them.
 pub fn evaluate(
@@ -413,23 +432,18 @@ pub fn evaluate(
     progress: &(dyn Fn() + Sync),
 ) -> anyhow::Result<Vec<FamilyScore>> {
     Tabletop::new(tabletop.clone())?;
-    let jobs: Vec<(Family, usize)> = families
-        .iter()
-        .flat_map(|f| (0..episodes).map(move |i| (*f, i)))
-        .collect();
-    let outcomes = jobs
-        .par_iter()
-        .map_init(
-            || Tabletop::new(tabletop.clone()).expect("checked above"),
-            |env, (family, index)| {
-                let env_seed = evaluation_seed(seed, *family, *index);
-                env.reset(env_seed, TaskSpec::Family(*family))?;
-                let outcome = run_episode(env, &mut Oracle::new(oracle, mix(env_seed)));
-                progress();
-                Ok((*family, outcome))
-            },
-        )
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let outcomes = per_family_episode(
+        families,
+        episodes,
+        || Tabletop::new(tabletop.clone()).expect("checked above"),
+        |env, family, index| {
+            let env_seed = evaluation_seed(seed, family, index);
+            env.reset(env_seed, TaskSpec::Family(family))?;
+            let outcome = run_episode(env, &mut Oracle::new(oracle, mix(env_seed)));
+            progress();
+            Ok(outcome)
+        },
+    )?;
     Ok(families
         .iter()
         .map(|family| {
