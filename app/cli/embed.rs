@@ -67,10 +67,7 @@ pub fn run(args: EmbedArgs) -> anyhow::Result<()> {
                 v
             })
             .collect();
-        let tmp = out.with_extension("partial");
-        std::fs::write(&tmp, serde_json::to_vec(&rows)?)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", tmp.display()))?;
-        std::fs::rename(&tmp, out).map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
+        groot_core::data::write::write_atomic(out, &serde_json::to_vec(&rows)?)?;
         println!("wrote {} points to {}", rows.len(), out.display());
     }
     Ok(())

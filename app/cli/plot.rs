@@ -32,12 +32,9 @@ pub fn run(args: PlotArgs) -> anyhow::Result<()> {
     }
     let out = args.out.unwrap_or_else(|| args.runs[0].join("curves.png"));
     let image = crate::plot::curves(&runs);
-    let tmp = out.with_extension("partial.png");
-    image
-        .save(&tmp)
-        .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, &out)
-        .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", out.display()))?;
+    let mut png = std::io::Cursor::new(Vec::new());
+    image.write_to(&mut png, image::ImageFormat::Png)?;
+    groot_core::data::write::write_atomic(&out, png.get_ref())?;
     println!("wrote {}", out.display());
     Ok(())
 }

@@ -8,6 +8,13 @@
 use anyhow::{Context, bail};
 use std::path::{Path, PathBuf};
 
+/// Writes a single file through a temporary name beside it, then renames it into place.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let tmp = path.with_extension("partial");
+    std::fs::write(&tmp, bytes).with_context(|| format!("{}: cannot write", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot rename", path.display()))
+}
+
 /// A dataset directory being written.
 pub struct PendingDir {
     out: PathBuf,

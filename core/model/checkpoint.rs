@@ -15,7 +15,7 @@ use burn::tensor::{DType, Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use super::Groot;
-use super::config::Config;
+use super::config::{Config, one_line};
 use super::text::{TOKENIZER_FILE, WordPieces};
 use crate::data::write::PendingDir;
 
@@ -273,10 +273,6 @@ fn first_mismatch(message: &str) -> Option<String> {
         dims("found")?,
         dims("expected")?
     ))
-}
-
-fn one_line(s: &str) -> String {
-    s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
 /// Copies a run's latest checkpoint into a new run directory for sharing: config,

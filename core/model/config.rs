@@ -193,6 +193,7 @@ impl ModelConfig {
     }
 }
 
-fn one_line(s: &str) -> String {
+/// Collapses a multi-line message (toml, store errors) onto one line.
+pub(crate) fn one_line(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
 }

@@ -160,20 +160,15 @@ impl Corpus {
     ) -> anyhow::Result<(Vec<Segment>, usize, Vec<f32>)> {
         let labeled = self.labeled_per_batch(objective, batch)?;
         let mut rng = ChaCha8Rng::seed_from_u64(derive(seed, STREAM_BATCH, step as u64));
-        let all: Vec<usize> = (0..self.len()).collect();
-        let pool_rest = if uses_all(objective) {
-            &all
-        } else {
-            &self.unlabeled
-        };
         let mut segments = Vec::with_capacity(batch);
         for b in 0..batch {
-            let pool = if b < labeled {
-                &self.labeled
+            let episode = if b < labeled {
+                self.labeled[rng.random_range(0..self.labeled.len())]
+            } else if uses_all(objective) {
+                rng.random_range(0..self.len())
             } else {
-                pool_rest
+                self.unlabeled[rng.random_range(0..self.unlabeled.len())]
             };
-            let episode = pool[rng.random_range(0..pool.len())];
             let length = self.episodes[episode].length();
             let start = rng.random_range(0..=length.saturating_sub(time));
             segments.push(Segment {

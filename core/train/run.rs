@@ -15,6 +15,7 @@ use super::batch::Corpus;
 use super::objective::{Terms, r_ratio, terms};
 use super::optim::{adamw, clip_global_norm, learning_rate};
 use crate::data::dataset::Dataset;
+use crate::data::write::write_atomic;
 use crate::model::checkpoint::{
     CONFIG_FILE, METRICS_FILE, Run, TrainState, WEIGHTS_FILE, load_optimizer, load_weights,
     metrics_before, read_state, write_checkpoint,
@@ -222,13 +223,6 @@ fn prepare_run(opts: &TrainOptions) -> anyhow::Result<Run> {
     write_atomic(&out.join(TOKENIZER_FILE), WordPieces::BUNDLED)?;
     write_atomic(&out.join(CONFIG_FILE), config.to_toml().as_bytes())?;
     Run::open(out)
-}
-
-/// Writes through a temporary name, then renames.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let tmp = path.with_extension("partial");
-    std::fs::write(&tmp, bytes).with_context(|| format!("{}: cannot write", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot rename", path.display()))
 }
 
 /// metrics.jsonl, cut back to the checkpoint's step on resume.
