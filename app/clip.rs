@@ -1,5 +1,6 @@
 //! Clips a person can watch: an episode's frames, enlarged, with the instruction below.
 
+use crate::session::Record;
 use crate::text;
 use anyhow::Context;
 use groot_core::data::{Dataset, Episode};
@@ -73,6 +74,44 @@ pub fn episode_frames(
             Ok(stack(&picture, &text::caption(&lines, width)))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
+    Ok(pad_to_tallest(frames))
+}
+
+/// The frames of a rollout as a person sees them: each observation redrawn `scale` times
+/// larger with the goal region, captioned with the instruction, the step and the distance.
+pub fn rollout_frames(record: &Record, scale: u32) -> anyhow::Result<Vec<RgbImage>> {
+    let h = &record.header;
+    let width = h.tabletop.width * scale;
+    let mut renderer = Renderer::new(h.tabletop.block_set.blocks(), width, h.tabletop.height * scale)?;
+    let caption_size = (width as f32 / 18.0).clamp(10.0, 18.0);
+    let frames = (0..record.frames.len())
+        .map(|t| {
+            let picture = record.picture(t, &mut renderer, true).to_image();
+            let status = match t.checked_sub(1).and_then(|s| record.steps.get(s)) {
+                Some(s) => format!(
+                    "{} | step {t}/{} | {:.3} m to goal{}",
+                    h.policy,
+                    record.steps.len(),
+                    s.distance,
+                    if s.success { " | solved" } else { "" }
+                ),
+                None => format!("{} | step 0/{} | task: {}", h.policy, record.steps.len(), h.task_sentence),
+            };
+            let lines = [
+                text::Line {
+                    text: &h.instruction,
+                    size: caption_size,
+                    colour: [20, 20, 20],
+                },
+                text::Line {
+                    text: &status,
+                    size: caption_size * 0.75,
+                    colour: [110, 110, 110],
+                },
+            ];
+            stack(&picture, &text::caption(&lines, width))
+        })
+        .collect();
     Ok(pad_to_tallest(frames))
 }
 

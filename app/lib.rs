@@ -1,9 +1,13 @@
 //! groot: GROOT-2 in Rust. This crate is the application around `groot-core`: the command
-//! line, and the pictures people look at (GIFs now; the inspector, headless screenshots and
-//! Rerun recordings as they arrive). It never computes a loss.
+//! line, and the pictures people look at (GIFs, the inspector, headless screenshots, Rerun
+//! recordings). It never computes a loss.
 
 pub mod cli;
 pub mod clip;
+pub mod inspector;
 pub mod plot;
 pub mod progress;
+pub mod rrd;
+pub mod session;
 pub mod text;
+pub mod video;

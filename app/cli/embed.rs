@@ -40,7 +40,7 @@ pub fn run(args: EmbedArgs) -> anyhow::Result<()> {
         &run.config.model,
     )?;
     let episodes: Vec<usize> = (0..args.episodes.min(corpus.len())).collect();
-    let points = embed_dataset(&agent, &corpus, &episodes, run.config.train.segment)?;
+    let points = embed_dataset(&agent, &corpus, &episodes, run.config.train.segment, || {})?;
     let (family, own) = retrieval(&points);
     println!(
         "{} videos: nearest text latent is of the same family for {:.1}%, their own instruction for {:.1}%",

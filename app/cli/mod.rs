@@ -1,5 +1,6 @@
 //! The command line: one subcommand per job, each a thin layer over `groot-core`.
 
+mod bench;
 mod data;
 mod embed;
 mod eval;
@@ -7,6 +8,9 @@ mod export;
 mod generate;
 mod oracle;
 mod plot;
+mod rollout;
+mod screenshot;
+mod inspect;
 mod spectrum;
 mod table;
 mod train;
@@ -16,10 +20,11 @@ use clap::{Parser, Subcommand};
 /// GROOT-2 in Rust: a tabletop benchmark, weakly labeled demonstrations, and the tools to
 /// look at them.
 #[derive(Parser, Debug)]
-#[command(name = "groot", version, about, arg_required_else_help = true)]
+#[command(name = "groot", version, about)]
 pub struct Cli {
+    /// With no command, the inspector opens on the bundled demo.
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -44,11 +49,23 @@ enum Command {
     Export(export::ExportArgs),
     /// Embed dataset videos and their instructions; report retrieval; t-SNE them to JSON.
     Embed(embed::EmbedArgs),
+    /// Roll out one episode without a window, to a Rerun recording and/or a GIF.
+    Rollout(rollout::RolloutArgs),
+    /// Open the inspector (latent explorer, spectrum, rollout, dataset browser).
+    Inspect(inspect::InspectArgs),
+    /// Measure the inspector: start-up, frame time while a rollout plays, t-SNE.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+    /// Render every inspector panel headlessly (offscreen wgpu) to PNG files.
+    Screenshot(screenshot::ScreenshotArgs),
 }
 
 /// Runs the parsed command.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
-    match cli.command {
+    let Some(command) = cli.command else {
+        return inspect::run(inspect::InspectArgs::default());
+    };
+    match command {
         Command::Oracle(args) => oracle::run(args),
         Command::Gen(command) => generate::run(command),
         Command::Data(command) => data::run(command),
@@ -58,5 +75,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Spectrum(args) => spectrum::run(args),
         Command::Export(args) => export::run(args),
         Command::Embed(args) => embed::run(args),
+        Command::Rollout(args) => rollout::run(args),
+        Command::Inspect(args) => inspect::run(args),
+        Command::Screenshot(args) => screenshot::run(args),
+        Command::Bench(command) => bench::run(command),
     }
 }

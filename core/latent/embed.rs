@@ -26,12 +26,14 @@ pub struct LatentPoint {
 }
 
 /// For each of `episodes`: the video latent of its first `len` frames and the text latent of
-/// its instruction (videos first, then texts, in the same order).
+/// its instruction (videos first, then texts, in the same order); `progress` sees each
+/// episode done.
 pub fn embed_dataset(
     agent: &Agent,
     corpus: &Corpus,
     episodes: &[usize],
     len: usize,
+    mut progress: impl FnMut(),
 ) -> anyhow::Result<Vec<LatentPoint>> {
     let mut videos = Vec::new();
     let mut texts = Vec::new();
@@ -50,6 +52,7 @@ pub fn embed_dataset(
         };
         videos.push(point("video", agent.encode_video(&frames)?.mu));
         texts.push(point("text", agent.encode_text(&e.record.instruction)?.mu));
+        progress();
     }
     videos.extend(texts);
     Ok(videos)

@@ -105,6 +105,11 @@ impl Agent {
         }
     }
 
+    /// The run's tokenizer.
+    pub fn tokenizer(&self) -> &WordPieces {
+        &self.tokenizer
+    }
+
     /// The model's sizes.
     pub fn config(&self) -> &ModelConfig {
         &self.config

@@ -61,6 +61,18 @@ impl Corpus {
         tokenizer: &WordPieces,
         model: &ModelConfig,
     ) -> anyhow::Result<Self> {
+        let all: Vec<usize> = (0..dataset.len()).collect();
+        Self::load_episodes(dataset, tokenizer, model, &all)
+    }
+
+    /// Loads the dataset's episodes `indices` (corpus episode k is dataset episode
+    /// `indices[k]`) and tokenizes their instructions.
+    pub fn load_episodes(
+        dataset: &Dataset,
+        tokenizer: &WordPieces,
+        model: &ModelConfig,
+        indices: &[usize],
+    ) -> anyhow::Result<Self> {
         let shape = dataset.shape();
         ensure!(
             shape.width == model.image_size && shape.height == model.image_size,
@@ -71,8 +83,8 @@ impl Corpus {
             model.image_size
         );
         ensure!(
-            !dataset.is_empty(),
-            "{}: the dataset has no episodes",
+            !indices.is_empty(),
+            "{}: no episodes to load",
             dataset.dir().display()
         );
         let mut corpus = Self {
@@ -81,7 +93,7 @@ impl Corpus {
             labeled: Vec::new(),
             unlabeled: Vec::new(),
         };
-        for i in 0..dataset.len() {
+        for (k, &i) in indices.iter().enumerate() {
             let episode = dataset.episode(i)?;
             ensure!(
                 episode.length() >= 1,
@@ -92,9 +104,9 @@ impl Corpus {
                 .tokens
                 .push(tokenizer.encode(&episode.record.instruction, model.text_max_len)?);
             if episode.record.labeled {
-                corpus.labeled.push(i)
+                corpus.labeled.push(k)
             } else {
-                corpus.unlabeled.push(i)
+                corpus.unlabeled.push(k)
             }
             corpus.episodes.push(episode);
         }

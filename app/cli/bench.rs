@@ -1,0 +1,143 @@
+//! `groot bench`: the inspector's speed targets, measured headlessly (DESIGN §7): start-up
+//! to the first frame, frame time while a rollout plays, and t-SNE at the sizes the
+//! explorer maps.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use clap::{Args, Subcommand};
+use groot_core::data::Dataset;
+use groot_core::latent::{TsneOptions, embed_dataset, tsne};
+use groot_core::model::Agent;
+use groot_core::train::batch::{Corpus, normal};
+use rand::SeedableRng;
+
+use crate::inspector::{Tab, demo_paths, headless};
+
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Start-up to the first frame, and per-frame UI and render time while a rollout plays.
+    Inspector(InspectorArgs),
+    /// t-SNE time for each point count.
+    Tsne(TsneArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct InspectorArgs {
+    /// Frames to time while the rollout plays.
+    #[arg(long, default_value_t = 200)]
+    frames: usize,
+}
+
+#[derive(Args, Debug)]
+pub struct TsneArgs {
+    /// Point counts, comma-separated.
+    #[arg(long, default_value = "1000,5000")]
+    points: String,
+    /// Map real latents: this run's videos and texts of --data (half of each count each).
+    #[arg(long, requires = "data")]
+    ckpt: Option<PathBuf>,
+    /// The dataset to embed.
+    #[arg(long, requires = "ckpt")]
+    data: Option<PathBuf>,
+}
+
+pub fn run(command: BenchCommand) -> anyhow::Result<()> {
+    match command {
+        BenchCommand::Inspector(args) => inspector(args),
+        BenchCommand::Tsne(args) => tsne_times(args),
+    }
+}
+
+fn inspector(args: InspectorArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.frames >= 10, "--frames must be at least 10");
+    let start = Instant::now();
+    let mut h = headless::harness(&demo_paths());
+    let first_pass = start.elapsed();
+    h.render().map_err(|e| anyhow::anyhow!("rendering: {e}"))?;
+    let first_frame = start.elapsed();
+    headless::settle(&mut h)?;
+    let loaded = start.elapsed();
+    println!("start-up: first UI pass {:.0} ms, first rendered frame (with wgpu set-up) {:.0} ms, demo loaded and every panel computed {:.0} ms",
+        ms(first_pass), ms(first_frame), ms(loaded));
+
+    let app = h.state_mut();
+    app.tab = Tab::Rollout;
+    app.rollout.speed = 60.0;
+    app.rollout.reset();
+    headless::settle(&mut h)?;
+    h.key_press(egui::Key::Space);
+    let (mut ui, mut render) = (Vec::new(), Vec::new());
+    for _ in 0..args.frames {
+        let t = Instant::now();
+        h.step();
+        ui.push(ms(t.elapsed()));
+        let t = Instant::now();
+        h.render().map_err(|e| anyhow::anyhow!("rendering: {e}"))?;
+        render.push(ms(t.elapsed()));
+    }
+    let r = h.state().rollout.record().map_or(0, |r| r.steps.len());
+    println!("while the rollout plays ({} frames, the episode reached step {r}, cursor {}):", args.frames, h.state().rollout.cursor);
+    println!("  UI pass:            {}", summary(&mut ui));
+    println!("  render (offscreen wgpu): {}", summary(&mut render));
+    Ok(())
+}
+
+fn tsne_times(args: TsneArgs) -> anyhow::Result<()> {
+    let counts: Vec<usize> = args
+        .points
+        .split(',')
+        .map(|s| s.trim().parse::<usize>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| anyhow::anyhow!("--points: {e}"))?;
+    let largest = counts.iter().copied().max().unwrap_or(0);
+    let (points, what) = match (&args.ckpt, &args.data) {
+        (Some(ckpt), Some(data)) => (real_latents(ckpt, data, largest)?, "latents of dataset videos and texts"),
+        _ => (clustered(largest, 32), "synthetic points: 10 Gaussian clusters in 32-d"),
+    };
+    println!("t-SNE (bhtsne 0.7, perplexity 30, theta 0.5, 1000 epochs) on {what}:");
+    for n in counts {
+        anyhow::ensure!(n <= points.len(), "only {} points to map", points.len());
+        let start = Instant::now();
+        tsne(&points[..n], TsneOptions::default(), |_| {})?;
+        println!("  {n:>6} points: {:.2} s", start.elapsed().as_secs_f64());
+    }
+    Ok(())
+}
+
+fn real_latents(ckpt: &std::path::Path, data: &std::path::Path, n: usize) -> anyhow::Result<Vec<Vec<f32>>> {
+    let agent = Agent::load(ckpt).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
+    let dataset = Dataset::open(data).map_err(|e| anyhow::anyhow!("--data: {e:#}"))?;
+    let episodes: Vec<usize> = (0..n.div_ceil(2).min(dataset.len())).collect();
+    let corpus = Corpus::load_episodes(&dataset, agent.tokenizer(), agent.config(), &episodes)?;
+    let bar = crate::progress::bar(episodes.len(), "embedding");
+    let points = embed_dataset(&agent, &corpus, &episodes, 32, || bar.inc(1))?;
+    bar.finish_and_clear();
+    let (videos, texts): (Vec<_>, Vec<_>) = points.into_iter().partition(|p| p.modality == "video");
+    // Interleave, so that every prefix holds both modalities.
+    Ok(videos.into_iter().zip(texts).flat_map(|(v, t)| [v.mu, t.mu]).collect())
+}
+
+fn clustered(n: usize, dim: usize) -> Vec<Vec<f32>> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let centres: Vec<Vec<f32>> = (0..10).map(|_| (0..dim).map(|_| 4.0 * normal(&mut rng)).collect()).collect();
+    (0..n)
+        .map(|i| centres[i % 10].iter().map(|c| c + normal(&mut rng)).collect())
+        .collect()
+}
+
+fn ms(d: std::time::Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+fn summary(times: &mut [f64]) -> String {
+    times.sort_by(f64::total_cmp);
+    let n = times.len();
+    let mean = times.iter().sum::<f64>() / n as f64;
+    format!(
+        "mean {mean:.2} ms, median {:.2} ms, p95 {:.2} ms, max {:.2} ms",
+        times[n / 2],
+        times[(n * 95 / 100).min(n - 1)],
+        times[n - 1]
+    )
+}

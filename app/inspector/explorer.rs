@@ -1,0 +1,607 @@
+//! The latent explorer: mu of dataset videos (their first training segment) and of their
+//! instructions, reduced to 2-D by t-SNE on a worker thread. Hover shows a clip, click
+//! selects it (play it in the browser, or make it the rollout's instruction). A typed
+//! sentence or a dropped video is embedded and placed by its nearest neighbours in z: at the
+//! distance-weighted mean t-SNE position of its 5 nearest dataset latents. t-SNE is not
+//! re-run for it, so the map does not move.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use egui::{Color32, TextureHandle, Vec2};
+use egui_plot::{Arrows, Legend, MarkerShape, Plot, PlotPoint, Points};
+use groot_core::data::Dataset;
+use groot_core::env::Frame;
+use groot_core::env::tabletop::blocks::Block;
+use groot_core::env::tabletop::tasks::{Family, Objective};
+use groot_core::latent::{TsneOptions, embed_dataset, tsne};
+use groot_core::model::Agent;
+use groot_core::train::batch::Corpus;
+
+use super::job::{Job, Worker, progress_ui};
+use super::paint::{block_colour, color_image, family_colour, label_colour};
+use super::{Action, Shared};
+use crate::video::Video;
+
+/// Neighbours that place a new latent on the map.
+const NEIGHBOURS: usize = 5;
+/// Frames kept per clip for the hover preview.
+const THUMBS: usize = 6;
+/// How close (screen pixels) the pointer must be to a marker to hover it.
+const HOVER_RADIUS: f32 = 10.0;
+
+/// One marker of the map.
+#[derive(Clone, Debug)]
+pub struct MapPoint {
+    /// Dataset episode.
+    pub episode: usize,
+    /// Task family.
+    pub family: Family,
+    /// The block the task moves.
+    pub block: Block,
+    /// Whether its label was visible in training.
+    pub labeled: bool,
+    /// A video (true) or its instruction (false).
+    pub video: bool,
+    /// The instruction.
+    pub instruction: String,
+    /// The latent's mean.
+    pub mu: Vec<f32>,
+}
+
+/// Everything the map shows.
+pub struct Embedding {
+    /// Videos first, then their texts in the same order.
+    pub points: Vec<MapPoint>,
+    /// t-SNE coordinates of `points`.
+    pub xy: Vec<[f32; 2]>,
+    /// Per video: frames of its first segment (for previews and as an instruction).
+    pub clips: HashMap<usize, Vec<Frame>>,
+    /// The perplexity used.
+    pub perplexity: f32,
+    /// Seconds spent in t-SNE.
+    pub tsne_seconds: f32,
+}
+
+/// A latent added by the user.
+pub struct Probe {
+    /// "text: ..." or "video: ...".
+    pub name: String,
+    /// Where it lands on the map.
+    pub xy: [f32; 2],
+    /// A video (true) or a sentence.
+    pub video: bool,
+}
+
+/// How markers are coloured.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Colouring {
+    /// By task family.
+    Family,
+    /// By the block the task moves.
+    Block,
+    /// Labeled or not.
+    Label,
+}
+
+/// The explorer's state.
+pub struct Explorer {
+    /// Episodes embedded.
+    pub episodes: usize,
+    /// t-SNE perplexity.
+    pub perplexity: f32,
+    /// Marker colours.
+    pub colouring: Colouring,
+    /// Join each video to its own instruction.
+    pub join: bool,
+    /// The typed sentence to embed.
+    pub sentence: String,
+    /// Run t-SNE on one thread, so that the same points give the same map (the parallel
+    /// Barnes-Hut sums are not reduced in a fixed order). For screenshots and tests.
+    pub deterministic: bool,
+    embedding: Option<Arc<Embedding>>,
+    job: Option<Job<Embedding>>,
+    rerun: Option<Job<(Vec<[f32; 2]>, f32, f32)>>,
+    probes: Vec<Probe>,
+    probe_job: Option<Job<Probe>>,
+    hovered: Option<usize>,
+    selected: Option<usize>,
+    thumbs: HashMap<usize, Vec<TextureHandle>>,
+    error: Option<String>,
+    repaint: Option<egui::Context>,
+    source: Option<(Agent, Arc<Dataset>, usize)>,
+}
+
+impl Default for Explorer {
+    fn default() -> Self {
+        Self {
+            episodes: 200,
+            perplexity: 30.0,
+            colouring: Colouring::Family,
+            join: false,
+            sentence: "push the red moon to the blue cube".into(),
+            deterministic: false,
+            embedding: None,
+            job: None,
+            rerun: None,
+            probes: Vec::new(),
+            probe_job: None,
+            hovered: None,
+            selected: None,
+            thumbs: HashMap::new(),
+            error: None,
+            repaint: None,
+            source: None,
+        }
+    }
+}
+
+impl Explorer {
+    /// Whether embedding or t-SNE is running.
+    pub fn busy(&self) -> bool {
+        self.job.is_some() || self.rerun.is_some() || self.probe_job.is_some()
+    }
+
+    /// Selects marker `i` (as a click does).
+    pub fn select(&mut self, i: usize) {
+        self.selected = Some(i);
+    }
+
+    /// The sentences and videos placed on the map.
+    pub fn probes(&self) -> &[Probe] {
+        &self.probes
+    }
+
+    /// The map, once computed.
+    pub fn embedding(&self) -> Option<&Embedding> {
+        self.embedding.as_deref()
+    }
+
+    /// The checkpoint or dataset changed: embed again when both are there.
+    pub fn refresh(&mut self, shared: &Shared, repaint: Option<egui::Context>) {
+        self.repaint = repaint;
+        self.source = match (shared.checkpoint(), &shared.data) {
+            (Some(c), Some(d)) => Some((c.agent.clone(), d.clone(), c.config.train.segment)),
+            _ => None,
+        };
+        self.compute();
+    }
+
+    /// Embeds and maps the first `episodes` episodes.
+    pub fn compute(&mut self) {
+        let Some((agent, data, segment)) = self.source.clone() else { return };
+        if let Some(job) = &self.job {
+            job.cancel();
+        }
+        let n = self.episodes.clamp(1, data.len());
+        let (perplexity, one_thread) = (self.perplexity, self.deterministic);
+        self.embedding = None;
+        self.probes.clear();
+        self.selected = None;
+        self.thumbs.clear();
+        self.error = None;
+        self.job = Some(Job::spawn("latents", self.repaint.clone(), move |w| {
+            embed(&agent, &data, n, segment, perplexity, one_thread, w)
+        }));
+    }
+
+    /// Re-runs t-SNE alone at the current perplexity.
+    fn rerun_tsne(&mut self) {
+        let Some(e) = &self.embedding else { return };
+        let mus: Vec<Vec<f32>> = e.points.iter().map(|p| p.mu.clone()).collect();
+        let (perplexity, one_thread) = (self.perplexity, self.deterministic);
+        self.rerun = Some(Job::spawn("t-SNE", self.repaint.clone(), move |w| {
+            map(&mus, perplexity, one_thread, w)
+        }));
+    }
+
+    /// Embeds a reference video and marks it on the map.
+    pub fn embed_video(&mut self, video: &Video, shared: &Shared, repaint: Option<egui::Context>) {
+        let frames = video.frames.clone();
+        let name = format!("video: {}", video.name);
+        self.probe(shared, repaint, name, true, move |a| Ok(a.encode_video(&frames)?.mu));
+    }
+
+    fn embed_sentence(&mut self, shared: &Shared) {
+        let text = self.sentence.clone();
+        let name = format!("text: {text}");
+        let repaint = self.repaint.clone();
+        self.probe(shared, repaint, name, false, move |a| Ok(a.encode_text(&text)?.mu));
+    }
+
+    fn probe(
+        &mut self,
+        shared: &Shared,
+        repaint: Option<egui::Context>,
+        name: String,
+        video: bool,
+        encode: impl FnOnce(&Agent) -> anyhow::Result<Vec<f32>> + Send + 'static,
+    ) {
+        let Some(checkpoint) = shared.checkpoint() else {
+            self.error = Some("open a checkpoint to embed instructions".into());
+            return;
+        };
+        let Some(embedding) = self.embedding.clone() else {
+            self.error = Some("the map is not ready yet".into());
+            return;
+        };
+        let agent = checkpoint.agent.clone();
+        self.probe_job = Some(Job::spawn("embedding", repaint, move |w| {
+            w.stage("encoding", 0);
+            let mu = encode(&agent)?;
+            Ok(Probe {
+                xy: place(&embedding, &mu),
+                name,
+                video,
+            })
+        }));
+    }
+
+    /// Takes what worker threads finished (every frame, whichever panel is shown).
+    pub fn poll(&mut self) {
+        if let Some(job) = &mut self.job
+            && let Some(result) = job.poll()
+        {
+            self.job = None;
+            match result {
+                Ok(e) => self.embedding = Some(Arc::new(e)),
+                Err(e) => self.error = Some(format!("latents: {e:#}")),
+            }
+        }
+        if let Some(job) = &mut self.rerun
+            && let Some(result) = job.poll()
+        {
+            self.rerun = None;
+            match (result, &self.embedding) {
+                (Ok((xy, perplexity, seconds)), Some(old)) => {
+                    let e = Embedding {
+                        points: old.points.clone(),
+                        xy,
+                        clips: old.clips.clone(),
+                        perplexity,
+                        tsne_seconds: seconds,
+                    };
+                    self.embedding = Some(Arc::new(e));
+                    self.probes.clear();
+                }
+                (Err(e), _) => self.error = Some(format!("t-SNE: {e:#}")),
+                _ => {}
+            }
+        }
+        if let Some(job) = &mut self.probe_job
+            && let Some(result) = job.poll()
+        {
+            self.probe_job = None;
+            match result {
+                Ok(p) => self.probes.push(p),
+                Err(e) => self.error = Some(format!("embedding: {e:#}")),
+            }
+        }
+    }
+
+    /// Draws the panel.
+    pub fn show(&mut self, ui: &mut egui::Ui, shared: &Shared, actions: &mut Vec<Action>) {
+        if self.repaint.is_none() {
+            self.repaint = Some(ui.ctx().clone());
+        }
+        self.poll();
+        self.controls(ui, shared);
+        if let Some(job) = &self.job
+            && progress_ui(ui, job)
+        {
+            self.job = None;
+        }
+        if let Some(job) = &self.rerun
+            && progress_ui(ui, job)
+        {
+            self.rerun = None;
+        }
+        if let Some(e) = &self.error {
+            ui.colored_label(ui.visuals().error_fg_color, e);
+        }
+        let Some(embedding) = self.embedding.clone() else {
+            if self.source.is_none() {
+                ui.label("Open a checkpoint and a dataset (File ▸ Open…, or drop them on the window) to map their latents.");
+            }
+            return;
+        };
+        ui.horizontal_top(|ui| {
+            let side = ui.available_height().min(ui.available_width() - 300.0).max(200.0);
+            ui.vertical(|ui| {
+                ui.set_width(side);
+                self.map(ui, &embedding, side);
+            });
+            ui.vertical(|ui| self.details(ui, &embedding, actions));
+        });
+    }
+
+    fn controls(&mut self, ui: &mut egui::Ui, shared: &Shared) {
+        let limit = shared.data.as_ref().map_or(1, |d| d.len());
+        ui.horizontal_wrapped(|ui| {
+            ui.label("episodes");
+            ui.add(egui::DragValue::new(&mut self.episodes).range(4..=limit.max(4)));
+            if ui.button("Embed").on_hover_text("embed the episodes' videos and instructions, then t-SNE").clicked() {
+                self.compute();
+            }
+            ui.separator();
+            let n = self.embedding.as_ref().map_or(2 * self.episodes.min(limit), |e| e.points.len());
+            let top = ((n.saturating_sub(1)) as f32 / 3.0 - 0.01).max(2.0);
+            ui.add(egui::Slider::new(&mut self.perplexity, 2.0..=top.min(100.0)).text("perplexity"));
+            let ready = self.embedding.is_some() && self.rerun.is_none();
+            if ui.add_enabled(ready, egui::Button::new("Run t-SNE")).clicked() {
+                self.rerun_tsne();
+            }
+            ui.separator();
+            ui.label("colour by");
+            ui.selectable_value(&mut self.colouring, Colouring::Family, "family");
+            ui.selectable_value(&mut self.colouring, Colouring::Block, "block");
+            ui.selectable_value(&mut self.colouring, Colouring::Label, "label");
+            ui.checkbox(&mut self.join, "join video ↔ own text");
+        });
+        ui.horizontal(|ui| {
+            ui.label("sentence:");
+            let field = ui.add(egui::TextEdit::singleline(&mut self.sentence).desired_width(320.0));
+            let enter = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+            if ui.button("Embed sentence").clicked() || enter {
+                self.embed_sentence(shared);
+            }
+            ui.weak("(drop a GIF or PNG folder on the window to embed a video)");
+        });
+    }
+
+    fn colour(&self, p: &MapPoint) -> Color32 {
+        match self.colouring {
+            Colouring::Family => family_colour(p.family),
+            Colouring::Block => block_colour(p.block),
+            Colouring::Label => label_colour(p.labeled),
+        }
+    }
+
+    fn group(&self, p: &MapPoint) -> String {
+        let kind = if p.video { "video" } else { "text" };
+        match self.colouring {
+            Colouring::Family => format!("{kind}: {}", p.family),
+            Colouring::Block => format!("{kind}: {}", p.block.full_name()),
+            Colouring::Label => format!("{kind}: {}", if p.labeled { "labeled" } else { "unlabeled" }),
+        }
+    }
+
+    fn map(&mut self, ui: &mut egui::Ui, e: &Embedding, side: f32) {
+        let mut groups: Vec<(String, Color32, bool, Vec<[f64; 2]>)> = Vec::new();
+        for (p, xy) in e.points.iter().zip(&e.xy) {
+            let name = self.group(p);
+            let at = [f64::from(xy[0]), f64::from(xy[1])];
+            match groups.iter_mut().find(|g| g.0 == name) {
+                Some(g) => g.3.push(at),
+                None => groups.push((name, self.colour(p), p.video, vec![at])),
+            }
+        }
+        groups.sort_by(|a, b| a.0.cmp(&b.0));
+        let videos = e.points.iter().filter(|p| p.video).count();
+        let pairs: Vec<([f64; 2], [f64; 2])> = (0..videos)
+            .map(|i| (e.xy[i], e.xy[videos + i]))
+            .map(|(a, b)| ([a[0].into(), a[1].into()], [b[0].into(), b[1].into()]))
+            .collect();
+        let (join, selected) = (self.join, self.selected);
+        let probes: Vec<(String, [f64; 2], bool)> = self
+            .probes
+            .iter()
+            .map(|p| (p.name.clone(), [p.xy[0].into(), p.xy[1].into()], p.video))
+            .collect();
+        let response = Plot::new("latent map")
+            .width(side)
+            .height(side)
+            .data_aspect(1.0)
+            .show_axes(false)
+            .legend(Legend::default())
+            .show(ui, |plot| {
+                if join {
+                    let (from, to): (Vec<[f64; 2]>, Vec<[f64; 2]>) = pairs.iter().copied().unzip();
+                    plot.add(Arrows::new("video ↔ text", from, to).tip_length(0.0).color(Color32::from_gray(170)));
+                }
+                for (name, colour, video, at) in groups {
+                    let shape = if video { MarkerShape::Circle } else { MarkerShape::Diamond };
+                    plot.add(Points::new(name, at).shape(shape).color(colour).radius(3.5).filled(video));
+                }
+                if let Some(i) = selected {
+                    let at = [f64::from(e.xy[i][0]), f64::from(e.xy[i][1])];
+                    plot.add(Points::new("selected", vec![at]).shape(MarkerShape::Circle).radius(8.0).filled(false).color(Color32::BLACK));
+                }
+                for (name, at, video) in probes {
+                    let shape = if video { MarkerShape::Asterisk } else { MarkerShape::Cross };
+                    plot.add(Points::new(name, vec![at]).shape(shape).radius(10.0).color(Color32::from_rgb(230, 0, 120)));
+                }
+                plot.pointer_coordinate().map(|p| plot.screen_from_plot(p))
+            });
+        self.hovered = response.inner.and_then(|pointer| {
+            nearest_on_screen(e, |xy| response.transform.position_from_point(&PlotPoint::new(xy[0], xy[1])), pointer)
+        });
+        if let Some(i) = self.hovered {
+            if response.response.clicked() {
+                self.selected = Some(i);
+            }
+            let point = &e.points[i];
+            let thumbs = self.thumbs_for(ui.ctx(), e, point.episode);
+            response.response.on_hover_ui_at_pointer(|ui| {
+                ui.label(format!("episode {} ({})", point.episode, if point.video { "video" } else { "text" }));
+                ui.label(&point.instruction);
+                ui.horizontal(|ui| {
+                    for t in &thumbs {
+                        ui.image((t.id(), Vec2::splat(72.0)));
+                    }
+                });
+            });
+        }
+    }
+
+    fn thumbs_for(&mut self, ctx: &egui::Context, e: &Embedding, episode: usize) -> Vec<TextureHandle> {
+        self.thumbs
+            .entry(episode)
+            .or_insert_with(|| {
+                let clip = e.clips.get(&episode).map(Vec::as_slice).unwrap_or(&[]);
+                let picks = groot_core::model::agent::subsample(clip.len(), THUMBS);
+                picks
+                    .iter()
+                    .map(|&t| ctx.load_texture(format!("thumb {episode} {t}"), color_image(&clip[t]), egui::TextureOptions::NEAREST))
+                    .collect()
+            })
+            .clone()
+    }
+
+    fn details(&mut self, ui: &mut egui::Ui, e: &Embedding, actions: &mut Vec<Action>) {
+        let videos = e.points.iter().filter(|p| p.video).count();
+        ui.label(format!(
+            "{} videos (●) and {} texts (◆); t-SNE perplexity {:.1}, {:.2} s",
+            videos,
+            e.points.len() - videos,
+            e.perplexity,
+            e.tsne_seconds
+        ));
+        ui.weak("Hover a marker to see its clip; click to select it.");
+        ui.weak(format!("Pink stars (videos) and crosses (sentences) are yours, placed at the weighted mean position of their {NEIGHBOURS} nearest latents in z (t-SNE is not re-run)."));
+        for p in &self.probes {
+            ui.label(format!("• {}", p.name));
+        }
+        ui.separator();
+        let Some(i) = self.selected else {
+            return;
+        };
+        let p = &e.points[i];
+        ui.heading(format!("episode {}", p.episode));
+        ui.label(&p.instruction);
+        ui.label(format!(
+            "{} · moves the {} · {} · {}",
+            p.family,
+            p.block.full_name(),
+            if p.labeled { "labeled" } else { "label hidden" },
+            if p.video { "video latent" } else { "text latent" }
+        ));
+        if ui.button("Play in the dataset browser").clicked() {
+            actions.push(Action::ShowEpisode(p.episode));
+        }
+        if ui.button("Use the clip as the rollout's instruction").clicked()
+            && let Some(frames) = e.clips.get(&p.episode)
+        {
+            actions.push(Action::UseVideo(Video {
+                name: format!("episode {} (first segment)", p.episode),
+                frames: frames.clone(),
+            }));
+        }
+        if ui.button("Use the sentence as the rollout's instruction").clicked() {
+            actions.push(Action::UseText(p.instruction.clone()));
+        }
+    }
+}
+
+/// Embeds the first `n` episodes and maps them.
+fn embed(
+    agent: &Agent,
+    data: &Dataset,
+    n: usize,
+    segment: usize,
+    perplexity: f32,
+    one_thread: bool,
+    w: &Worker,
+) -> anyhow::Result<Embedding> {
+    w.stage("reading episodes", 0);
+    let indices: Vec<usize> = (0..n).collect();
+    let corpus = Corpus::load_episodes(data, agent.tokenizer(), agent.config(), &indices)?;
+    w.check()?;
+    w.stage("embedding", n);
+    let positions: Vec<usize> = (0..n).collect();
+    let latents = embed_dataset(agent, &corpus, &positions, segment, || {
+        w.abort_if_cancelled();
+        w.tick();
+    })?;
+    let points: Vec<MapPoint> = latents
+        .into_iter()
+        .map(|l| {
+            let e = corpus.episode(l.episode);
+            MapPoint {
+                episode: indices[l.episode],
+                family: l.family,
+                block: e.record.task.moved_block(),
+                labeled: l.labeled,
+                video: l.modality == "video",
+                instruction: l.instruction,
+                mu: l.mu,
+            }
+        })
+        .collect();
+    let clips = positions
+        .iter()
+        .map(|&k| {
+            let e = corpus.episode(k);
+            let frames = (0..=e.length().min(segment)).map(|t| e.frame(t)).collect();
+            (indices[k], frames)
+        })
+        .collect();
+    let mus: Vec<Vec<f32>> = points.iter().map(|p| p.mu.clone()).collect();
+    let (xy, perplexity, tsne_seconds) = map(&mus, perplexity, one_thread, w)?;
+    Ok(Embedding {
+        points,
+        xy,
+        clips,
+        perplexity,
+        tsne_seconds,
+    })
+}
+
+/// t-SNE of `mus`: coordinates, the perplexity used (lowered to what the count allows) and
+/// seconds taken. `one_thread` makes it reproducible.
+pub fn map(
+    mus: &[Vec<f32>],
+    perplexity: f32,
+    one_thread: bool,
+    w: &Worker,
+) -> anyhow::Result<(Vec<[f32; 2]>, f32, f32)> {
+    if one_thread {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+        return pool.install(|| map(mus, perplexity, false, w));
+    }
+    let options = TsneOptions {
+        perplexity: perplexity.min((mus.len().saturating_sub(1)) as f32 / 3.0 - 0.01),
+        ..TsneOptions::default()
+    };
+    w.stage("t-SNE epochs", options.epochs);
+    let start = std::time::Instant::now();
+    let xy = tsne(mus, options, |epoch| {
+        w.abort_if_cancelled();
+        w.set_done(epoch + 1);
+    })?;
+    Ok((xy, options.perplexity, start.elapsed().as_secs_f32()))
+}
+
+/// Where a new latent lands: the inverse-distance-weighted mean position of its
+/// `NEIGHBOURS` nearest map latents in z.
+pub fn place(e: &Embedding, mu: &[f32]) -> [f32; 2] {
+    let mut by_distance: Vec<(f32, usize)> = e
+        .points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p.mu.iter().zip(mu).map(|(a, b)| (a - b).powi(2)).sum::<f32>().sqrt(), i))
+        .collect();
+    by_distance.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let near = &by_distance[..NEIGHBOURS.min(by_distance.len())];
+    let weights: Vec<f32> = near.iter().map(|(d, _)| 1.0 / (d + 1e-6)).collect();
+    let total: f32 = weights.iter().sum();
+    let mut at = [0.0; 2];
+    for ((_, i), w) in near.iter().zip(&weights) {
+        at[0] += e.xy[*i][0] * w / total;
+        at[1] += e.xy[*i][1] * w / total;
+    }
+    at
+}
+
+fn nearest_on_screen(
+    e: &Embedding,
+    to_screen: impl Fn([f64; 2]) -> egui::Pos2,
+    pointer: egui::Pos2,
+) -> Option<usize> {
+    e.xy.iter()
+        .enumerate()
+        .map(|(i, xy)| (i, to_screen([xy[0].into(), xy[1].into()]).distance(pointer)))
+        .filter(|(_, d)| *d <= HOVER_RADIUS)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
+}

@@ -1,0 +1,85 @@
+//! The inspector without a window: egui_kittest drives it and renders through offscreen
+//! wgpu (Mesa's lavapipe on machines without a GPU). `groot screenshot` and the snapshot
+//! tests share this, so the committed screenshots are what the tests compare against.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use egui_kittest::Harness;
+
+use super::{Inspector, Tab};
+
+/// Window size of the screenshots, points.
+pub const SIZE: [f32; 2] = [1440.0, 900.0];
+/// Longest wait for loading and computing before giving up.
+const PATIENCE: Duration = Duration::from_secs(300);
+
+/// A harness around an inspector that opened `paths`, with the wgpu renderer.
+pub fn harness(paths: &[PathBuf]) -> Harness<'static, Inspector> {
+    let mut inspector = Inspector::new(paths, None);
+    inspector.explorer.deterministic = true;
+    Harness::builder()
+        .with_size(SIZE)
+        .with_pixels_per_point(1.0)
+        .with_context_setup(super::install_fonts)
+        .wgpu()
+        .build_ui_state(|ui, app: &mut Inspector| app.show(ui), inspector)
+}
+
+/// Steps frames until nothing loads or computes, then a few more so that layout settles.
+pub fn settle(harness: &mut Harness<'_, Inspector>) -> anyhow::Result<()> {
+    let start = Instant::now();
+    loop {
+        harness.step();
+        if !harness.state().busy() {
+            break;
+        }
+        anyhow::ensure!(
+            start.elapsed() < PATIENCE,
+            "the inspector was still busy after {} s",
+            PATIENCE.as_secs()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    for _ in 0..4 {
+        harness.step();
+    }
+    Ok(())
+}
+
+/// Shows `tab` in the state its screenshot documents: the rollout 40 steps in, the
+/// dataset browser 20 frames into its first episode, the explorer with a point selected and
+/// video and text joined.
+pub fn stage(harness: &mut Harness<'_, Inspector>, tab: Tab) -> anyhow::Result<()> {
+    let app = harness.state_mut();
+    app.tab = tab;
+    match tab {
+        Tab::Rollout => app.rollout.seek(40),
+        Tab::Browser => app.browser.cursor = 20,
+        Tab::Explorer => {
+            app.explorer.join = true;
+            app.explorer.select(0);
+        }
+        Tab::Spectrum => {}
+    }
+    settle(harness)?;
+    let errors = harness.state().errors().to_vec();
+    anyhow::ensure!(errors.is_empty(), "the inspector shows errors: {}", errors.join("; "));
+    Ok(())
+}
+
+/// Renders every panel on `paths`, in tab order.
+pub fn render_all(paths: &[PathBuf]) -> anyhow::Result<Vec<(Tab, image::RgbaImage)>> {
+    let mut harness = harness(paths);
+    settle(&mut harness)?;
+    Tab::ALL
+        .iter()
+        .map(|&tab| {
+            stage(&mut harness, tab)?;
+            let image = harness
+                .render()
+                .map_err(|e| anyhow::anyhow!("rendering the {} panel: {e}", tab.slug()))?;
+            Ok((tab, image))
+        })
+        .collect()
+}

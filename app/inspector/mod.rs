@@ -1,0 +1,459 @@
+//! The inspector (DESIGN §7): a window onto a checkpoint and a dataset with four panels.
+//! The app struct owns the panels and what they share (checkpoints, dataset, errors) and
+//! does nothing else; every panel is a plain struct with `show`, so tests and
+//! `groot screenshot` drive the same code through egui_kittest.
+
+pub mod browser;
+pub mod explorer;
+pub mod headless;
+pub mod job;
+pub mod open;
+pub mod paint;
+pub mod rollout;
+pub mod spectrum;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use groot_core::data::Dataset;
+use groot_core::model::Agent;
+use groot_core::model::checkpoint::{Run, read_state};
+use groot_core::model::config::Config;
+use groot_core::train::run::{StepMetrics, read_metrics};
+
+use crate::video::{self, Source, Video};
+use job::Job;
+
+/// A loaded run: its latest checkpoint as an agent, its config and its training curves.
+pub struct Checkpoint {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// The agent at its latest checkpoint.
+    pub agent: Agent,
+    /// Model and training config.
+    pub config: Config,
+    /// Optimiser steps the checkpoint has taken.
+    pub step: usize,
+    /// metrics.jsonl, one entry per step.
+    pub metrics: Vec<StepMetrics>,
+}
+
+impl Checkpoint {
+    /// Loads the run at `dir`.
+    pub fn load(dir: &Path) -> anyhow::Result<Self> {
+        let run = Run::open(dir)?;
+        let step = read_state(&run.require_checkpoint()?)?.step;
+        let agent = Agent::load(dir)?;
+        let metrics = read_metrics(dir)?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            agent,
+            config: run.config,
+            step,
+            metrics,
+        })
+    }
+
+    /// "name @ step".
+    pub fn label(&self) -> String {
+        let name = self
+            .dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| self.dir.display().to_string());
+        format!("{name} @ {}", self.step)
+    }
+}
+
+/// What the panels share.
+#[derive(Default)]
+pub struct Shared {
+    /// Every checkpoint opened, in order.
+    pub checkpoints: Vec<Arc<Checkpoint>>,
+    /// Which of them acts, embeds and is scored first.
+    pub active: usize,
+    /// The dataset.
+    pub data: Option<Arc<Dataset>>,
+}
+
+impl Shared {
+    /// The checkpoint that acts.
+    pub fn checkpoint(&self) -> Option<&Arc<Checkpoint>> {
+        self.checkpoints.get(self.active)
+    }
+
+    /// Frame size the active model expects (64 without one).
+    pub fn image_size(&self) -> u32 {
+        self.checkpoint()
+            .map_or(64, |c| c.config.model.image_size as u32)
+    }
+
+    /// Steps per training segment (32 without a checkpoint).
+    pub fn segment(&self) -> usize {
+        self.checkpoint().map_or(32, |c| c.config.train.segment)
+    }
+}
+
+/// The panels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Tab {
+    /// t-SNE of video and text latents.
+    Explorer,
+    /// R = BC/(BC+KL), BC against KL, training curves.
+    Spectrum,
+    /// The policy acting, step by step.
+    Rollout,
+    /// Episodes and segments of the dataset.
+    Browser,
+}
+
+impl Tab {
+    /// Every tab, in menu order.
+    pub const ALL: [Tab; 4] = [Tab::Explorer, Tab::Spectrum, Tab::Rollout, Tab::Browser];
+
+    /// Its title.
+    pub fn title(self) -> &'static str {
+        match self {
+            Tab::Explorer => "Latent explorer",
+            Tab::Spectrum => "Spectrum",
+            Tab::Rollout => "Rollout",
+            Tab::Browser => "Dataset",
+        }
+    }
+
+    /// Its name in file names ("explorer").
+    pub fn slug(self) -> &'static str {
+        match self {
+            Tab::Explorer => "explorer",
+            Tab::Spectrum => "spectrum",
+            Tab::Rollout => "rollout",
+            Tab::Browser => "dataset",
+        }
+    }
+}
+
+/// What a panel asks the app to do.
+pub enum Action {
+    /// Open a path (checkpoint, dataset or video).
+    Open(PathBuf),
+    /// Make this video the rollout's instruction and show the rollout.
+    UseVideo(Video),
+    /// Make this sentence the rollout's instruction and show the rollout.
+    UseText(String),
+    /// Show this dataset episode in the browser.
+    ShowEpisode(usize),
+    /// Show File ▸ Open….
+    OpenDialog,
+    /// Report an error in the window.
+    Error(String),
+    /// Say something in the status line.
+    Status(String),
+}
+
+enum Loaded {
+    Checkpoint(Checkpoint),
+    Dataset(Dataset),
+    Video(Video),
+}
+
+/// The inspector.
+pub struct Inspector {
+    /// What the panels share.
+    pub shared: Shared,
+    /// The panel shown.
+    pub tab: Tab,
+    /// The latent explorer.
+    pub explorer: explorer::Explorer,
+    /// The spectrum.
+    pub spectrum: spectrum::SpectrumPanel,
+    /// The rollout stepper.
+    pub rollout: rollout::RolloutPanel,
+    /// The dataset browser.
+    pub browser: browser::Browser,
+    open: open::OpenDialog,
+    loads: Vec<Job<Loaded>>,
+    errors: Vec<String>,
+    status: String,
+    repaint: Option<egui::Context>,
+}
+
+impl Inspector {
+    /// An inspector that starts loading `paths` (checkpoints, datasets, videos) at once;
+    /// `repaint` is woken by worker threads (None in headless tests that poll).
+    pub fn new(paths: &[PathBuf], repaint: Option<egui::Context>) -> Self {
+        let mut inspector = Self {
+            shared: Shared::default(),
+            tab: Tab::Rollout,
+            explorer: explorer::Explorer::default(),
+            spectrum: spectrum::SpectrumPanel::default(),
+            rollout: rollout::RolloutPanel::default(),
+            browser: browser::Browser::default(),
+            open: open::OpenDialog::default(),
+            loads: Vec::new(),
+            errors: Vec::new(),
+            status: String::new(),
+            repaint,
+        };
+        for path in paths {
+            inspector.open_path(path.clone());
+        }
+        inspector
+    }
+
+    /// Errors shown in the window, oldest first.
+    pub fn errors(&self) -> &[String] {
+        &self.errors
+    }
+
+    /// Whether anything is still loading or computing.
+    pub fn busy(&self) -> bool {
+        !self.loads.is_empty()
+            || self.explorer.busy()
+            || self.spectrum.busy()
+            || self.rollout.busy()
+            || self.browser.busy()
+    }
+
+    /// Starts loading whatever `path` is; an unreadable path becomes an error in the window.
+    pub fn open_path(&mut self, path: PathBuf) {
+        let source = match video::classify(&path) {
+            Ok(source) => source,
+            Err(e) => return self.errors.push(format!("{e:#}")),
+        };
+        let size = self.shared.image_size();
+        let name = format!("opening {}", path.display());
+        let job = Job::spawn(name, self.repaint.clone(), move |w| {
+            w.stage("reading", 0);
+            Ok(match source {
+                Source::Checkpoint(dir) => Loaded::Checkpoint(Checkpoint::load(&dir)?),
+                Source::Dataset(dir) => Loaded::Dataset(Dataset::open(&dir)?),
+                Source::Video(path) => Loaded::Video(video::load(&path, size)?),
+            })
+        });
+        self.loads.push(job);
+    }
+
+    /// Draws one frame of the whole window into `ui`.
+    pub fn show(&mut self, ui: &mut egui::Ui) {
+        self.poll_loads();
+        self.explorer.poll();
+        self.spectrum.poll();
+        self.rollout.poll();
+        self.browser.poll();
+        self.take_dropped_files(ui.ctx());
+        let mut actions = Vec::new();
+        egui::Panel::top("menu").show(ui, |ui| self.top_bar(ui, &mut actions));
+        egui::Panel::bottom("status").show(ui, |ui| self.status_bar(ui));
+        egui::CentralPanel::default().show(ui, |ui| {
+            self.error_banner(ui);
+            match self.tab {
+                Tab::Explorer => self.explorer.show(ui, &self.shared, &mut actions),
+                Tab::Spectrum => self.spectrum.show(ui, &self.shared, &mut actions),
+                Tab::Rollout => self.rollout.show(ui, &self.shared, &mut actions),
+                Tab::Browser => self.browser.show(ui, &self.shared, &mut actions),
+            }
+        });
+        if let Some(path) = self.open.show(ui.ctx()) {
+            actions.push(Action::Open(path));
+        }
+        for action in actions {
+            self.apply(action);
+        }
+    }
+
+    fn apply(&mut self, action: Action) {
+        match action {
+            Action::Open(path) => self.open_path(path),
+            Action::UseVideo(video) => {
+                self.rollout.use_video(video);
+                self.tab = Tab::Rollout;
+            }
+            Action::UseText(text) => {
+                self.rollout.use_text(text);
+                self.tab = Tab::Rollout;
+            }
+            Action::ShowEpisode(index) => {
+                self.browser.select(index, &self.shared);
+                self.tab = Tab::Browser;
+            }
+            Action::OpenDialog => self.open.open(),
+            Action::Error(e) => self.errors.push(e),
+            Action::Status(s) => self.status = s,
+        }
+    }
+
+    fn poll_loads(&mut self) {
+        let mut finished = Vec::new();
+        self.loads.retain_mut(|job| match job.poll() {
+            Some(result) => {
+                finished.push((job.name.clone(), result));
+                false
+            }
+            None => true,
+        });
+        for (name, result) in finished {
+            match result {
+                Ok(loaded) => self.loaded(loaded),
+                Err(e) => self.errors.push(format!("{name}: {e:#}")),
+            }
+        }
+    }
+
+    fn loaded(&mut self, loaded: Loaded) {
+        match loaded {
+            Loaded::Checkpoint(c) => {
+                self.status = format!("loaded {}", c.dir.display());
+                self.shared.checkpoints.push(Arc::new(c));
+                self.shared.active = self.shared.checkpoints.len() - 1;
+                self.changed();
+            }
+            Loaded::Dataset(d) => {
+                self.status = format!("loaded {} ({} episodes)", d.dir().display(), d.len());
+                self.shared.data = Some(Arc::new(d));
+                self.changed();
+            }
+            Loaded::Video(v) => {
+                self.status = format!("loaded video {} ({} frames)", v.name, v.frames.len());
+                self.explorer.embed_video(&v, &self.shared, self.repaint.clone());
+                self.rollout.use_video(v);
+            }
+        }
+    }
+
+    /// The checkpoint or dataset changed: panels recompute what depends on them.
+    fn changed(&mut self) {
+        let repaint = self.repaint.clone();
+        self.explorer.refresh(&self.shared, repaint.clone());
+        self.spectrum.refresh(&self.shared, repaint.clone());
+        self.rollout.refresh(&self.shared, repaint.clone());
+        self.browser.refresh(&self.shared, repaint);
+    }
+
+    fn take_dropped_files(&mut self, ctx: &egui::Context) {
+        let dropped: Vec<PathBuf> = ctx.input(|i| {
+            i.raw
+                .dropped_files
+                .iter()
+                .map(|f| f.path().to_path_buf())
+                .collect()
+        });
+        for path in dropped {
+            self.open_path(path);
+        }
+    }
+
+    fn top_bar(&mut self, ui: &mut egui::Ui, actions: &mut Vec<Action>) {
+        ui.horizontal(|ui| {
+            ui.menu_button("File", |ui| {
+                if ui.button("Open…").clicked() {
+                    self.open.open();
+                    ui.close();
+                }
+                if ui.button("Open the bundled demo").clicked() {
+                    for path in demo_paths() {
+                        actions.push(Action::Open(path));
+                    }
+                    ui.close();
+                }
+            });
+            ui.separator();
+            for tab in Tab::ALL {
+                ui.selectable_value(&mut self.tab, tab, tab.title());
+            }
+            ui.separator();
+            self.checkpoint_picker(ui);
+            let data = match &self.shared.data {
+                Some(d) => format!("data: {} ({} episodes)", short(d.dir()), d.len()),
+                None => "data: none".into(),
+            };
+            ui.label(data);
+        });
+    }
+
+    fn checkpoint_picker(&mut self, ui: &mut egui::Ui) {
+        let checkpoints = &self.shared.checkpoints;
+        let Some(current) = checkpoints.get(self.shared.active) else {
+            ui.label("checkpoint: none (File ▸ Open…, or drop a run directory)");
+            return;
+        };
+        let mut active = self.shared.active;
+        egui::ComboBox::from_id_salt("active checkpoint")
+            .selected_text(format!("checkpoint: {}", current.label()))
+            .show_ui(ui, |ui| {
+                for (i, c) in checkpoints.iter().enumerate() {
+                    ui.selectable_value(&mut active, i, c.label());
+                }
+            });
+        if active != self.shared.active {
+            self.shared.active = active;
+            self.changed();
+        }
+    }
+
+    fn status_bar(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            for job in &self.loads {
+                job::progress_ui(ui, job);
+            }
+            if self.loads.is_empty() {
+                ui.label(&self.status);
+            }
+        });
+    }
+
+    fn error_banner(&mut self, ui: &mut egui::Ui) {
+        let mut dismissed = None;
+        for (i, e) in self.errors.iter().enumerate() {
+            ui.horizontal(|ui| {
+                if ui.small_button("×").clicked() {
+                    dismissed = Some(i);
+                }
+                ui.colored_label(ui.visuals().error_fg_color, e);
+            });
+        }
+        if let Some(i) = dismissed {
+            self.errors.remove(i);
+        }
+    }
+}
+
+impl eframe::App for Inspector {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.show(ui);
+    }
+}
+
+/// Fonts: egui's defaults, with Hack (already bundled for monospace) behind Ubuntu in the
+/// proportional family too, for the arrows and shapes the panels use (▶ ◀ ● ◆ ‖ ∝ ↔).
+pub fn install_fonts(ctx: &egui::Context) {
+    let mut fonts = egui::FontDefinitions::default();
+    if let Some(family) = fonts.families.get_mut(&egui::FontFamily::Proportional) {
+        family.insert(1.min(family.len()), "Hack".to_owned());
+    }
+    ctx.set_fonts(fonts);
+}
+
+/// The bundled demo's run and dataset (assets/demo), found next to the working directory
+/// or the source tree this binary was built from.
+pub fn demo_paths() -> Vec<PathBuf> {
+    let roots = [
+        PathBuf::from("assets/demo"),
+        PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/demo")),
+    ];
+    let root = roots
+        .iter()
+        .find(|r| r.join("run").is_dir())
+        .unwrap_or(&roots[1]);
+    vec![root.join("run"), root.join("data")]
+}
+
+/// The last two components of a path, for labels.
+pub fn short(path: &Path) -> String {
+    let parts: Vec<_> = path.components().rev().take(2).collect();
+    parts
+        .iter()
+        .rev()
+        .map(|c| c.as_os_str().to_string_lossy())
+        .collect::<Vec<_>>()
+        .join("/")
+}

@@ -1,0 +1,651 @@
+//! The rollout panel: choose an instruction, a family and a seed; step, play and scrub the
+//! policy's episode; see the frame (with the goal region), the action distribution over
+//! time as a heat map, and the distance to the goal; export the episode to Rerun.
+//!
+//! The episode runs on its own thread ([`Runner`]), which steps only as far as the panel
+//! asks, so stepping and playing never block the window.
+
+use std::path::PathBuf;
+use std::sync::mpsc::{Receiver, Sender, channel};
+
+use egui::{Color32, ColorImage, Key, Sense, Stroke, Vec2};
+use egui_plot::{Line, Plot, Points, VLine};
+use groot_core::env::Frame;
+use groot_core::env::tabletop::physics::SimState;
+use groot_core::env::tabletop::render::Renderer;
+use groot_core::env::tabletop::tasks::Family;
+use groot_core::model::Agent;
+
+use super::job::{Job, progress_ui};
+use super::paint::{CachedTexture, color_image, ramp};
+use super::{Action, Shared};
+use crate::rrd;
+use crate::session::{Instruction, Record, Session, Setup, StepRecord};
+use crate::video::Video;
+
+/// Side of the large frame, pixels.
+const PICTURE: u32 = 512;
+/// Steps the runner computes ahead of the cursor while playing.
+const LOOKAHEAD: usize = 8;
+
+/// Where the agent's instruction comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Source {
+    /// The episode's generated sentence.
+    TaskSentence,
+    /// The sentence in the text field.
+    Typed,
+    /// The video picked in the explorer or browser, or dropped on the window.
+    Video,
+    /// An oracle demonstration of the task from another layout.
+    Demonstration,
+}
+
+impl Source {
+    const ALL: [Source; 4] = [
+        Source::TaskSentence,
+        Source::Typed,
+        Source::Video,
+        Source::Demonstration,
+    ];
+
+    fn title(self) -> &'static str {
+        match self {
+            Source::TaskSentence => "the task's sentence",
+            Source::Typed => "typed text",
+            Source::Video => "a reference video",
+            Source::Demonstration => "an oracle demonstration",
+        }
+    }
+}
+
+enum Event {
+    Started(Box<Record>),
+    Step(Frame, SimState, StepRecord, bool),
+    Failed(String),
+}
+
+/// The episode's thread: told how many steps to have taken, it steps until it has.
+struct Runner {
+    target: Sender<usize>,
+    events: Receiver<Event>,
+}
+
+impl Runner {
+    fn spawn(agent: Option<Agent>, setup: Setup, repaint: Option<egui::Context>) -> Self {
+        let (target, targets) = channel::<usize>();
+        let (send, events) = channel();
+        std::thread::spawn(move || {
+            let wake = || {
+                if let Some(ctx) = &repaint {
+                    ctx.request_repaint();
+                }
+            };
+            let mut session = match Session::start(agent.as_ref(), &setup) {
+                Ok(s) => s,
+                Err(e) => {
+                    let _ = send.send(Event::Failed(format!("{e:#}")));
+                    return wake();
+                }
+            };
+            if send.send(Event::Started(Box::new(session.record().clone()))).is_err() {
+                return;
+            }
+            wake();
+            while let Ok(first) = targets.recv() {
+                let goal = targets.try_iter().fold(first, usize::max);
+                while session.record().steps.len() < goal && !session.record().done {
+                    let step = match session.step() {
+                        Ok(Some(step)) => step.clone(),
+                        Ok(None) => break,
+                        Err(e) => {
+                            let _ = send.send(Event::Failed(format!("{e:#}")));
+                            return wake();
+                        }
+                    };
+                    let r = session.record();
+                    let frame = r.frames.last().expect("a frame per step").clone();
+                    let state = r.states.last().expect("a state per step").clone();
+                    if send.send(Event::Step(frame, state, step, r.done)).is_err() {
+                        return;
+                    }
+                    wake();
+                }
+            }
+        });
+        Self { target, events }
+    }
+}
+
+/// The rollout panel's state.
+pub struct RolloutPanel {
+    /// Seeds the layout and the task.
+    pub seed: u64,
+    /// The task family.
+    pub family: Family,
+    /// Where the instruction comes from.
+    pub source: Source,
+    /// The typed sentence.
+    pub typed: String,
+    /// The reference video, once one is picked or dropped.
+    pub video: Option<Video>,
+    /// Act with the scripted oracle.
+    pub oracle: bool,
+    /// Draw the goal region on the frame.
+    pub goal: bool,
+    /// Playing (advancing the cursor by itself).
+    pub playing: bool,
+    /// Steps per second while playing.
+    pub speed: f32,
+    /// The observation shown.
+    pub cursor: usize,
+    record: Option<Record>,
+    runner: Option<Runner>,
+    requested: usize,
+    error: Option<String>,
+    last_advance: f64,
+    generation: u64,
+    renderer: Option<Renderer>,
+    picture: CachedTexture<(u64, usize, bool)>,
+    heat: [CachedTexture<(u64, usize)>; 2],
+    export_path: String,
+    export: Option<Job<PathBuf>>,
+    repaint: Option<egui::Context>,
+    agent: Option<Agent>,
+}
+
+impl Default for RolloutPanel {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            family: Family::BlockToBlock,
+            source: Source::TaskSentence,
+            typed: "push the red moon to the blue cube".into(),
+            video: None,
+            oracle: false,
+            goal: true,
+            playing: false,
+            speed: 10.0,
+            cursor: 0,
+            record: None,
+            runner: None,
+            requested: 0,
+            error: None,
+            last_advance: 0.0,
+            generation: 0,
+            renderer: None,
+            picture: CachedTexture::default(),
+            heat: Default::default(),
+            export_path: String::new(),
+            export: None,
+            repaint: None,
+            agent: None,
+        }
+    }
+}
+
+impl RolloutPanel {
+    /// Whether the episode is still being set up or stepped to where it was asked.
+    pub fn busy(&self) -> bool {
+        let stepping = self.runner.is_some()
+            && match &self.record {
+                None => self.error.is_none(),
+                Some(r) => !r.done && r.steps.len() < self.requested,
+            };
+        stepping || self.export.is_some()
+    }
+
+    /// The rollout so far.
+    pub fn record(&self) -> Option<&Record> {
+        self.record.as_ref()
+    }
+
+    /// The checkpoint changed: start over with it (the oracle when there is none).
+    pub fn refresh(&mut self, shared: &Shared, repaint: Option<egui::Context>) {
+        self.repaint = repaint;
+        let had_agent = self.agent.is_some();
+        self.agent = shared.checkpoint().map(|c| c.agent.clone());
+        match (had_agent, self.agent.is_some()) {
+            (_, false) => self.oracle = true,
+            (false, true) => self.oracle = false,
+            (true, true) => {}
+        }
+        self.reset();
+    }
+
+    /// Makes `video` the instruction and starts over.
+    pub fn use_video(&mut self, video: Video) {
+        self.video = Some(video);
+        self.source = Source::Video;
+        if self.agent.is_some() {
+            self.oracle = false;
+        }
+        self.reset();
+    }
+
+    /// Makes `text` the instruction and starts over.
+    pub fn use_text(&mut self, text: String) {
+        self.typed = text;
+        self.source = Source::Typed;
+        if self.agent.is_some() {
+            self.oracle = false;
+        }
+        self.reset();
+    }
+
+    /// Starts the episode of the current settings from its first observation.
+    pub fn reset(&mut self) {
+        let instruction = match self.source {
+            Source::TaskSentence => Instruction::TaskSentence,
+            Source::Typed => Instruction::Text(self.typed.clone()),
+            Source::Video => match &self.video {
+                Some(v) => Instruction::Video(v.clone()),
+                None => {
+                    self.error = Some("no reference video yet: pick one in the explorer or the dataset browser, or drop a GIF on the window".into());
+                    return;
+                }
+            },
+            Source::Demonstration => Instruction::Demonstration,
+        };
+        let setup = Setup {
+            seed: self.seed,
+            family: self.family,
+            instruction,
+            oracle: self.oracle,
+        };
+        self.runner = Some(Runner::spawn(self.agent.clone(), setup, self.repaint.clone()));
+        self.record = None;
+        self.error = None;
+        self.cursor = 0;
+        self.requested = 0;
+        self.playing = false;
+        self.generation += 1;
+    }
+
+    /// Moves the cursor to observation `t`, asking the runner for the steps it needs; the
+    /// frame shown catches up as they arrive.
+    pub fn seek(&mut self, t: usize) {
+        self.cursor = t;
+        self.request(t + if self.playing { LOOKAHEAD } else { 0 });
+        self.clamp_cursor();
+    }
+
+    /// The observation shown: the cursor, or the latest one while the runner catches up.
+    fn shown(&self) -> usize {
+        let last = self.record.as_ref().map_or(0, |r| r.frames.len() - 1);
+        self.cursor.min(last)
+    }
+
+    fn request(&mut self, steps: usize) {
+        if steps > self.requested
+            && let Some(runner) = &self.runner
+        {
+            self.requested = steps;
+            let _ = runner.target.send(steps);
+        }
+    }
+
+    /// Past the end of a finished episode there is nothing to wait for.
+    fn clamp_cursor(&mut self) {
+        if let Some(r) = &self.record
+            && r.done
+        {
+            self.cursor = self.cursor.min(r.frames.len() - 1);
+        }
+    }
+
+    /// Takes what worker threads finished (every frame, whichever panel is shown).
+    pub fn poll(&mut self) {
+        let Some(runner) = &self.runner else { return };
+        for event in runner.events.try_iter() {
+            match event {
+                Event::Started(record) => self.record = Some(*record),
+                Event::Step(frame, state, step, done) => {
+                    if let Some(r) = &mut self.record {
+                        r.frames.push(frame);
+                        r.states.push(state);
+                        r.steps.push(step);
+                        r.done = done;
+                    }
+                }
+                Event::Failed(e) => {
+                    self.error = Some(e);
+                    self.playing = false;
+                }
+            }
+        }
+        if let Some(job) = &mut self.export
+            && let Some(result) = job.poll()
+        {
+            self.export = None;
+            match result {
+                Ok(path) => self.error = Some(format!("wrote {}", path.display())),
+                Err(e) => self.error = Some(format!("export failed: {e:#}")),
+            }
+        }
+    }
+
+    /// Draws the panel.
+    pub fn show(&mut self, ui: &mut egui::Ui, shared: &Shared, _actions: &mut Vec<Action>) {
+        if self.runner.is_none() && self.error.is_none() {
+            self.refresh(shared, Some(ui.ctx().clone()));
+        }
+        self.poll();
+        self.keyboard(ui);
+        self.play(ui);
+        self.setup_row(ui, shared);
+        self.transport_row(ui);
+        if let Some(e) = &self.error {
+            ui.colored_label(ui.visuals().warn_fg_color, e);
+        }
+        ui.separator();
+        if self.record.is_none() {
+            if self.error.is_none() {
+                ui.horizontal(|ui| {
+                    ui.spinner();
+                    ui.label("starting the episode (encoding the instruction)…");
+                });
+            }
+            return;
+        }
+        self.body(ui);
+    }
+
+    fn keyboard(&mut self, ui: &egui::Ui) {
+        if ui.ctx().memory(|m| m.focused().is_some()) {
+            return;
+        }
+        let (space, right, left) = ui.input(|i| {
+            (
+                i.key_pressed(Key::Space),
+                i.key_pressed(Key::ArrowRight),
+                i.key_pressed(Key::ArrowLeft),
+            )
+        });
+        if space {
+            self.toggle_play();
+        }
+        if right {
+            self.playing = false;
+            self.seek(self.cursor + 1);
+        }
+        if left {
+            self.playing = false;
+            self.seek(self.shown().saturating_sub(1));
+        }
+    }
+
+    fn toggle_play(&mut self) {
+        self.playing = !self.playing;
+        if self.playing {
+            let at_end = self
+                .record
+                .as_ref()
+                .is_some_and(|r| r.done && self.shown() + 1 >= r.frames.len());
+            if at_end {
+                self.cursor = 0;
+            }
+            self.seek(self.cursor);
+        }
+    }
+
+    fn play(&mut self, ui: &egui::Ui) {
+        if !self.playing {
+            return;
+        }
+        let now = ui.input(|i| i.time);
+        if now - self.last_advance >= 1.0 / f64::from(self.speed.max(0.1)) {
+            let Some(r) = &self.record else { return };
+            let (len, done) = (r.frames.len(), r.done);
+            if self.cursor + 1 < len {
+                self.last_advance = now;
+                self.seek(self.cursor + 1);
+            } else if self.cursor + 1 > len {
+                // Still catching up with an earlier seek.
+            } else if done {
+                self.playing = false;
+            } else {
+                self.seek(self.cursor);
+            }
+        }
+        ui.ctx().request_repaint();
+    }
+
+    fn setup_row(&mut self, ui: &mut egui::Ui, shared: &Shared) {
+        let mut reset = false;
+        ui.horizontal_wrapped(|ui| {
+            ui.label("Policy:");
+            let has_agent = shared.checkpoint().is_some();
+            ui.add_enabled_ui(has_agent, |ui| {
+                reset |= ui.radio_value(&mut self.oracle, false, "agent").changed();
+            });
+            reset |= ui.radio_value(&mut self.oracle, true, "oracle").changed();
+            ui.separator();
+            ui.add_enabled_ui(!self.oracle, |ui| {
+                ui.label("Instruction:");
+                egui::ComboBox::from_id_salt("instruction source")
+                    .selected_text(self.source.title())
+                    .show_ui(ui, |ui| {
+                        for s in Source::ALL {
+                            reset |= ui.selectable_value(&mut self.source, s, s.title()).changed();
+                        }
+                    });
+                match self.source {
+                    Source::Typed => {
+                        let field = ui.add(
+                            egui::TextEdit::singleline(&mut self.typed).desired_width(260.0),
+                        );
+                        reset |= field.lost_focus() && ui.input(|i| i.key_pressed(Key::Enter));
+                    }
+                    Source::Video => {
+                        ui.label(match &self.video {
+                            Some(v) => format!("{} ({} frames)", v.name, v.frames.len()),
+                            None => "none yet: pick one in the explorer or browser, or drop a GIF".into(),
+                        });
+                    }
+                    _ => {}
+                }
+            });
+            ui.separator();
+            egui::ComboBox::from_id_salt("rollout family")
+                .selected_text(self.family.name())
+                .show_ui(ui, |ui| {
+                    for f in Family::ALL {
+                        reset |= ui.selectable_value(&mut self.family, f, f.name()).changed();
+                    }
+                });
+            ui.label("seed");
+            reset |= ui.add(egui::DragValue::new(&mut self.seed)).changed();
+            reset |= ui.button("Reset").clicked();
+        });
+        if reset {
+            self.reset();
+        }
+    }
+
+    fn transport_row(&mut self, ui: &mut egui::Ui) {
+        let (len, done) = self
+            .record
+            .as_ref()
+            .map_or((1, false), |r| (r.frames.len(), r.done));
+        ui.horizontal_wrapped(|ui| {
+            if ui.button("|◀").on_hover_text("first step").clicked() {
+                self.playing = false;
+                self.seek(0);
+            }
+            if ui.button("◀").on_hover_text("step back (←)").clicked() {
+                self.playing = false;
+                self.seek(self.shown().saturating_sub(1));
+            }
+            let play = if self.playing { "‖ pause" } else { "▶ play" };
+            if ui.button(play).on_hover_text("space").clicked() {
+                self.toggle_play();
+            }
+            if ui.button("▶|").on_hover_text("step (→)").clicked() {
+                self.playing = false;
+                self.seek(self.cursor + 1);
+            }
+            ui.add(egui::Slider::new(&mut self.speed, 1.0..=60.0).text("steps/s").logarithmic(true));
+            let mut t = self.shown();
+            let slider = egui::Slider::new(&mut t, 0..=len - 1).text(if done { "step (done)" } else { "step" });
+            if ui.add(slider).changed() {
+                self.playing = false;
+                self.seek(t);
+            }
+            ui.checkbox(&mut self.goal, "goal region");
+            ui.separator();
+            self.export_ui(ui);
+        });
+    }
+
+    fn export_ui(&mut self, ui: &mut egui::Ui) {
+        if let Some(job) = &self.export {
+            if progress_ui(ui, job) {
+                self.export = None;
+            }
+            return;
+        }
+        let Some(record) = &self.record else { return };
+        if self.export_path.is_empty() {
+            self.export_path = format!("rollout-{}-seed{}.rrd", record.header.family, record.header.seed);
+        }
+        ui.add(egui::TextEdit::singleline(&mut self.export_path).desired_width(200.0));
+        if ui.button("Export to Rerun").clicked() {
+            let record = record.clone();
+            let path = PathBuf::from(&self.export_path);
+            self.export = Some(Job::spawn("export", self.repaint.clone(), move |w| {
+                w.stage("writing .rrd", 0);
+                rrd::write(&record, &path)?;
+                Ok(path)
+            }));
+        }
+    }
+
+    fn body(&mut self, ui: &mut egui::Ui) {
+        self.clamp_cursor();
+        ui.horizontal_top(|ui| {
+            ui.vertical(|ui| self.picture(ui));
+            ui.vertical(|ui| {
+                for axis in 0..2 {
+                    self.heat_map(ui, axis);
+                }
+                let record = self.record.as_ref().expect("checked by show");
+                distance_plot(ui, record, self.shown());
+                if let Some((mu, _)) = &record.header.z {
+                    latent_strip(ui, mu);
+                }
+            });
+        });
+    }
+
+    fn picture(&mut self, ui: &mut egui::Ui) {
+        let record = self.record.as_ref().expect("checked by show");
+        let (t, goal) = (self.shown(), self.goal);
+        let renderer = self.renderer.get_or_insert_with(|| {
+            let blocks = record.header.tabletop.block_set.blocks();
+            Renderer::new(blocks, PICTURE, PICTURE).expect("a valid size")
+        });
+        let key = (self.generation, t, goal);
+        let texture = self.picture.get(ui.ctx(), "rollout frame", &key, || {
+            color_image(&record.picture(t, renderer, goal))
+        });
+        let side = (ui.available_height() - 70.0).clamp(200.0, PICTURE as f32);
+        ui.image((texture.id(), Vec2::splat(side)));
+        caption(ui, record, t);
+    }
+
+    fn heat_map(&mut self, ui: &mut egui::Ui, axis: usize) {
+        let record = self.record.as_ref().expect("checked by show");
+        let (steps, bins) = (record.steps.len(), record.header.bins);
+        let key = (self.generation, steps);
+        let texture = self.heat[axis].get(ui.ctx(), "heat", &key, || heat_image(record, axis));
+        let name = ["x", "y"][axis];
+        ui.label(format!(
+            "π(a_{name} | o≤t, z): bins over ±{:.3} m (rows) by step (columns); brightness ∝ √p",
+            bins.range
+        ));
+        let width = ui.available_width().clamp(200.0, 640.0);
+        let (rect, _) = ui.allocate_exact_size(Vec2::new(width, 84.0), Sense::hover());
+        let painter = ui.painter_at(rect);
+        if steps == 0 {
+            painter.rect_filled(rect, 0.0, ramp(0.0));
+            return;
+        }
+        let uv = egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
+        painter.image(texture.id(), rect, uv, Color32::WHITE);
+        if self.shown() < steps {
+            let x = rect.left() + (self.shown() as f32 + 0.5) / steps as f32 * rect.width();
+            painter.vline(x, rect.y_range(), Stroke::new(1.5, Color32::WHITE));
+        }
+    }
+}
+
+/// Bins (rows, highest value on top) by steps (columns) of one axis's probabilities.
+fn heat_image(record: &Record, axis: usize) -> ColorImage {
+    let (steps, bins) = (record.steps.len().max(1), record.header.bins.count);
+    let mut image = ColorImage::filled([steps, bins], ramp(0.0));
+    for (t, step) in record.steps.iter().enumerate() {
+        for (b, p) in step.probs[axis].iter().enumerate() {
+            image[(t, bins - 1 - b)] = ramp(p.max(0.0).sqrt());
+        }
+    }
+    image
+}
+
+fn caption(ui: &mut egui::Ui, record: &Record, t: usize) {
+    let h = &record.header;
+    ui.label(egui::RichText::new(&h.instruction).strong());
+    ui.label(format!("task ({}): {}", h.family, h.task_sentence));
+    let status = match t.checked_sub(1).map(|s| &record.steps[s]) {
+        Some(s) => format!(
+            "step {t}/{}  action ({:+.3}, {:+.3}) m  {:.3} m to goal{}",
+            record.steps.len(),
+            s.action[0],
+            s.action[1],
+            s.distance,
+            if s.success { "  solved" } else { "" }
+        ),
+        None => format!("step 0/{}  {:.3} m to goal", record.steps.len(), record.distance(0)),
+    };
+    ui.monospace(status);
+    if record.done {
+        let verdict = if record.success() { "solved" } else { "not solved" };
+        ui.label(format!("episode over: {verdict} after {} steps", record.steps.len()));
+    }
+}
+
+fn distance_plot(ui: &mut egui::Ui, record: &Record, t: usize) {
+    let distances: Vec<[f64; 2]> = (0..record.frames.len())
+        .map(|i| [i as f64, f64::from(record.distance(i))])
+        .collect();
+    let solved: Vec<[f64; 2]> = record
+        .steps
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| s.success)
+        .map(|(i, s)| [(i + 1) as f64, f64::from(s.distance)])
+        .collect();
+    ui.label("distance to goal (m); green: solved");
+    Plot::new("distance")
+        .height(140.0)
+        .width(ui.available_width().clamp(200.0, 640.0))
+        .include_y(0.0)
+        .allow_scroll(false)
+        .show(ui, |plot| {
+            plot.line(Line::new("distance", distances).color(Color32::LIGHT_BLUE));
+            plot.add(Points::new("solved", solved).color(Color32::GREEN).radius(3.0));
+            plot.add(VLine::new("now", t as f64).color(Color32::GRAY));
+        });
+}
+
+fn latent_strip(ui: &mut egui::Ui, mu: &[f32]) {
+    ui.label(format!("z (mean, {} numbers; colour: value in [-2, 2])", mu.len()));
+    let width = ui.available_width().clamp(200.0, 640.0);
+    let (rect, _) = ui.allocate_exact_size(Vec2::new(width, 14.0), Sense::hover());
+    let w = rect.width() / mu.len().max(1) as f32;
+    for (i, v) in mu.iter().enumerate() {
+        let x = rect.left() + i as f32 * w;
+        let cell = egui::Rect::from_min_size(egui::pos2(x, rect.top()), Vec2::new(w, rect.height()));
+        ui.painter().rect_filled(cell, 0.0, ramp((v + 2.0) / 4.0));
+    }
+}

@@ -1,0 +1,396 @@
+//! The spectrum panel (paper section 2.2): per dataset segment, BC under the posterior's
+//! mean, KL(posterior || prior) and R = BC/(BC+KL), for every open checkpoint side by side;
+//! and the training curves from each run's metrics.jsonl.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use egui::Color32;
+use egui_plot::{Bar, BarChart, Legend, Line, Plot, Points};
+use groot_core::data::Dataset;
+use groot_core::latent::spectrum::{SegmentPoint, spectrum};
+use groot_core::train::batch::Corpus;
+use groot_core::train::run::StepMetrics;
+
+use super::job::{Job, Worker, progress_ui};
+use super::paint::label_colour;
+use super::{Action, Checkpoint, Shared};
+
+/// Segments scored per forward pass.
+const BATCH: usize = 16;
+/// Bins of the R histogram.
+const BINS: usize = 24;
+/// Colours of runs in the curves plot.
+const RUN_COLOURS: [Color32; 6] = [
+    Color32::from_rgb(31, 119, 180),
+    Color32::from_rgb(214, 39, 40),
+    Color32::from_rgb(44, 160, 44),
+    Color32::from_rgb(148, 103, 189),
+    Color32::from_rgb(255, 127, 14),
+    Color32::from_rgb(23, 190, 207),
+];
+
+/// One checkpoint's spectrum.
+pub struct Scores {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// "name @ step".
+    pub label: String,
+    /// One point per segment.
+    pub points: Vec<SegmentPoint>,
+}
+
+/// A training curve to draw.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Curve {
+    /// BC per action (nats).
+    BcPerAction,
+    /// KL of unlabeled segments.
+    Kl,
+    /// R of unlabeled segments.
+    R,
+    /// Alignment NLL of labeled segments.
+    AlignNll,
+    /// The batch loss.
+    Loss,
+}
+
+impl Curve {
+    const ALL: [Curve; 5] = [Curve::BcPerAction, Curve::Kl, Curve::R, Curve::AlignNll, Curve::Loss];
+
+    fn title(self) -> &'static str {
+        match self {
+            Curve::BcPerAction => "BC per action",
+            Curve::Kl => "KL",
+            Curve::R => "R = BC/(BC+KL)",
+            Curve::AlignNll => "alignment NLL",
+            Curve::Loss => "loss",
+        }
+    }
+
+    fn value(self, m: &StepMetrics) -> Option<f32> {
+        match self {
+            Curve::BcPerAction => Some(m.bc_per_step),
+            Curve::Kl => m.kl,
+            Curve::R => m.r,
+            Curve::AlignNll => m.align_nll,
+            Curve::Loss => Some(m.loss),
+        }
+    }
+}
+
+/// The spectrum panel's state.
+pub struct SpectrumPanel {
+    /// Episodes whose first segment is scored.
+    pub episodes: usize,
+    /// The curve drawn.
+    pub curve: Curve,
+    /// Moving-average window of the curves, steps.
+    pub smoothing: usize,
+    scores: Vec<Arc<Scores>>,
+    jobs: Vec<Job<Scores>>,
+    errors: Vec<String>,
+    repaint: Option<egui::Context>,
+    checkpoints: Vec<Arc<Checkpoint>>,
+    data: Option<Arc<Dataset>>,
+}
+
+impl Default for SpectrumPanel {
+    fn default() -> Self {
+        Self {
+            episodes: 200,
+            curve: Curve::BcPerAction,
+            smoothing: 50,
+            scores: Vec::new(),
+            jobs: Vec::new(),
+            errors: Vec::new(),
+            repaint: None,
+            checkpoints: Vec::new(),
+            data: None,
+        }
+    }
+}
+
+impl SpectrumPanel {
+    /// Whether any checkpoint is being scored.
+    pub fn busy(&self) -> bool {
+        !self.jobs.is_empty()
+    }
+
+    /// The spectra computed so far.
+    pub fn scores(&self) -> &[Arc<Scores>] {
+        &self.scores
+    }
+
+    /// Checkpoints or dataset changed: score what is not scored yet.
+    pub fn refresh(&mut self, shared: &Shared, repaint: Option<egui::Context>) {
+        self.repaint = repaint;
+        let data_changed = match (&self.data, &shared.data) {
+            (Some(a), Some(b)) => !Arc::ptr_eq(a, b),
+            (a, b) => a.is_some() != b.is_some(),
+        };
+        if data_changed {
+            self.scores.clear();
+        }
+        self.checkpoints = shared.checkpoints.clone();
+        self.data = shared.data.clone();
+        self.score(false);
+    }
+
+    fn score(&mut self, again: bool) {
+        let Some(data) = self.data.clone() else { return };
+        if again {
+            self.jobs.iter().for_each(Job::cancel);
+            self.jobs.clear();
+            self.scores.clear();
+        }
+        for c in &self.checkpoints {
+            let label = c.label();
+            let known = self.scores.iter().any(|s| s.label == label && s.dir == c.dir)
+                || self.jobs.iter().any(|j| j.name == label);
+            if known {
+                continue;
+            }
+            let (c, data, n) = (c.clone(), data.clone(), self.episodes);
+            self.jobs.push(Job::spawn(label.clone(), self.repaint.clone(), move |w| {
+                score(&c, &data, n, w)
+            }));
+        }
+    }
+
+    /// Takes what worker threads finished (every frame, whichever panel is shown).
+    pub fn poll(&mut self) {
+        let mut done = Vec::new();
+        self.jobs.retain_mut(|job| match job.poll() {
+            Some(r) => {
+                done.push((job.name.clone(), r));
+                false
+            }
+            None => true,
+        });
+        for (name, result) in done {
+            match result {
+                Ok(s) => self.scores.push(Arc::new(s)),
+                Err(e) => self.errors.push(format!("{name}: {e:#}")),
+            }
+        }
+    }
+
+    /// Draws the panel.
+    pub fn show(&mut self, ui: &mut egui::Ui, shared: &Shared, actions: &mut Vec<Action>) {
+        self.poll();
+        if shared.checkpoints.len() != self.checkpoints.len() {
+            self.refresh(shared, Some(ui.ctx().clone()));
+        }
+        ui.horizontal_wrapped(|ui| {
+            ui.label("episodes (first segment of each)");
+            let limit = shared.data.as_ref().map_or(4, |d| d.len().max(4));
+            ui.add(egui::DragValue::new(&mut self.episodes).range(4..=limit));
+            if ui.button("Score again").clicked() {
+                self.score(true);
+            }
+            if ui.button("Add a checkpoint…").on_hover_text("opens another run to compare (File ▸ Open…, or drop it on the window)").clicked() {
+                actions.push(Action::OpenDialog);
+            }
+        });
+        let jobs = std::mem::take(&mut self.jobs);
+        for job in &jobs {
+            progress_ui(ui, job);
+        }
+        self.jobs = jobs;
+        for e in &self.errors {
+            ui.colored_label(ui.visuals().error_fg_color, e);
+        }
+        if self.data.is_none() || self.checkpoints.is_empty() {
+            ui.label("Open a checkpoint and a dataset to score their segments; every checkpoint opened is shown side by side.");
+        }
+        egui::ScrollArea::vertical().show(ui, |ui| {
+            if !self.scores.is_empty() {
+                summary(ui, &self.scores);
+                ui.separator();
+                self.per_checkpoint(ui);
+                ui.separator();
+            }
+            self.curves(ui);
+        });
+    }
+
+    fn per_checkpoint(&self, ui: &mut egui::Ui) {
+        let (lo, hi) = r_range(&self.scores);
+        ui.columns(self.scores.len(), |columns| {
+            for (ui, s) in columns.iter_mut().zip(&self.scores) {
+                ui.strong(&s.label);
+                ui.label("R = BC/(BC+KL) per segment");
+                histogram(ui, s, lo, hi);
+                ui.label("BC (nats, summed over the segment) against KL");
+                scatter(ui, s);
+            }
+        });
+    }
+
+    fn curves(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            ui.strong("Training curves (metrics.jsonl)");
+            egui::ComboBox::from_id_salt("curve")
+                .selected_text(self.curve.title())
+                .show_ui(ui, |ui| {
+                    for c in Curve::ALL {
+                        ui.selectable_value(&mut self.curve, c, c.title());
+                    }
+                });
+            ui.add(egui::Slider::new(&mut self.smoothing, 1..=500).text("moving average (steps)").logarithmic(true));
+        });
+        let (curve, window) = (self.curve, self.smoothing);
+        Plot::new("curves")
+            .height(220.0)
+            .legend(Legend::default())
+            .x_axis_label("step")
+            .show(ui, |plot| {
+                for (i, c) in self.checkpoints.iter().enumerate() {
+                    let series = smooth(&c.metrics, curve, window);
+                    let colour = RUN_COLOURS[i % RUN_COLOURS.len()];
+                    plot.line(Line::new(c.label(), series).color(colour));
+                }
+            });
+    }
+}
+
+/// Scores the first segment of the first `n` episodes with `c`.
+fn score(c: &Checkpoint, data: &Dataset, n: usize, w: &Worker) -> anyhow::Result<Scores> {
+    w.stage("reading episodes", 0);
+    let dataset = Dataset::open(data.dir())?;
+    let dataset = match c.config.train.label_fraction {
+        Some(f) => dataset.with_label_fraction(f)?,
+        None => dataset,
+    };
+    let indices: Vec<usize> = (0..n.min(dataset.len())).collect();
+    let agent = &c.agent;
+    let corpus = Corpus::load_episodes(&dataset, agent.tokenizer(), agent.config(), &indices)?;
+    w.stage("scoring segments", indices.len());
+    let mut points = Vec::with_capacity(indices.len());
+    let device = burn::tensor::Device::flex();
+    for chunk in indices.chunks(BATCH) {
+        w.check()?;
+        let segment = c.config.train.segment;
+        points.extend(spectrum(agent.model(), agent.config(), &corpus, chunk, segment, BATCH, &device));
+        w.set_done(points.len());
+    }
+    Ok(Scores {
+        dir: c.dir.clone(),
+        label: c.label(),
+        points,
+    })
+}
+
+fn summary(ui: &mut egui::Ui, scores: &[Arc<Scores>]) {
+    egui::Grid::new("spectrum summary").striped(true).show(ui, |ui| {
+        for h in ["checkpoint", "segments", "", "BC/action", "BC/action, z=0", "KL", "R"] {
+            ui.strong(h);
+        }
+        ui.end_row();
+        for s in scores {
+            for labeled in [true, false] {
+                let mine: Vec<&SegmentPoint> = s.points.iter().filter(|p| p.labeled == labeled).collect();
+                if mine.is_empty() {
+                    continue;
+                }
+                let steps = mine.iter().map(|p| p.len).sum::<usize>().max(1) as f32;
+                let mean = |f: fn(&SegmentPoint) -> f32| mine.iter().map(|p| f(p)).sum::<f32>() / mine.len() as f32;
+                let per = |f: fn(&SegmentPoint) -> f32| mine.iter().map(|p| f(p)).sum::<f32>() / steps;
+                ui.label(&s.label);
+                ui.label(mine.len().to_string());
+                ui.colored_label(label_colour(labeled), if labeled { "labeled" } else { "unlabeled" });
+                ui.monospace(format!("{:.3}", per(|p| p.bc)));
+                ui.monospace(format!("{:.3}", per(|p| p.bc_without_z)));
+                ui.monospace(format!("{:.3}", mean(|p| p.kl)));
+                ui.monospace(format!("{:.4}", mean(|p| p.r)));
+                ui.end_row();
+            }
+        }
+    });
+}
+
+/// The range the histograms share: every open checkpoint's R, widened when all are equal.
+fn r_range(scores: &[Arc<Scores>]) -> (f32, f32) {
+    let rs = scores.iter().flat_map(|s| s.points.iter().map(|p| p.r));
+    let (lo, hi) = rs.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), r| (lo.min(r), hi.max(r)));
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if hi - lo < 1e-4 { (lo - 5e-3, hi + 5e-3) } else { (lo, hi) }
+}
+
+/// Counts of R in `BINS` equal bins over [lo, hi].
+pub fn bin_counts(rs: impl Iterator<Item = f32>, lo: f32, hi: f32) -> Vec<usize> {
+    let mut counts = vec![0; BINS];
+    let width = (hi - lo) / BINS as f32;
+    for r in rs {
+        let i = (((r - lo) / width).floor().max(0.0) as usize).min(BINS - 1);
+        counts[i] += 1;
+    }
+    counts
+}
+
+fn histogram(ui: &mut egui::Ui, s: &Scores, lo: f32, hi: f32) {
+    let width = f64::from((hi - lo) / BINS as f32);
+    let chart = |labeled: bool| {
+        let counts = bin_counts(s.points.iter().filter(|p| p.labeled == labeled).map(|p| p.r), lo, hi);
+        let bars = counts
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| {
+                let centre = f64::from(lo) + (i as f64 + 0.5) * width;
+                let shift = if labeled { -0.2 } else { 0.2 } * width;
+                Bar::new(centre + shift, c as f64).width(width * 0.4)
+            })
+            .collect();
+        let name = if labeled { "labeled" } else { "unlabeled" };
+        BarChart::new(name, bars).color(label_colour(labeled))
+    };
+    Plot::new(format!("r histogram {}", s.label))
+        .height(180.0)
+        .legend(Legend::default())
+        .x_axis_label("R")
+        .allow_scroll(false)
+        .show(ui, |plot| {
+            plot.add(chart(true));
+            plot.add(chart(false));
+        });
+}
+
+fn scatter(ui: &mut egui::Ui, s: &Scores) {
+    Plot::new(format!("bc kl {}", s.label))
+        .height(180.0)
+        .legend(Legend::default())
+        .x_axis_label("KL")
+        .y_axis_label("BC")
+        .allow_scroll(false)
+        .show(ui, |plot| {
+            for labeled in [true, false] {
+                let at: Vec<[f64; 2]> = s
+                    .points
+                    .iter()
+                    .filter(|p| p.labeled == labeled)
+                    .map(|p| [f64::from(p.kl), f64::from(p.bc)])
+                    .collect();
+                let name = if labeled { "labeled" } else { "unlabeled" };
+                plot.add(Points::new(name, at).color(label_colour(labeled)).radius(2.5));
+            }
+        });
+}
+
+/// A moving average of `curve` over `window` logged steps.
+fn smooth(metrics: &[StepMetrics], curve: Curve, window: usize) -> Vec<[f64; 2]> {
+    let values: Vec<(usize, f32)> = metrics.iter().filter_map(|m| Some((m.step, curve.value(m)?))).collect();
+    let mut out = Vec::with_capacity(values.len());
+    let mut sum = 0.0f64;
+    for (i, &(step, v)) in values.iter().enumerate() {
+        sum += f64::from(v);
+        if i >= window {
+            sum -= f64::from(values[i - window].1);
+        }
+        let n = (i + 1).min(window) as f64;
+        out.push([step as f64, sum / n]);
+    }
+    out
+}

@@ -1,0 +1,62 @@
+//! Rollouts as Rerun recordings (.rrd): every observation, action, action distribution and
+//! success on a `step` timeline; the instruction, the task and z once, as static data.
+//! Open one with `rerun out.rrd` (`pip install rerun-sdk==0.36.3`).
+
+use anyhow::Context;
+use std::path::Path;
+
+use crate::session::Record;
+
+/// Application id the recordings carry.
+pub const APPLICATION: &str = "groot";
+/// The timeline every per-step entity is logged on.
+pub const TIMELINE: &str = "step";
+
+/// Writes `record` to `path` through a temporary name.
+pub fn write(record: &Record, path: &Path) -> anyhow::Result<()> {
+    let partial = path.with_extension("rrd.partial");
+    let rec = rerun::RecordingStreamBuilder::new(APPLICATION)
+        .save(&partial)
+        .with_context(|| format!("{}: cannot create", partial.display()))?;
+    log(&rec, record).with_context(|| format!("{}: cannot write", partial.display()))?;
+    rec.flush_blocking()
+        .with_context(|| format!("{}: cannot write", partial.display()))?;
+    drop(rec);
+    std::fs::rename(&partial, path).with_context(|| format!("{}: cannot write", path.display()))
+}
+
+fn log(rec: &rerun::RecordingStream, record: &Record) -> anyhow::Result<()> {
+    let h = &record.header;
+    let about = format!(
+        "policy: {}\ninstruction: {}\ntask ({}): {}\nseed: {}",
+        h.policy, h.instruction, h.family, h.task_sentence, h.seed
+    );
+    rec.log_static("instruction", &rerun::TextDocument::new(about))?;
+    if let Some((mu, log_var)) = &h.z {
+        rec.log_static("z/mu", &rerun::BarChart::new(mu.as_slice()))?;
+        rec.log_static("z/log_var", &rerun::BarChart::new(log_var.as_slice()))?;
+    }
+    for (t, frame) in record.frames.iter().enumerate() {
+        rec.set_time_sequence(TIMELINE, t as i64);
+        rec.log(
+            "observation",
+            &rerun::Image::from_rgb24(frame.rgb.clone(), [frame.width, frame.height]),
+        )?;
+        let Some(step) = record.steps.get(t) else {
+            continue;
+        };
+        for (axis, name) in ["x", "y"].iter().enumerate() {
+            rec.log(
+                format!("action/{name}"),
+                &rerun::Scalars::single(step.action[axis] as f64),
+            )?;
+            rec.log(
+                format!("action_probs/{name}"),
+                &rerun::BarChart::new(step.probs[axis].as_slice()),
+            )?;
+        }
+        rec.log("success", &rerun::Scalars::single(f64::from(u8::from(step.success))))?;
+        rec.log("distance", &rerun::Scalars::single(step.distance as f64))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,280 @@
+//! One rollout as people watch it: a seeded tabletop episode, an instruction turned into z,
+//! and a policy (the agent or the scripted oracle) stepped one action at a time, with every
+//! step recorded. The inspector's rollout panel and `groot rollout` both drive this.
+
+use anyhow::Context;
+use groot_core::env::tabletop::oracle::{Oracle, OracleConfig};
+use groot_core::env::tabletop::physics::SimState;
+use groot_core::env::tabletop::render::Renderer;
+use groot_core::env::tabletop::scene::Scene;
+use groot_core::env::tabletop::tasks::{Family, Objective, Task};
+use groot_core::env::tabletop::{Tabletop, TabletopConfig, TaskSpec};
+use groot_core::env::{Environment, Frame};
+use groot_core::eval::{eval_seed, reference_video};
+use groot_core::model::Agent;
+use groot_core::model::action::{AXES, Bins};
+use groot_core::seed::mix;
+
+use crate::video::Video;
+
+/// How the agent is told what to do.
+#[derive(Clone, Debug)]
+pub enum Instruction {
+    /// The episode's own generated sentence, through e(z|w).
+    TaskSentence,
+    /// A typed sentence, through e(z|w).
+    Text(String),
+    /// A reference video, through e(z|o_1:N).
+    Video(Video),
+    /// An oracle demonstration of this episode's task from another layout (what
+    /// `groot eval --instruction video` gives), through e(z|o_1:N).
+    Demonstration,
+}
+
+/// Everything that decides a rollout.
+#[derive(Clone, Debug)]
+pub struct Setup {
+    /// Seeds the layout and the task, as evaluation episode `seed` of `family`.
+    pub seed: u64,
+    /// The task family.
+    pub family: Family,
+    /// What the agent is told (ignored by the oracle, which reads the task).
+    pub instruction: Instruction,
+    /// Act with the scripted oracle instead of the agent.
+    pub oracle: bool,
+}
+
+/// What one step did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepRecord {
+    /// The action taken (each axis's most probable bin for the agent).
+    pub action: [f32; 2],
+    /// pi(. | o_<=t, z) per axis; for the oracle, one-hot at its action's bin.
+    pub probs: [Vec<f32>; AXES],
+    /// Whether the task was solved after the action.
+    pub success: bool,
+    /// Distance from the moved block to the goal after the action, metres.
+    pub distance: f32,
+}
+
+/// What stays fixed through a rollout.
+#[derive(Clone, Debug)]
+pub struct Header {
+    /// The setup's seed and family.
+    pub seed: u64,
+    /// The task family.
+    pub family: Family,
+    /// The task.
+    pub task: Task,
+    /// The task's generated sentence (what success is judged against).
+    pub task_sentence: String,
+    /// What the policy was told, in words ("text: push the ...", "video: a.gif (40 frames)").
+    pub instruction: String,
+    /// "agent" or "oracle".
+    pub policy: String,
+    /// The latent's mean and log-variance the agent acts on (none for the oracle).
+    pub z: Option<(Vec<f32>, Vec<f32>)>,
+    /// The tabletop it runs in.
+    pub tabletop: TabletopConfig,
+    /// The table at reset.
+    pub start: SimState,
+    /// Distance from the moved block to the goal at reset, metres.
+    pub start_distance: f32,
+    /// The action binning (for drawing the distribution).
+    pub bins: Bins,
+}
+
+/// A rollout so far: `frames[t]` and `states[t]` are observation t, `steps[t]` what was
+/// done at it, so there is one more frame than steps.
+#[derive(Clone, Debug)]
+pub struct Record {
+    /// What stays fixed.
+    pub header: Header,
+    /// Observations, as the policy saw them.
+    pub frames: Vec<Frame>,
+    /// Simulator states of the observations (to redraw them large).
+    pub states: Vec<SimState>,
+    /// Steps taken.
+    pub steps: Vec<StepRecord>,
+    /// The episode is over (solved, or out of steps).
+    pub done: bool,
+}
+
+impl Record {
+    /// Distance to the goal at observation `t`.
+    pub fn distance(&self, t: usize) -> f32 {
+        match t {
+            0 => self.header.start_distance,
+            t => self.steps[t - 1].distance,
+        }
+    }
+
+    /// Whether the last step solved the task.
+    pub fn success(&self) -> bool {
+        self.steps.last().is_some_and(|s| s.success)
+    }
+
+    /// Observation `t` drawn by `renderer`, with the goal region when `goal`.
+    pub fn picture(&self, t: usize, renderer: &mut Renderer, goal: bool) -> Frame {
+        let blocks = self.header.tabletop.block_set.blocks();
+        let now = Scene::new(blocks, &self.states[t]);
+        if goal {
+            let start = Scene::new(blocks, &self.header.start);
+            renderer.render_annotated(&now, &self.header.task.region(&now, &start))
+        } else {
+            renderer.render(&now)
+        }
+    }
+}
+
+enum Policy {
+    Agent(Box<Agent>),
+    Oracle(Oracle),
+}
+
+/// A rollout in progress.
+pub struct Session {
+    env: Tabletop,
+    policy: Policy,
+    record: Record,
+}
+
+/// Default binning for the oracle when no checkpoint says otherwise.
+const ORACLE_BINS: Bins = Bins {
+    count: 21,
+    range: 0.035,
+};
+
+impl Session {
+    /// Resets the episode of `setup` and encodes its instruction. `agent` is needed unless
+    /// the oracle acts; its image size decides the frame size.
+    pub fn start(agent: Option<&Agent>, setup: &Setup) -> anyhow::Result<Self> {
+        let size = agent.map_or(64, |a| a.config().image_size as u32);
+        let tabletop = TabletopConfig {
+            width: size,
+            height: size,
+            ..TabletopConfig::default()
+        };
+        let mut env = Tabletop::new(tabletop.clone())?;
+        let seed = eval_seed(setup.seed, setup.family, 0);
+        let first = env.reset(seed, TaskSpec::Family(setup.family))?;
+        let (policy, instruction, z, bins) = match (setup.oracle, agent) {
+            (true, agent) => {
+                let bins = agent.map_or(ORACLE_BINS, |a| Bins::of(a.config()));
+                let oracle = Oracle::new(OracleConfig::default(), mix(seed));
+                (Policy::Oracle(oracle), "oracle: reads the task".to_string(), None, bins)
+            }
+            (false, None) => anyhow::bail!("the agent needs a checkpoint (or use the oracle)"),
+            (false, Some(agent)) => {
+                let (said, latent) = encode(agent, &env, &setup.instruction, seed)?;
+                let bins = Bins::of(agent.config());
+                let mut agent = Box::new(agent.clone());
+                agent.reset(&latent.mu)?;
+                let z = Some((latent.mu, latent.log_var));
+                (Policy::Agent(agent), said, z, bins)
+            }
+        };
+        let header = Header {
+            seed: setup.seed,
+            family: setup.family,
+            task: env.task().clone(),
+            task_sentence: env.instruction().to_string(),
+            instruction,
+            policy: if setup.oracle { "oracle" } else { "agent" }.into(),
+            z,
+            tabletop,
+            start: env.save().start,
+            start_distance: env.distance_to_goal(),
+            bins,
+        };
+        let record = Record {
+            header,
+            states: vec![env.save().sim],
+            frames: vec![first],
+            steps: Vec::new(),
+            done: false,
+        };
+        Ok(Self {
+            env,
+            policy,
+            record,
+        })
+    }
+
+    /// The rollout so far.
+    pub fn record(&self) -> &Record {
+        &self.record
+    }
+
+    /// Takes one action; does nothing once the episode is over. Returns the new step.
+    pub fn step(&mut self) -> anyhow::Result<Option<&StepRecord>> {
+        if self.record.done {
+            return Ok(None);
+        }
+        let bins = self.record.header.bins;
+        let (action, probs) = match &mut self.policy {
+            Policy::Agent(agent) => {
+                let observation = self.record.frames.last().expect("one frame per step + 1");
+                let d = agent.step(observation)?;
+                (d.mode(), d.probs)
+            }
+            Policy::Oracle(oracle) => {
+                let action = oracle.act(&self.env);
+                (action, action.map(|a| one_hot(bins, a)))
+            }
+        };
+        let transition = self.env.step(&action);
+        self.record.frames.push(transition.observation);
+        self.record.states.push(self.env.save().sim);
+        self.record.done = transition.outcome.done;
+        self.record.steps.push(StepRecord {
+            action,
+            probs,
+            success: transition.outcome.success,
+            distance: self.env.distance_to_goal(),
+        });
+        Ok(self.record.steps.last())
+    }
+
+    /// Steps until the episode ends; `keep_going` is asked before each step.
+    pub fn run(&mut self, mut keep_going: impl FnMut(&Record) -> bool) -> anyhow::Result<()> {
+        while !self.record.done && keep_going(&self.record) {
+            self.step()?;
+        }
+        Ok(())
+    }
+}
+
+/// The instruction in words, and its latent.
+fn encode(
+    agent: &Agent,
+    env: &Tabletop,
+    instruction: &Instruction,
+    seed: u64,
+) -> anyhow::Result<(String, groot_core::model::agent::Latent)> {
+    Ok(match instruction {
+        Instruction::TaskSentence => {
+            let text = env.instruction();
+            (format!("text: {text}"), agent.encode_text(text)?)
+        }
+        Instruction::Text(text) => (format!("text: {text}"), agent.encode_text(text)?),
+        Instruction::Video(video) => (
+            format!("video: {} ({} frames)", video.name, video.frames.len()),
+            agent
+                .encode_video(&video.frames)
+                .with_context(|| format!("encoding {}", video.name))?,
+        ),
+        Instruction::Demonstration => {
+            let mut reference = Tabletop::new(env.config().clone())?;
+            let frames = reference_video(&mut reference, TaskSpec::Exact(env.task().clone()), seed)?;
+            let said = format!("video: oracle demonstration ({} frames)", frames.len());
+            (said, agent.encode_video(&frames)?)
+        }
+    })
+}
+
+fn one_hot(bins: Bins, value: f32) -> Vec<f32> {
+    let mut p = vec![0.0; bins.count];
+    p[bins.index(value)] = 1.0;
+    p
+}

@@ -1,0 +1,147 @@
+//! The inspector driven headlessly through egui_kittest: every panel rendered with wgpu
+//! (lavapipe on machines without a GPU) and compared with the committed screenshots, and
+//! what the mouse and keyboard do.
+
+use std::path::{Path, PathBuf};
+
+use egui_kittest::kittest::Queryable;
+use egui_kittest::{Harness, SnapshotOptions, try_image_snapshot_options};
+use groot::inspector::{Inspector, Tab, demo_paths, headless};
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A harness without a renderer (interaction only).
+fn harness(paths: &[PathBuf]) -> Harness<'static, Inspector> {
+    let inspector = Inspector::new(paths, None);
+    let mut h = Harness::builder()
+        .with_size(headless::SIZE)
+        .with_context_setup(groot::inspector::install_fonts)
+        .build_ui_state(|ui, app: &mut Inspector| app.show(ui), inspector);
+    headless::settle(&mut h).unwrap();
+    h
+}
+
+/// A file dropped on the window, as winit reports it.
+#[derive(Debug)]
+struct Dropped(PathBuf);
+
+impl egui::DroppedFile for Dropped {
+    fn path(&self) -> &Path {
+        &self.0
+    }
+
+    fn bytes(&self) -> Result<Vec<u8>, String> {
+        std::fs::read(&self.0).map_err(|e| e.to_string())
+    }
+}
+
+fn drop_file(h: &mut Harness<'_, Inspector>, path: PathBuf) {
+    h.input_mut().dropped_files.push(std::sync::Arc::new(Dropped(path)));
+}
+
+#[test]
+fn every_panel_matches_its_committed_screenshot() {
+    let options = SnapshotOptions::new()
+        .output_path(root().join("screenshots"))
+        .threshold(1.0)
+        .max_failed_pixels(400);
+    let mut failures = Vec::new();
+    for (tab, image) in headless::render_all(&demo_paths()).unwrap() {
+        if let Err(e) = try_image_snapshot_options(&image, tab.slug(), &options) {
+            failures.push(format!("{}: {e}", tab.slug()));
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "{}\n(re-render with `groot screenshot` if the change is intended)",
+        failures.join("\n")
+    );
+}
+
+#[test]
+fn a_bad_file_dropped_on_the_window_shows_an_error_and_the_app_keeps_running() {
+    let mut h = harness(&demo_paths());
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("notes.txt");
+    std::fs::write(&bad, "not a video").unwrap();
+    drop_file(&mut h, bad.clone());
+    h.step();
+    let errors = h.state().errors().to_vec();
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    assert!(errors[0].contains("notes.txt"), "{errors:?}");
+    h.get_by_label(&errors[0]);
+
+    // Still working: a dataset episode dropped next becomes the rollout's instruction.
+    let episode = PathBuf::from(format!("{}#4", demo_paths()[1].display()));
+    drop_file(&mut h, episode);
+    h.step();
+    headless::settle(&mut h).unwrap();
+    assert_eq!(h.state().errors().len(), 1);
+    let record = h.state().rollout.record().expect("a rollout under the dropped video");
+    assert!(record.header.instruction.starts_with("video: data#4"), "{}", record.header.instruction);
+}
+
+#[test]
+fn space_plays_and_arrows_step_the_rollout() {
+    let mut h = harness(&demo_paths());
+    h.state_mut().tab = Tab::Rollout;
+    h.step();
+    h.key_press(egui::Key::ArrowRight);
+    h.step();
+    h.key_press(egui::Key::ArrowRight);
+    h.step();
+    headless::settle(&mut h).unwrap();
+    assert_eq!(h.state().rollout.cursor, 2);
+    assert_eq!(h.state().rollout.record().unwrap().steps.len(), 2, "steps only as far as asked");
+    h.key_press(egui::Key::ArrowLeft);
+    h.step();
+    assert_eq!(h.state().rollout.cursor, 1);
+    h.key_press(egui::Key::Space);
+    h.step();
+    assert!(h.state().rollout.playing);
+    h.get_by_label("‖ pause").click();
+    h.step();
+    assert!(!h.state().rollout.playing);
+}
+
+#[test]
+fn without_a_checkpoint_the_oracle_acts_in_the_rollout_panel() {
+    let mut h = harness(&[]);
+    h.state_mut().tab = Tab::Rollout;
+    h.step();
+    h.get_by_label("▶|").click();
+    h.step();
+    headless::settle(&mut h).unwrap();
+    let record = h.state().rollout.record().expect("an oracle rollout");
+    assert_eq!(record.header.policy, "oracle");
+    assert_eq!(record.steps.len(), 1);
+}
+
+#[test]
+fn a_typed_sentence_is_embedded_and_marked_on_the_map() {
+    let mut h = harness(&demo_paths());
+    h.state_mut().tab = Tab::Explorer;
+    h.step();
+    let points = h.state().explorer.embedding().expect("the map").points.len();
+    assert_eq!(points, 40, "20 videos and their 20 texts");
+    h.get_by_label("Embed sentence").click();
+    h.step();
+    headless::settle(&mut h).unwrap();
+    let probes = h.state().explorer.probes();
+    assert_eq!(probes.len(), 1);
+    assert!(probes[0].name.starts_with("text: "));
+}
+
+#[test]
+fn every_open_checkpoint_gets_a_spectrum() {
+    let mut paths = demo_paths();
+    paths.push(paths[0].clone());
+    let h = harness(&paths);
+    let scores = h.state().spectrum.scores();
+    assert_eq!(h.state().shared.checkpoints.len(), 2);
+    assert_eq!(scores.len(), 1, "the same run opened twice is scored once");
+    assert_eq!(scores[0].points.len(), 20);
+    assert!(scores[0].points.iter().all(|p| p.r > 0.0 && p.r <= 1.0));
+}
