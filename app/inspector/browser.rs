@@ -188,6 +188,7 @@ impl Browser {
 
     fn list(&mut self, ui: &mut egui::Ui, data: &Dataset, shared: &Shared) {
         ui.horizontal_wrapped(|ui| {
+            let name = ui.label("family").id;
             egui::ComboBox::from_id_salt("browser family")
                 .selected_text(self.family.map_or("all families", Family::name))
                 .show_ui(ui, |ui| {
@@ -195,7 +196,9 @@ impl Browser {
                     for f in Family::ALL {
                         ui.selectable_value(&mut self.family, Some(f), f.name());
                     }
-                });
+                })
+                .response
+                .labelled_by(name);
             ui.selectable_value(&mut self.labels, LabelFilter::All, "all");
             ui.selectable_value(&mut self.labels, LabelFilter::Labeled, "labeled");
             ui.selectable_value(&mut self.labels, LabelFilter::Unlabeled, "unlabeled");

@@ -318,8 +318,9 @@ impl Explorer {
     fn controls(&mut self, ui: &mut egui::Ui, shared: &Shared) {
         let limit = shared.data.as_ref().map_or(1, |d| d.len());
         ui.horizontal_wrapped(|ui| {
-            ui.label("episodes");
-            ui.add(egui::DragValue::new(&mut self.episodes).range(4..=limit.max(4)));
+            let name = ui.label("episodes").id;
+            ui.add(egui::DragValue::new(&mut self.episodes).range(4..=limit.max(4)))
+                .labelled_by(name);
             if ui.button("Embed").on_hover_text("embed the episodes' videos and instructions, then t-SNE").clicked() {
                 self.compute();
             }
@@ -340,7 +341,7 @@ impl Explorer {
         });
         ui.horizontal(|ui| {
             ui.label("sentence:");
-            let field = ui.add(egui::TextEdit::singleline(&mut self.sentence).desired_width(320.0));
+            let field = ui.add(egui::TextEdit::singleline(&mut self.sentence).desired_width(320.0).hint_text("a sentence to embed"));
             let enter = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
             if ui.button("Embed sentence").clicked() || enter {
                 self.embed_sentence(shared);

@@ -377,13 +377,16 @@ impl Inspector {
             return;
         };
         let mut active = self.shared.active;
+        let name = ui.label("checkpoint").id;
         egui::ComboBox::from_id_salt("active checkpoint")
-            .selected_text(format!("checkpoint: {}", current.label()))
+            .selected_text(current.label())
             .show_ui(ui, |ui| {
                 for (i, c) in checkpoints.iter().enumerate() {
                     ui.selectable_value(&mut active, i, c.label());
                 }
-            });
+            })
+            .response
+            .labelled_by(name);
         if active != self.shared.active {
             self.shared.active = active;
             self.changed();

@@ -47,7 +47,7 @@ impl OpenDialog {
         ui.label("A run directory, a dataset directory, a .gif, a folder of PNG frames, or DATASET#EPISODE:");
         let mut chosen = None;
         ui.horizontal(|ui| {
-            let field = ui.add(egui::TextEdit::singleline(&mut self.path).desired_width(400.0));
+            let field = ui.add(egui::TextEdit::singleline(&mut self.path).desired_width(400.0).hint_text("a path"));
             let enter = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
             if ui.button("Open").clicked() || enter {
                 chosen = Some(PathBuf::from(&self.path));

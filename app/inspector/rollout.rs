@@ -422,18 +422,22 @@ impl RolloutPanel {
             reset |= ui.radio_value(&mut self.oracle, true, "oracle").changed();
             ui.separator();
             ui.add_enabled_ui(!self.oracle, |ui| {
-                ui.label("Instruction:");
+                let name = ui.label("Instruction:").id;
                 egui::ComboBox::from_id_salt("instruction source")
                     .selected_text(self.source.title())
                     .show_ui(ui, |ui| {
                         for s in Source::ALL {
                             reset |= ui.selectable_value(&mut self.source, s, s.title()).changed();
                         }
-                    });
+                    })
+                    .response
+                    .labelled_by(name);
                 match self.source {
                     Source::Typed => {
                         let field = ui.add(
-                            egui::TextEdit::singleline(&mut self.typed).desired_width(260.0),
+                            egui::TextEdit::singleline(&mut self.typed)
+                                .desired_width(260.0)
+                                .hint_text("a sentence for the agent"),
                         );
                         reset |= field.lost_focus() && ui.input(|i| i.key_pressed(Key::Enter));
                     }
@@ -447,15 +451,18 @@ impl RolloutPanel {
                 }
             });
             ui.separator();
+            let name = ui.label("task").id;
             egui::ComboBox::from_id_salt("rollout family")
                 .selected_text(self.family.name())
                 .show_ui(ui, |ui| {
                     for f in Family::ALL {
                         reset |= ui.selectable_value(&mut self.family, f, f.name()).changed();
                     }
-                });
-            ui.label("seed");
-            reset |= ui.add(egui::DragValue::new(&mut self.seed)).changed();
+                })
+                .response
+                .labelled_by(name);
+            let name = ui.label("seed").id;
+            reset |= ui.add(egui::DragValue::new(&mut self.seed)).labelled_by(name).changed();
             reset |= ui.button("Reset").clicked();
         });
         if reset {
@@ -509,7 +516,7 @@ impl RolloutPanel {
         if self.export_path.is_empty() {
             self.export_path = format!("rollout-{}-seed{}.rrd", record.header.family, record.header.seed);
         }
-        ui.add(egui::TextEdit::singleline(&mut self.export_path).desired_width(200.0));
+        ui.add(egui::TextEdit::singleline(&mut self.export_path).desired_width(200.0).hint_text("file.rrd"));
         if ui.button("Export to Rerun").clicked() {
             let record = record.clone();
             let path = PathBuf::from(&self.export_path);
@@ -533,6 +540,10 @@ impl RolloutPanel {
                 distance_plot(ui, record, self.shown());
                 if let Some((mu, _)) = &record.header.z {
                     latent_strip(ui, mu);
+                }
+                let t = self.shown().min(record.steps.len().saturating_sub(1));
+                if let Some(step) = record.steps.get(t) {
+                    current_distribution(ui, record, t, step);
                 }
             });
         });
@@ -598,7 +609,7 @@ fn caption(ui: &mut egui::Ui, record: &Record, t: usize) {
     ui.label(format!("task ({}): {}", h.family, h.task_sentence));
     let status = match t.checked_sub(1).map(|s| &record.steps[s]) {
         Some(s) => format!(
-            "step {t}/{}  action ({:+.3}, {:+.3}) m  {:.3} m to goal{}",
+            "step {t}/{}  after action ({:+.3}, {:+.3}) m: {:.3} m to goal{}",
             record.steps.len(),
             s.action[0],
             s.action[1],
@@ -625,17 +636,53 @@ fn distance_plot(ui: &mut egui::Ui, record: &Record, t: usize) {
         .filter(|(_, s)| s.success)
         .map(|(i, s)| [(i + 1) as f64, f64::from(s.distance)])
         .collect();
+    let top = distances.iter().map(|d| d[1]).fold(0.0, f64::max) * 1.15;
     ui.label("distance to goal (m); green: solved");
     Plot::new("distance")
         .height(140.0)
         .width(ui.available_width().clamp(200.0, 640.0))
         .include_y(0.0)
+        .include_y(top)
         .allow_scroll(false)
         .show(ui, |plot| {
             plot.line(Line::new("distance", distances).color(Color32::LIGHT_BLUE));
             plot.add(Points::new("solved", solved).color(Color32::GREEN).radius(3.0));
             plot.add(VLine::new("now", t as f64).color(Color32::GRAY));
         });
+}
+
+/// pi(. | o<=t, z) at the shown step, both axes as bars over the bin centres; the bin
+/// acted on is drawn solid.
+fn current_distribution(ui: &mut egui::Ui, record: &Record, t: usize, step: &StepRecord) {
+    let bins = record.header.bins;
+    ui.label(format!("π(a | o≤{t}, z) at observation {t}; the bin acted on is yellow"));
+    let width = ui.available_width().clamp(200.0, 640.0);
+    ui.horizontal(|ui| {
+        for (axis, name) in ["x", "y"].iter().enumerate() {
+            let taken = bins.index(step.action[axis]);
+            let bars = step.probs[axis]
+                .iter()
+                .enumerate()
+                .map(|(b, p)| {
+                    let bar = egui_plot::Bar::new(f64::from(bins.center(b)), f64::from(*p))
+                        .width(f64::from(bins.range) * 2.0 / bins.count as f64 * 0.8);
+                    if b == taken { bar.fill(Color32::from_rgb(253, 231, 37)) } else { bar }
+                })
+                .collect();
+            Plot::new(format!("pi {name}"))
+                .width(width / 2.0 - 8.0)
+                .height(120.0)
+                .include_y(0.0)
+                .include_y(1.0)
+                .allow_scroll(false)
+                .allow_drag(false)
+                .allow_zoom(false)
+                .x_axis_label(format!("a_{name} (m)"))
+                .show(ui, |plot| {
+                    plot.add(egui_plot::BarChart::new(format!("a_{name}"), bars).color(Color32::from_rgb(33, 145, 140)));
+                });
+        }
+    });
 }
 
 fn latent_strip(ui: &mut egui::Ui, mu: &[f32]) {

@@ -183,9 +183,9 @@ impl SpectrumPanel {
             self.refresh(shared, Some(ui.ctx().clone()));
         }
         ui.horizontal_wrapped(|ui| {
-            ui.label("episodes (first segment of each)");
+            let name = ui.label("episodes (first segment of each)").id;
             let limit = shared.data.as_ref().map_or(4, |d| d.len().max(4));
-            ui.add(egui::DragValue::new(&mut self.episodes).range(4..=limit));
+            ui.add(egui::DragValue::new(&mut self.episodes).range(4..=limit)).labelled_by(name);
             if ui.button("Score again").clicked() {
                 self.score(true);
             }
@@ -230,14 +230,16 @@ impl SpectrumPanel {
 
     fn curves(&mut self, ui: &mut egui::Ui) {
         ui.horizontal(|ui| {
-            ui.strong("Training curves (metrics.jsonl)");
+            let name = ui.strong("Training curves (metrics.jsonl)").id;
             egui::ComboBox::from_id_salt("curve")
                 .selected_text(self.curve.title())
                 .show_ui(ui, |ui| {
                     for c in Curve::ALL {
                         ui.selectable_value(&mut self.curve, c, c.title());
                     }
-                });
+                })
+                .response
+                .labelled_by(name);
             ui.add(egui::Slider::new(&mut self.smoothing, 1..=500).text("moving average (steps)").logarithmic(true));
         });
         let (curve, window) = (self.curve, self.smoothing);
