@@ -135,13 +135,109 @@ fn a_typed_sentence_is_embedded_and_marked_on_the_map() {
 }
 
 #[test]
-fn every_open_checkpoint_gets_a_spectrum() {
+fn every_open_checkpoint_gets_a_spectrum_side_by_side() {
+    let dir = tempfile::tempdir().unwrap();
+    let copy = dir.path().join("copy");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_groot"))
+        .arg("export")
+        .arg(&demo_paths()[0])
+        .arg("--out")
+        .arg(&copy)
+        .status()
+        .unwrap();
+    assert!(status.success());
     let mut paths = demo_paths();
     paths.push(paths[0].clone());
-    let h = harness(&paths);
+    paths.push(copy);
+    let mut h = harness(&paths);
+    h.state_mut().tab = Tab::Spectrum;
+    h.step();
     let scores = h.state().spectrum.scores();
-    assert_eq!(h.state().shared.checkpoints.len(), 2);
-    assert_eq!(scores.len(), 1, "the same run opened twice is scored once");
-    assert_eq!(scores[0].points.len(), 20);
-    assert!(scores[0].points.iter().all(|p| p.r > 0.0 && p.r <= 1.0));
+    assert_eq!(h.state().shared.checkpoints.len(), 3);
+    assert_eq!(scores.len(), 2, "the same run opened twice is scored once");
+    for s in scores {
+        assert_eq!(s.points.len(), 20);
+        assert!(s.points.iter().all(|p| p.r > 0.0 && p.r <= 1.0));
+    }
+    // The copy holds the same weights, so the same numbers.
+    assert_eq!(scores[0].points, scores[1].points);
+    assert!(h.query_all_by_label("copy @ 4000").count() >= 2, "a column and a curve for the copy");
+}
+
+#[test]
+fn file_open_loads_a_typed_path() {
+    let mut h = harness(&[]);
+    h.get_by_label("File").click();
+    h.run_steps(3);
+    h.get_by_label("Open…").click();
+    h.run_steps(3);
+    let here = std::env::current_dir().unwrap().display().to_string();
+    let path_field = |n: &egui_kittest::kittest::AccessKitNode<'_>| {
+        n.role() == egui::accesskit::Role::TextInput && n.value().as_deref() == Some(here.as_str())
+    };
+    h.get_by(path_field).click();
+    h.step();
+    h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
+    h.step();
+    h.get_by(path_field).type_text(&demo_paths()[1].display().to_string());
+    h.run_steps(3);
+    h.get_by_label("a dataset");
+    h.get_by_role_and_label(egui::accesskit::Role::Button, "Open").click();
+    h.step();
+    headless::settle(&mut h).unwrap();
+    let data = h.state().shared.data.as_ref().expect("the dataset opened");
+    assert_eq!(data.len(), 20);
+}
+
+#[test]
+fn hovering_a_marker_and_using_its_clip_instructs_the_rollout() {
+    let mut h = harness(&demo_paths());
+    h.state_mut().tab = Tab::Explorer;
+    h.step();
+    headless::hover_marker(&mut h, 3).unwrap();
+    assert_eq!(h.state().explorer.hovered(), Some(3));
+    h.get_by_label("episode 3 (video)");
+    let at = h.state().explorer.marker_on_screen(3).unwrap();
+    h.event(egui::Event::PointerButton { pos: at, button: egui::PointerButton::Primary, pressed: true, modifiers: Default::default() });
+    h.event(egui::Event::PointerButton { pos: at, button: egui::PointerButton::Primary, pressed: false, modifiers: Default::default() });
+    h.step();
+    h.step();
+    h.get_by_label("Use the clip as the rollout's instruction").click();
+    h.step();
+    headless::settle(&mut h).unwrap();
+    assert_eq!(h.state().tab, Tab::Rollout);
+    let record = h.state().rollout.record().unwrap();
+    assert!(record.header.instruction.starts_with("video: episode 3 (first segment)"), "{}", record.header.instruction);
+}
+
+#[test]
+fn a_dataset_segment_becomes_the_rollout_instruction() {
+    let mut h = harness(&demo_paths());
+    h.state_mut().tab = Tab::Browser;
+    h.step();
+    h.get_by_label_contains("slide the blue cube to the right somewhat").click();
+    h.step();
+    headless::settle(&mut h).unwrap();
+    assert_eq!(h.state().browser.selected, Some(2));
+    h.get_by_label("Use this segment as the rollout's instruction").click();
+    h.step();
+    headless::settle(&mut h).unwrap();
+    let record = h.state().rollout.record().unwrap();
+    assert!(record.header.instruction.starts_with("video: episode 2 [0, 10)"), "{}", record.header.instruction);
+}
+
+#[test]
+fn export_to_rerun_writes_the_rollout() {
+    let mut h = harness(&demo_paths());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("from-window.rrd");
+    h.state_mut().tab = Tab::Rollout;
+    h.state_mut().rollout.seek(5);
+    h.state_mut().rollout.export_path = out.display().to_string();
+    headless::settle(&mut h).unwrap();
+    h.get_by_label("Export to Rerun").click();
+    h.step();
+    headless::settle(&mut h).unwrap();
+    assert!(std::fs::metadata(&out).unwrap().len() > 1000);
+    h.get_by_label(&format!("wrote {}", out.display()));
 }

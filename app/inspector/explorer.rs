@@ -106,6 +106,7 @@ pub struct Explorer {
     probe_job: Option<Job<Probe>>,
     hovered: Option<usize>,
     selected: Option<usize>,
+    transform: Option<egui_plot::PlotTransform>,
     thumbs: HashMap<usize, Vec<TextureHandle>>,
     error: Option<String>,
     repaint: Option<egui::Context>,
@@ -128,6 +129,7 @@ impl Default for Explorer {
             probe_job: None,
             hovered: None,
             selected: None,
+            transform: None,
             thumbs: HashMap::new(),
             error: None,
             repaint: None,
@@ -145,6 +147,18 @@ impl Explorer {
     /// Selects marker `i` (as a click does).
     pub fn select(&mut self, i: usize) {
         self.selected = Some(i);
+    }
+
+    /// Where marker `i` was drawn in the last frame (for driving the panel headlessly).
+    pub fn marker_on_screen(&self, i: usize) -> Option<egui::Pos2> {
+        let (t, e) = (self.transform.as_ref()?, self.embedding.as_ref()?);
+        let xy = e.xy.get(i)?;
+        Some(t.position_from_point(&PlotPoint::new(xy[0], xy[1])))
+    }
+
+    /// The marker under the pointer in the last frame.
+    pub fn hovered(&self) -> Option<usize> {
+        self.hovered
     }
 
     /// The sentences and videos placed on the map.
@@ -406,7 +420,7 @@ impl Explorer {
                 }
                 if let Some(i) = selected {
                     let at = [f64::from(e.xy[i][0]), f64::from(e.xy[i][1])];
-                    plot.add(Points::new("selected", vec![at]).shape(MarkerShape::Circle).radius(8.0).filled(false).color(Color32::BLACK));
+                    plot.add(Points::new("selected", vec![at]).shape(MarkerShape::Circle).radius(8.0).filled(false).color(Color32::WHITE));
                 }
                 for (name, at, video) in probes {
                     let shape = if video { MarkerShape::Asterisk } else { MarkerShape::Cross };
@@ -414,6 +428,7 @@ impl Explorer {
                 }
                 plot.pointer_coordinate().map(|p| plot.screen_from_plot(p))
             });
+        self.transform = Some(response.transform);
         self.hovered = response.inner.and_then(|pointer| {
             nearest_on_screen(e, |xy| response.transform.position_from_point(&PlotPoint::new(xy[0], xy[1])), pointer)
         });

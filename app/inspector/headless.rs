@@ -48,8 +48,8 @@ pub fn settle(harness: &mut Harness<'_, Inspector>) -> anyhow::Result<()> {
 }
 
 /// Shows `tab` in the state its screenshot documents: the rollout 40 steps in, the
-/// dataset browser 20 frames into its first episode, the explorer with a point selected and
-/// video and text joined.
+/// dataset browser 20 frames into its first episode, the explorer with video and text
+/// joined and the pointer on the first video (its clip in the tooltip), which is selected.
 pub fn stage(harness: &mut Harness<'_, Inspector>, tab: Tab) -> anyhow::Result<()> {
     let app = harness.state_mut();
     app.tab = tab;
@@ -63,8 +63,26 @@ pub fn stage(harness: &mut Harness<'_, Inspector>, tab: Tab) -> anyhow::Result<(
         Tab::Spectrum => {}
     }
     settle(harness)?;
+    if tab == Tab::Explorer {
+        hover_marker(harness, 0)?;
+    }
     let errors = harness.state().errors().to_vec();
     anyhow::ensure!(errors.is_empty(), "the inspector shows errors: {}", errors.join("; "));
+    Ok(())
+}
+
+/// Moves the pointer onto the explorer's marker `i`.
+pub fn hover_marker(harness: &mut Harness<'_, Inspector>, i: usize) -> anyhow::Result<()> {
+    let at = harness
+        .state()
+        .explorer
+        .marker_on_screen(i)
+        .ok_or_else(|| anyhow::anyhow!("the explorer has no marker {i}"))?;
+    harness.hover_at(at);
+    // Past egui's tooltip delay (the harness advances 1/60 s a step).
+    for _ in 0..45 {
+        harness.step();
+    }
     Ok(())
 }
 

@@ -179,3 +179,61 @@ pub fn progress_ui<T: Send + 'static>(ui: &mut egui::Ui, job: &Job<T>) -> bool {
     });
     cancel
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spin_until_cancelled(w: &Worker) -> anyhow::Result<usize> {
+        w.stage("spinning", 0);
+        loop {
+            w.check()?;
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+    }
+
+    #[test]
+    fn a_cancelled_job_ends_with_an_error_saying_so() {
+        let job = Job::spawn("spin", None, spin_until_cancelled);
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        assert_eq!(job.progress().stage, "spinning");
+        job.cancel();
+        assert_eq!(job.wait().unwrap_err().to_string(), "cancelled");
+    }
+
+    #[test]
+    fn a_job_cancelled_inside_a_callback_unwinds_to_cancelled() {
+        let job = Job::spawn("deep", None, |w| {
+            (0..).for_each(|_| {
+                w.abort_if_cancelled();
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            });
+            Ok(())
+        });
+        job.cancel();
+        assert_eq!(job.wait().unwrap_err().to_string(), "cancelled");
+    }
+
+    #[test]
+    fn a_panicking_job_is_an_error_not_a_crash() {
+        let job: Job<()> = Job::spawn("bad", None, |_| panic!("index out of range"));
+        let err = job.wait().unwrap_err().to_string();
+        assert!(err.contains("index out of range"), "{err}");
+    }
+
+    #[test]
+    fn a_finished_job_hands_back_its_result_once() {
+        let mut job = Job::spawn("sum", None, |w| {
+            w.stage("adding", 3);
+            (0..3).for_each(|_| w.tick());
+            Ok(6)
+        });
+        let result = loop {
+            if let Some(r) = job.poll() {
+                break r;
+            }
+        };
+        assert_eq!(result.unwrap(), 6);
+        assert_eq!(job.progress().done, 3);
+    }
+}

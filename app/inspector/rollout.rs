@@ -148,7 +148,8 @@ pub struct RolloutPanel {
     renderer: Option<Renderer>,
     picture: CachedTexture<(u64, usize, bool)>,
     heat: [CachedTexture<(u64, usize)>; 2],
-    export_path: String,
+    /// Where "Export to Rerun" writes (empty: a name from the family and seed).
+    pub export_path: String,
     export: Option<Job<PathBuf>>,
     repaint: Option<egui::Context>,
     agent: Option<Agent>,
@@ -394,7 +395,8 @@ impl RolloutPanel {
             return;
         }
         let now = ui.input(|i| i.time);
-        if now - self.last_advance >= 1.0 / f64::from(self.speed.max(0.1)) {
+        let period = 1.0 / f64::from(self.speed.max(0.1));
+        if now - self.last_advance >= period {
             let Some(r) = &self.record else { return };
             let (len, done) = (r.frames.len(), r.done);
             if self.cursor + 1 < len {
@@ -408,7 +410,9 @@ impl RolloutPanel {
                 self.seek(self.cursor);
             }
         }
-        ui.ctx().request_repaint();
+        // Wake for the next step, not every frame: on a software renderer each frame costs.
+        let wait = (self.last_advance + period - now).clamp(0.0, period);
+        ui.ctx().request_repaint_after(std::time::Duration::from_secs_f64(wait));
     }
 
     fn setup_row(&mut self, ui: &mut egui::Ui, shared: &Shared) {
