@@ -59,19 +59,12 @@ pub fn episode_frames(
                     "label hidden"
                 }
             );
-            let lines = [
-                text::Line {
-                    text: &record.instruction,
-                    size: caption_size,
-                    colour: [20, 20, 20],
-                },
-                text::Line {
-                    text: &status,
-                    size: caption_size * 0.75,
-                    colour: [110, 110, 110],
-                },
-            ];
-            Ok(stack(&picture, &text::caption(&lines, width)))
+            Ok(captioned(
+                &picture,
+                &record.instruction,
+                &status,
+                caption_size,
+            ))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
     Ok(pad_to_tallest(frames))
@@ -82,7 +75,11 @@ pub fn episode_frames(
 pub fn rollout_frames(record: &Record, scale: u32) -> anyhow::Result<Vec<RgbImage>> {
     let h = &record.header;
     let width = h.tabletop.width * scale;
-    let mut renderer = Renderer::new(h.tabletop.block_set.blocks(), width, h.tabletop.height * scale)?;
+    let mut renderer = Renderer::new(
+        h.tabletop.block_set.blocks(),
+        width,
+        h.tabletop.height * scale,
+    )?;
     let caption_size = (width as f32 / 18.0).clamp(10.0, 18.0);
     let frames = (0..record.frames.len())
         .map(|t| {
@@ -95,24 +92,34 @@ pub fn rollout_frames(record: &Record, scale: u32) -> anyhow::Result<Vec<RgbImag
                     s.distance,
                     if s.success { " | solved" } else { "" }
                 ),
-                None => format!("{} | step 0/{} | task: {}", h.policy, record.steps.len(), h.task_sentence),
+                None => format!(
+                    "{} | step 0/{} | task: {}",
+                    h.policy,
+                    record.steps.len(),
+                    h.task_sentence
+                ),
             };
-            let lines = [
-                text::Line {
-                    text: &h.instruction,
-                    size: caption_size,
-                    colour: [20, 20, 20],
-                },
-                text::Line {
-                    text: &status,
-                    size: caption_size * 0.75,
-                    colour: [110, 110, 110],
-                },
-            ];
-            stack(&picture, &text::caption(&lines, width))
+            captioned(&picture, &h.instruction, &status, caption_size)
         })
         .collect();
     Ok(pad_to_tallest(frames))
+}
+
+/// `picture` above a title line and a smaller grey status line.
+fn captioned(picture: &RgbImage, title: &str, status: &str, size: f32) -> RgbImage {
+    let lines = [
+        text::Line {
+            text: title,
+            size,
+            colour: [20, 20, 20],
+        },
+        text::Line {
+            text: status,
+            size: size * 0.75,
+            colour: [110, 110, 110],
+        },
+    ];
+    stack(picture, &text::caption(&lines, picture.width()))
 }
 
 /// Captions may wrap differently from frame to frame; a GIF wants one size.

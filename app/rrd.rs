@@ -55,7 +55,10 @@ fn log(rec: &rerun::RecordingStream, record: &Record) -> anyhow::Result<()> {
                 &rerun::BarChart::new(step.probs[axis].as_slice()),
             )?;
         }
-        rec.log("success", &rerun::Scalars::single(f64::from(u8::from(step.success))))?;
+        rec.log(
+            "success",
+            &rerun::Scalars::single(f64::from(u8::from(step.success))),
+        )?;
         rec.log("distance", &rerun::Scalars::single(step.distance as f64))?;
     }
     Ok(())

@@ -162,7 +162,8 @@ impl Session {
             (true, agent) => {
                 let bins = agent.map_or(ORACLE_BINS, |a| Bins::of(a.config()));
                 let oracle = Oracle::new(OracleConfig::default(), mix(seed));
-                (Policy::Oracle(oracle), "oracle: reads the task".to_string(), None, bins)
+                let said = format!("oracle, acting on the task itself: {}", env.instruction());
+                (Policy::Oracle(oracle), said, None, bins)
             }
             (false, None) => anyhow::bail!("the agent needs a checkpoint (or use the oracle)"),
             (false, Some(agent)) => {
@@ -266,7 +267,8 @@ fn encode(
         ),
         Instruction::Demonstration => {
             let mut reference = Tabletop::new(env.config().clone())?;
-            let frames = reference_video(&mut reference, TaskSpec::Exact(env.task().clone()), seed)?;
+            let frames =
+                reference_video(&mut reference, TaskSpec::Exact(env.task().clone()), seed)?;
             let said = format!("video: oracle demonstration ({} frames)", frames.len());
             (said, agent.encode_video(&frames)?)
         }

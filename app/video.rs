@@ -35,7 +35,11 @@ pub fn classify(path: &Path) -> anyhow::Result<Source> {
     if episode_ref(path).is_some() {
         return Ok(Source::Video(path.to_path_buf()));
     }
-    ensure!(path.exists(), "{}: no such file or directory", path.display());
+    ensure!(
+        path.exists(),
+        "{}: no such file or directory",
+        path.display()
+    );
     if path.is_dir() {
         if path.join("config.toml").is_file() && path.join("checkpoint").is_dir() {
             return Ok(Source::Checkpoint(path.to_path_buf()));
@@ -70,7 +74,11 @@ pub fn load(path: &Path, size: u32) -> anyhow::Result<Video> {
         episode_images(&dir, index)?
     } else if path.is_dir() {
         let files = png_frames(path)?;
-        ensure!(!files.is_empty(), "{}: no .png frames in it", path.display());
+        ensure!(
+            !files.is_empty(),
+            "{}: no .png frames in it",
+            path.display()
+        );
         files
             .iter()
             .map(|f| read_png(f))
@@ -83,7 +91,11 @@ pub fn load(path: &Path, size: u32) -> anyhow::Result<Video> {
             path.display()
         );
     };
-    ensure!(!images.is_empty(), "{}: the video has no frames", path.display());
+    ensure!(
+        !images.is_empty(),
+        "{}: the video has no frames",
+        path.display()
+    );
     let frames = images.iter().map(|i| resized(i, size)).collect();
     Ok(Video { name, frames })
 }

@@ -38,7 +38,9 @@ impl egui::DroppedFile for Dropped {
 }
 
 fn drop_file(h: &mut Harness<'_, Inspector>, path: PathBuf) {
-    h.input_mut().dropped_files.push(std::sync::Arc::new(Dropped(path)));
+    h.input_mut()
+        .dropped_files
+        .push(std::sync::Arc::new(Dropped(path)));
 }
 
 #[test]
@@ -79,8 +81,16 @@ fn a_bad_file_dropped_on_the_window_shows_an_error_and_the_app_keeps_running() {
     h.step();
     headless::settle(&mut h).unwrap();
     assert_eq!(h.state().errors().len(), 1);
-    let record = h.state().rollout.record().expect("a rollout under the dropped video");
-    assert!(record.header.instruction.starts_with("video: data#4"), "{}", record.header.instruction);
+    let record = h
+        .state()
+        .rollout
+        .record()
+        .expect("a rollout under the dropped video");
+    assert!(
+        record.header.instruction.starts_with("video: data#4"),
+        "{}",
+        record.header.instruction
+    );
 }
 
 #[test]
@@ -94,7 +104,11 @@ fn space_plays_and_arrows_step_the_rollout() {
     h.step();
     headless::settle(&mut h).unwrap();
     assert_eq!(h.state().rollout.cursor, 2);
-    assert_eq!(h.state().rollout.record().unwrap().steps.len(), 2, "steps only as far as asked");
+    assert_eq!(
+        h.state().rollout.record().unwrap().steps.len(),
+        2,
+        "steps only as far as asked"
+    );
     h.key_press(egui::Key::ArrowLeft);
     h.step();
     assert_eq!(h.state().rollout.cursor, 1);
@@ -124,7 +138,13 @@ fn a_typed_sentence_is_embedded_and_marked_on_the_map() {
     let mut h = harness(&demo_paths());
     h.state_mut().tab = Tab::Explorer;
     h.step();
-    let points = h.state().explorer.embedding().expect("the map").points.len();
+    let points = h
+        .state()
+        .explorer
+        .embedding()
+        .expect("the map")
+        .points
+        .len();
     assert_eq!(points, 40, "20 videos and their 20 texts");
     h.get_by_label("Embed sentence").click();
     h.step();
@@ -161,7 +181,10 @@ fn every_open_checkpoint_gets_a_spectrum_side_by_side() {
     }
     // The copy holds the same weights, so the same numbers.
     assert_eq!(scores[0].points, scores[1].points);
-    assert!(h.query_all_by_label("copy @ 4000").count() >= 2, "a column and a curve for the copy");
+    assert!(
+        h.query_all_by_label("copy @ 4000").count() >= 2,
+        "a column and a curve for the copy"
+    );
 }
 
 #[test]
@@ -179,10 +202,12 @@ fn file_open_loads_a_typed_path() {
     h.step();
     h.key_press_modifiers(egui::Modifiers::COMMAND, egui::Key::A);
     h.step();
-    h.get_by(path_field).type_text(&demo_paths()[1].display().to_string());
+    h.get_by(path_field)
+        .type_text(&demo_paths()[1].display().to_string());
     h.run_steps(3);
     h.get_by_label("a dataset");
-    h.get_by_role_and_label(egui::accesskit::Role::Button, "Open").click();
+    h.get_by_role_and_label(egui::accesskit::Role::Button, "Open")
+        .click();
     h.step();
     headless::settle(&mut h).unwrap();
     let data = h.state().shared.data.as_ref().expect("the dataset opened");
@@ -198,16 +223,34 @@ fn hovering_a_marker_and_using_its_clip_instructs_the_rollout() {
     assert_eq!(h.state().explorer.hovered(), Some(3));
     h.get_by_label("episode 3 (video)");
     let at = h.state().explorer.marker_on_screen(3).unwrap();
-    h.event(egui::Event::PointerButton { pos: at, button: egui::PointerButton::Primary, pressed: true, modifiers: Default::default() });
-    h.event(egui::Event::PointerButton { pos: at, button: egui::PointerButton::Primary, pressed: false, modifiers: Default::default() });
+    h.event(egui::Event::PointerButton {
+        pos: at,
+        button: egui::PointerButton::Primary,
+        pressed: true,
+        modifiers: Default::default(),
+    });
+    h.event(egui::Event::PointerButton {
+        pos: at,
+        button: egui::PointerButton::Primary,
+        pressed: false,
+        modifiers: Default::default(),
+    });
     h.step();
     h.step();
-    h.get_by_label("Use the clip as the rollout's instruction").click();
+    h.get_by_label("Use the clip as the rollout's instruction")
+        .click();
     h.step();
     headless::settle(&mut h).unwrap();
     assert_eq!(h.state().tab, Tab::Rollout);
     let record = h.state().rollout.record().unwrap();
-    assert!(record.header.instruction.starts_with("video: episode 3 (first segment)"), "{}", record.header.instruction);
+    assert!(
+        record
+            .header
+            .instruction
+            .starts_with("video: episode 3 (first segment)"),
+        "{}",
+        record.header.instruction
+    );
 }
 
 #[test]
@@ -215,15 +258,24 @@ fn a_dataset_segment_becomes_the_rollout_instruction() {
     let mut h = harness(&demo_paths());
     h.state_mut().tab = Tab::Browser;
     h.step();
-    h.get_by_label_contains("slide the blue cube to the right somewhat").click();
+    h.get_by_label_contains("slide the blue cube to the right somewhat")
+        .click();
     h.step();
     headless::settle(&mut h).unwrap();
     assert_eq!(h.state().browser.selected, Some(2));
-    h.get_by_label("Use this segment as the rollout's instruction").click();
+    h.get_by_label("Use this segment as the rollout's instruction")
+        .click();
     h.step();
     headless::settle(&mut h).unwrap();
     let record = h.state().rollout.record().unwrap();
-    assert!(record.header.instruction.starts_with("video: episode 2 [0, 10)"), "{}", record.header.instruction);
+    assert!(
+        record
+            .header
+            .instruction
+            .starts_with("video: episode 2 [0, 10)"),
+        "{}",
+        record.header.instruction
+    );
 }
 
 #[test]

@@ -36,7 +36,11 @@ fn read_rrd(path: &Path) -> BTreeMap<String, Entity> {
             continue;
         };
         let chunk = Chunk::from_arrow_msg(&arrow).unwrap();
-        let name = chunk.entity_path().to_string().trim_start_matches('/').to_string();
+        let name = chunk
+            .entity_path()
+            .to_string()
+            .trim_start_matches('/')
+            .to_string();
         if name.starts_with("__") {
             continue;
         }
@@ -68,34 +72,84 @@ fn an_oracle_rollout_is_recorded_step_by_step_and_reads_back() {
     let dir = tempfile::tempdir().unwrap();
     let (rrd, gif) = (dir.path().join("oracle.rrd"), dir.path().join("oracle.gif"));
     let out = groot()
-        .args(["rollout", "--policy", "oracle", "--family", "block_to_block", "--seed", "3"])
+        .args([
+            "rollout",
+            "--policy",
+            "oracle",
+            "--family",
+            "block_to_block",
+            "--seed",
+            "3",
+        ])
         .arg("--rrd")
         .arg(&rrd)
         .arg("--gif")
         .arg(&gif)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let said = String::from_utf8_lossy(&out.stdout);
     assert!(said.starts_with("solved after "), "{said}");
-    let steps: usize = said["solved after ".len()..].split(' ').next().unwrap().parse().unwrap();
+    let steps: usize = said["solved after ".len()..]
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
 
     let entities = read_rrd(&rrd);
-    assert_eq!(entities["observation"].steps, (0..=steps as i64).collect::<Vec<_>>());
-    for name in ["action/x", "action/y", "action_probs/x", "action_probs/y", "success", "distance"] {
-        assert_eq!(entities[name].steps, (0..steps as i64).collect::<Vec<_>>(), "{name}");
+    assert_eq!(
+        entities["observation"].steps,
+        (0..=steps as i64).collect::<Vec<_>>()
+    );
+    for name in [
+        "action/x",
+        "action/y",
+        "action_probs/x",
+        "action_probs/y",
+        "success",
+        "distance",
+    ] {
+        assert_eq!(
+            entities[name].steps,
+            (0..steps as i64).collect::<Vec<_>>(),
+            "{name}"
+        );
     }
     let success = &entities["success"].scalars;
     assert_eq!(success.len(), steps);
-    assert_eq!(*success.last().unwrap(), 1.0, "the last step solves the task");
-    assert!(success[..steps - 1].iter().all(|s| *s == 0.0), "the episode ends at its first success");
-    assert!(entities["distance"].scalars.iter().all(|d| d.is_finite() && *d >= 0.0));
+    assert_eq!(
+        *success.last().unwrap(),
+        1.0,
+        "the last step solves the task"
+    );
+    assert!(
+        success[..steps - 1].iter().all(|s| *s == 0.0),
+        "the episode ends at its first success"
+    );
+    assert!(
+        entities["distance"]
+            .scalars
+            .iter()
+            .all(|d| d.is_finite() && *d >= 0.0)
+    );
     let about = &entities["instruction"];
     assert_eq!(about.steps, vec![-1], "the instruction is static");
-    assert!(about.texts[0].contains("policy: oracle"), "{:?}", about.texts);
+    assert!(
+        about.texts[0].contains("policy: oracle"),
+        "{:?}",
+        about.texts
+    );
     assert!(!entities.contains_key("z/mu"), "the oracle has no latent");
 
-    let frames = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(std::fs::File::open(&gif).unwrap())).unwrap();
+    let frames = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(
+        std::fs::File::open(&gif).unwrap(),
+    ))
+    .unwrap();
     use image::AnimationDecoder;
     assert_eq!(frames.into_frames().count(), steps + 1);
 }
@@ -108,15 +162,28 @@ fn an_agent_rollout_records_its_latent_and_distributions() {
         .arg("rollout")
         .arg("--ckpt")
         .arg(demo_run())
-        .args(["--text", "push the red moon to the blue cube", "--seed", "1", "--family", "separate"])
+        .args([
+            "--text",
+            "push the red moon to the blue cube",
+            "--seed",
+            "1",
+            "--family",
+            "separate",
+        ])
         .arg("--rrd")
         .arg(&rrd)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let entities = read_rrd(&rrd);
     let agent = Agent::load(&demo_run()).unwrap();
-    let z = agent.encode_text("push the red moon to the blue cube").unwrap();
+    let z = agent
+        .encode_text("push the red moon to the blue cube")
+        .unwrap();
     assert_eq!(entities["z/mu"].steps, vec![-1]);
     assert!(entities["instruction"].texts[0].contains("text: push the red moon to the blue cube"));
     let frames = entities["observation"].steps.len();
@@ -136,16 +203,24 @@ fn setup(instruction: Instruction, oracle: bool) -> Setup {
 #[test]
 fn a_session_records_one_more_frame_than_steps_and_normalised_distributions() {
     let agent = Agent::load(&demo_run()).unwrap();
-    let mut session = Session::start(Some(&agent), &setup(Instruction::TaskSentence, false)).unwrap();
+    let mut session =
+        Session::start(Some(&agent), &setup(Instruction::TaskSentence, false)).unwrap();
     for _ in 0..12 {
         session.step().unwrap();
     }
     let r = session.record();
     assert_eq!(r.frames.len(), r.steps.len() + 1);
     assert_eq!(r.states.len(), r.frames.len());
-    assert_eq!(r.header.instruction, format!("text: {}", r.header.task_sentence));
+    assert_eq!(
+        r.header.instruction,
+        format!("text: {}", r.header.task_sentence)
+    );
     let z = agent.encode_text(&r.header.task_sentence).unwrap();
-    assert_eq!(r.header.z.as_ref().unwrap().0, z.mu, "the agent acts on the sentence's mean");
+    assert_eq!(
+        r.header.z.as_ref().unwrap().0,
+        z.mu,
+        "the agent acts on the sentence's mean"
+    );
     for s in &r.steps {
         for axis in &s.probs {
             assert!((axis.iter().sum::<f32>() - 1.0).abs() < 1e-4);
@@ -173,15 +248,23 @@ fn the_oracle_needs_no_checkpoint_and_its_distribution_is_one_hot_at_its_action(
             assert_eq!(p[bins.index(s.action[axis])], 1.0);
         }
     }
-    assert!(r.distance(r.steps.len()) < r.distance(0), "the block ends nearer the goal");
-    assert!(Session::start(None, &setup(Instruction::TaskSentence, false)).is_err(), "the agent needs a checkpoint");
+    assert!(
+        r.distance(r.steps.len()) < r.distance(0),
+        "the block ends nearer the goal"
+    );
+    assert!(
+        Session::start(None, &setup(Instruction::TaskSentence, false)).is_err(),
+        "the agent needs a checkpoint"
+    );
 }
 
 #[test]
 fn rollout_rejects_bad_arguments_in_one_line() {
     let cases: [&[&str]; 3] = [
         &["rollout", "--policy", "oracle"],
-        &["rollout", "--policy", "oracle", "--family", "stacking", "--rrd", "x.rrd"],
+        &[
+            "rollout", "--policy", "oracle", "--family", "stacking", "--rrd", "x.rrd",
+        ],
         &["rollout", "--ckpt", "/nonexistent/run", "--rrd", "x.rrd"],
     ];
     for args in cases {

@@ -7,18 +7,31 @@ use groot::video::{Source, classify, load};
 use groot_core::data::Dataset;
 
 fn demo(part: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo").join(part)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets/demo")
+        .join(part)
 }
 
 #[test]
 fn paths_are_told_apart() {
-    assert_eq!(classify(&demo("run")).unwrap(), Source::Checkpoint(demo("run")));
-    assert_eq!(classify(&demo("data")).unwrap(), Source::Dataset(demo("data")));
+    assert_eq!(
+        classify(&demo("run")).unwrap(),
+        Source::Checkpoint(demo("run"))
+    );
+    assert_eq!(
+        classify(&demo("data")).unwrap(),
+        Source::Dataset(demo("data"))
+    );
     let episode = PathBuf::from(format!("{}#3", demo("data").display()));
     assert_eq!(classify(&episode).unwrap(), Source::Video(episode.clone()));
     let err = classify(&demo("run/config.toml")).unwrap_err().to_string();
-    assert!(err.contains("config.toml") && err.contains("not something"), "{err}");
-    let err = classify(Path::new("/nonexistent/x.gif")).unwrap_err().to_string();
+    assert!(
+        err.contains("config.toml") && err.contains("not something"),
+        "{err}"
+    );
+    let err = classify(Path::new("/nonexistent/x.gif"))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("/nonexistent/x.gif"), "{err}");
 }
 
@@ -27,7 +40,11 @@ fn a_dataset_episode_is_its_stored_frames() {
     let episode = Dataset::open(&demo("data")).unwrap().episode(2).unwrap();
     let video = load(Path::new(&format!("{}#2", demo("data").display())), 64).unwrap();
     assert_eq!(video.frames.len(), episode.length() + 1);
-    assert_eq!(video.frames[7], episode.frame(7), "at the stored size, frames are untouched");
+    assert_eq!(
+        video.frames[7],
+        episode.frame(7),
+        "at the stored size, frames are untouched"
+    );
 }
 
 #[test]
@@ -65,10 +82,17 @@ fn a_folder_of_pngs_loads_in_name_order() {
     let dir = tempfile::tempdir().unwrap();
     let episode = Dataset::open(&demo("data")).unwrap().episode(0).unwrap();
     for t in [0usize, 1, 2, 10] {
-        episode.frame(t).to_image().save(dir.path().join(format!("f{t:03}.png"))).unwrap();
+        episode
+            .frame(t)
+            .to_image()
+            .save(dir.path().join(format!("f{t:03}.png")))
+            .unwrap();
     }
     std::fs::write(dir.path().join("notes.txt"), "not a frame").unwrap();
-    assert_eq!(classify(dir.path()).unwrap(), Source::Video(dir.path().to_path_buf()));
+    assert_eq!(
+        classify(dir.path()).unwrap(),
+        Source::Video(dir.path().to_path_buf())
+    );
     let video = load(dir.path(), 64).unwrap();
     assert_eq!(video.frames.len(), 4);
     assert_eq!(video.frames[3], episode.frame(10));

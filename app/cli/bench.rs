@@ -58,8 +58,12 @@ fn inspector(args: InspectorArgs) -> anyhow::Result<()> {
     let first_frame = start.elapsed();
     headless::settle(&mut h)?;
     let loaded = start.elapsed();
-    println!("start-up: first UI pass {:.0} ms, first rendered frame (with wgpu set-up) {:.0} ms, demo loaded and every panel computed {:.0} ms",
-        ms(first_pass), ms(first_frame), ms(loaded));
+    println!(
+        "start-up: first UI pass {:.0} ms, first rendered frame (with wgpu set-up) {:.0} ms, demo loaded and every panel computed {:.0} ms",
+        ms(first_pass),
+        ms(first_frame),
+        ms(loaded)
+    );
 
     let app = h.state_mut();
     app.tab = Tab::Rollout;
@@ -77,7 +81,11 @@ fn inspector(args: InspectorArgs) -> anyhow::Result<()> {
         render.push(ms(t.elapsed()));
     }
     let r = h.state().rollout.record().map_or(0, |r| r.steps.len());
-    println!("while the rollout plays ({} frames, the episode reached step {r}, cursor {}):", args.frames, h.state().rollout.cursor);
+    println!(
+        "while the rollout plays ({} frames, the episode reached step {r}, cursor {}):",
+        args.frames,
+        h.state().rollout.cursor
+    );
     println!("  UI pass:            {}", summary(&mut ui));
     println!("  render (offscreen wgpu): {}", summary(&mut render));
     Ok(())
@@ -92,8 +100,14 @@ fn tsne_times(args: TsneArgs) -> anyhow::Result<()> {
         .map_err(|e| anyhow::anyhow!("--points: {e}"))?;
     let largest = counts.iter().copied().max().unwrap_or(0);
     let (points, what) = match (&args.ckpt, &args.data) {
-        (Some(ckpt), Some(data)) => (real_latents(ckpt, data, largest)?, "latents of dataset videos and texts"),
-        _ => (clustered(largest, 32), "synthetic points: 10 Gaussian clusters in 32-d"),
+        (Some(ckpt), Some(data)) => (
+            real_latents(ckpt, data, largest)?,
+            "latents of dataset videos and texts",
+        ),
+        _ => (
+            clustered(largest, 32),
+            "synthetic points: 10 Gaussian clusters in 32-d",
+        ),
     };
     println!("t-SNE (bhtsne 0.7, perplexity 30, theta 0.5, 1000 epochs) on {what}:");
     for n in counts {
@@ -105,7 +119,11 @@ fn tsne_times(args: TsneArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn real_latents(ckpt: &std::path::Path, data: &std::path::Path, n: usize) -> anyhow::Result<Vec<Vec<f32>>> {
+fn real_latents(
+    ckpt: &std::path::Path,
+    data: &std::path::Path,
+    n: usize,
+) -> anyhow::Result<Vec<Vec<f32>>> {
     let agent = Agent::load(ckpt).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
     let dataset = Dataset::open(data).map_err(|e| anyhow::anyhow!("--data: {e:#}"))?;
     let episodes: Vec<usize> = (0..n.div_ceil(2).min(dataset.len())).collect();
@@ -115,14 +133,25 @@ fn real_latents(ckpt: &std::path::Path, data: &std::path::Path, n: usize) -> any
     bar.finish_and_clear();
     let (videos, texts): (Vec<_>, Vec<_>) = points.into_iter().partition(|p| p.modality == "video");
     // Interleave, so that every prefix holds both modalities.
-    Ok(videos.into_iter().zip(texts).flat_map(|(v, t)| [v.mu, t.mu]).collect())
+    Ok(videos
+        .into_iter()
+        .zip(texts)
+        .flat_map(|(v, t)| [v.mu, t.mu])
+        .collect())
 }
 
 fn clustered(n: usize, dim: usize) -> Vec<Vec<f32>> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let centres: Vec<Vec<f32>> = (0..10).map(|_| (0..dim).map(|_| 4.0 * normal(&mut rng)).collect()).collect();
+    let centres: Vec<Vec<f32>> = (0..10)
+        .map(|_| (0..dim).map(|_| 4.0 * normal(&mut rng)).collect())
+        .collect();
     (0..n)
-        .map(|i| centres[i % 10].iter().map(|c| c + normal(&mut rng)).collect())
+        .map(|i| {
+            centres[i % 10]
+                .iter()
+                .map(|c| c + normal(&mut rng))
+                .collect()
+        })
         .collect()
 }
 

@@ -25,7 +25,13 @@ pub struct InspectArgs {
 
 pub fn run(args: InspectArgs) -> anyhow::Result<()> {
     let started = Instant::now();
-    let mut paths: Vec<PathBuf> = args.ckpt.iter().chain(&args.data).chain(&args.paths).cloned().collect();
+    let mut paths: Vec<PathBuf> = args
+        .ckpt
+        .iter()
+        .chain(&args.data)
+        .chain(&args.paths)
+        .cloned()
+        .collect();
     if paths.is_empty() {
         paths = demo_paths();
     }
@@ -78,7 +84,10 @@ impl Timed {
     fn report(&mut self, frame_ms: f64) {
         if self.first {
             self.first = false;
-            eprintln!("first frame {:.0} ms after start", self.started.elapsed().as_secs_f64() * 1e3);
+            eprintln!(
+                "first frame {:.0} ms after start",
+                self.started.elapsed().as_secs_f64() * 1e3
+            );
             return;
         }
         self.frames.push(frame_ms);

@@ -65,9 +65,9 @@ pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
     let size = agent.as_ref().map_or(64, |a| a.config().image_size as u32);
     let instruction = match (&args.text, &args.video) {
         (Some(text), _) => Instruction::Text(text.clone()),
-        (None, Some(path)) => {
-            Instruction::Video(video::load(path, size).map_err(|e| anyhow::anyhow!("--video: {e:#}"))?)
-        }
+        (None, Some(path)) => Instruction::Video(
+            video::load(path, size).map_err(|e| anyhow::anyhow!("--video: {e:#}"))?,
+        ),
         (None, None) if args.demonstration => Instruction::Demonstration,
         (None, None) => Instruction::TaskSentence,
     };
@@ -89,7 +89,11 @@ pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
     let last = record.steps.last();
     println!(
         "{} after {} steps ({:.3} m from the goal). task: {}; {}",
-        if record.success() { "solved" } else { "not solved" },
+        if record.success() {
+            "solved"
+        } else {
+            "not solved"
+        },
         record.steps.len(),
         last.map_or(f32::NAN, |s| s.distance),
         record.header.task_sentence,

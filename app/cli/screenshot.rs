@@ -34,7 +34,10 @@ pub fn run(args: ScreenshotArgs) -> anyhow::Result<()> {
     for (tab, image) in headless::render_all(&paths)? {
         let path = args.out.join(format!("{}.png", tab.slug()));
         let mut bytes = Vec::new();
-        image.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)?;
+        image.write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )?;
         groot_core::data::write::write_atomic(&path, &bytes)?;
         println!("wrote {}", path.display());
     }

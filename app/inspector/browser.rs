@@ -102,15 +102,21 @@ impl Browser {
 
     /// Loads episode `index` and shows it from its first frame.
     pub fn select(&mut self, index: usize, shared: &Shared) {
-        let Some(data) = shared.data.clone() else { return };
+        let Some(data) = shared.data.clone() else {
+            return;
+        };
         self.data = Some(data.clone());
         self.selected = Some(index);
         self.cursor = 0;
         self.playing = false;
-        self.job = Some(Job::spawn(format!("episode {index}"), self.repaint.clone(), move |w| {
-            w.stage("reading", 0);
-            data.episode(index)
-        }));
+        self.job = Some(Job::spawn(
+            format!("episode {index}"),
+            self.repaint.clone(),
+            move |w| {
+                w.stage("reading", 0);
+                data.episode(index)
+            },
+        ));
     }
 
     /// Takes what worker threads finished (every frame, whichever panel is shown).
@@ -225,10 +231,17 @@ impl Browser {
             for &i in &rows[range] {
                 let e = &data.manifest().episodes[i];
                 let mark = if e.labeled { "●" } else { "○" };
-                let text = egui::RichText::new(format!("{i:>4} {mark} {:>3} steps  {}", e.length, e.instruction));
+                let text = egui::RichText::new(format!(
+                    "{i:>4} {mark} {:>3} steps  {}",
+                    e.length, e.instruction
+                ));
                 let response = ui
                     .selectable_label(self.selected == Some(i), text)
-                    .on_hover_text(format!("{} · {}", e.family, if e.labeled { "labeled" } else { "label hidden" }));
+                    .on_hover_text(format!(
+                        "{} · {}",
+                        e.family,
+                        if e.labeled { "labeled" } else { "label hidden" }
+                    ));
                 if response.clicked() {
                     clicked = Some(i);
                 }
@@ -239,19 +252,34 @@ impl Browser {
         }
     }
 
-    fn player(&mut self, ui: &mut egui::Ui, data: &Dataset, shared: &Shared, actions: &mut Vec<Action>) {
+    fn player(
+        &mut self,
+        ui: &mut egui::Ui,
+        data: &Dataset,
+        shared: &Shared,
+        actions: &mut Vec<Action>,
+    ) {
         if let Some(job) = &self.job {
             progress_ui(ui, job);
         }
         if let Some(e) = &self.error {
             ui.colored_label(ui.visuals().error_fg_color, e);
         }
-        let Some(episode) = self.episode.clone() else { return };
+        let Some(episode) = self.episode.clone() else {
+            return;
+        };
         let r = &episode.record;
         ui.heading(format!("episode {}", r.index));
         ui.label(egui::RichText::new(&r.instruction).strong());
         ui.horizontal(|ui| {
-            ui.colored_label(label_colour(r.labeled), if r.labeled { "labeled" } else { "label hidden in training" });
+            ui.colored_label(
+                label_colour(r.labeled),
+                if r.labeled {
+                    "labeled"
+                } else {
+                    "label hidden in training"
+                },
+            );
             ui.label(format!(
                 "· {} · moves the {} · seed {} · {} steps · oracle {}",
                 r.family,
@@ -262,7 +290,11 @@ impl Browser {
             ));
         });
         ui.horizontal(|ui| {
-            let play = if self.playing { "‖ pause" } else { "▶ play" };
+            let play = if self.playing {
+                "‖ pause"
+            } else {
+                "▶ play"
+            };
             if ui.button(play).on_hover_text("space").clicked() {
                 self.playing = !self.playing;
             }
@@ -301,14 +333,25 @@ impl Browser {
         }
     }
 
-    fn segments(&mut self, ui: &mut egui::Ui, episode: &Episode, segment: usize, actions: &mut Vec<Action>) {
-        ui.label(format!("training segments of {segment} steps (the checkpoint's config):"));
+    fn segments(
+        &mut self,
+        ui: &mut egui::Ui,
+        episode: &Episode,
+        segment: usize,
+        actions: &mut Vec<Action>,
+    ) {
+        ui.label(format!(
+            "training segments of {segment} steps (the checkpoint's config):"
+        ));
         let length = episode.length();
         ui.horizontal_wrapped(|ui| {
             for start in (0..length).step_by(segment) {
                 let end = (start + segment).min(length);
                 let here = (start..end.max(start + 1)).contains(&self.cursor);
-                if ui.selectable_label(here, format!("[{start}, {end})")).clicked() {
+                if ui
+                    .selectable_label(here, format!("[{start}, {end})"))
+                    .clicked()
+                {
                     self.cursor = start;
                 }
             }
@@ -316,7 +359,10 @@ impl Browser {
         let current = self.cursor / segment * segment;
         ui.horizontal(|ui| {
             let index = episode.record.index;
-            if ui.button("Use this segment as the rollout's instruction").clicked() {
+            if ui
+                .button("Use this segment as the rollout's instruction")
+                .clicked()
+            {
                 let end = (current + segment).min(length);
                 actions.push(Action::UseVideo(Video {
                     name: format!("episode {index} [{current}, {end})"),

@@ -183,7 +183,9 @@ impl Explorer {
 
     /// Embeds and maps the first `episodes` episodes.
     pub fn compute(&mut self) {
-        let Some((agent, data, segment)) = self.source.clone() else { return };
+        let Some((agent, data, segment)) = self.source.clone() else {
+            return;
+        };
         if let Some(job) = &self.job {
             job.cancel();
         }
@@ -213,14 +215,18 @@ impl Explorer {
     pub fn embed_video(&mut self, video: &Video, shared: &Shared, repaint: Option<egui::Context>) {
         let frames = video.frames.clone();
         let name = format!("video: {}", video.name);
-        self.probe(shared, repaint, name, true, move |a| Ok(a.encode_video(&frames)?.mu));
+        self.probe(shared, repaint, name, true, move |a| {
+            Ok(a.encode_video(&frames)?.mu)
+        });
     }
 
     fn embed_sentence(&mut self, shared: &Shared) {
         let text = self.sentence.clone();
         let name = format!("text: {text}");
         let repaint = self.repaint.clone();
-        self.probe(shared, repaint, name, false, move |a| Ok(a.encode_text(&text)?.mu));
+        self.probe(shared, repaint, name, false, move |a| {
+            Ok(a.encode_text(&text)?.mu)
+        });
     }
 
     fn probe(
@@ -320,7 +326,10 @@ impl Explorer {
             return;
         };
         ui.horizontal_top(|ui| {
-            let side = ui.available_height().min(ui.available_width() - 300.0).max(200.0);
+            let side = ui
+                .available_height()
+                .min(ui.available_width() - 300.0)
+                .max(200.0);
             ui.vertical(|ui| {
                 ui.set_width(side);
                 self.map(ui, &embedding, side);
@@ -335,15 +344,27 @@ impl Explorer {
             let name = ui.label("episodes").id;
             ui.add(egui::DragValue::new(&mut self.episodes).range(4..=limit.max(4)))
                 .labelled_by(name);
-            if ui.button("Embed").on_hover_text("embed the episodes' videos and instructions, then t-SNE").clicked() {
+            if ui
+                .button("Embed")
+                .on_hover_text("embed the episodes' videos and instructions, then t-SNE")
+                .clicked()
+            {
                 self.compute();
             }
             ui.separator();
-            let n = self.embedding.as_ref().map_or(2 * self.episodes.min(limit), |e| e.points.len());
+            let n = self
+                .embedding
+                .as_ref()
+                .map_or(2 * self.episodes.min(limit), |e| e.points.len());
             let top = ((n.saturating_sub(1)) as f32 / 3.0 - 0.01).max(2.0);
-            ui.add(egui::Slider::new(&mut self.perplexity, 2.0..=top.min(100.0)).text("perplexity"));
+            ui.add(
+                egui::Slider::new(&mut self.perplexity, 2.0..=top.min(100.0)).text("perplexity"),
+            );
             let ready = self.embedding.is_some() && self.rerun.is_none();
-            if ui.add_enabled(ready, egui::Button::new("Run t-SNE")).clicked() {
+            if ui
+                .add_enabled(ready, egui::Button::new("Run t-SNE"))
+                .clicked()
+            {
                 self.rerun_tsne();
             }
             ui.separator();
@@ -355,7 +376,11 @@ impl Explorer {
         });
         ui.horizontal(|ui| {
             ui.label("sentence:");
-            let field = ui.add(egui::TextEdit::singleline(&mut self.sentence).desired_width(320.0).hint_text("a sentence to embed"));
+            let field = ui.add(
+                egui::TextEdit::singleline(&mut self.sentence)
+                    .desired_width(320.0)
+                    .hint_text("a sentence to embed"),
+            );
             let enter = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
             if ui.button("Embed sentence").clicked() || enter {
                 self.embed_sentence(shared);
@@ -377,7 +402,10 @@ impl Explorer {
         match self.colouring {
             Colouring::Family => format!("{kind}: {}", p.family),
             Colouring::Block => format!("{kind}: {}", p.block.full_name()),
-            Colouring::Label => format!("{kind}: {}", if p.labeled { "labeled" } else { "unlabeled" }),
+            Colouring::Label => format!(
+                "{kind}: {}",
+                if p.labeled { "labeled" } else { "unlabeled" }
+            ),
         }
     }
 
@@ -412,25 +440,62 @@ impl Explorer {
             .show(ui, |plot| {
                 if join {
                     let (from, to): (Vec<[f64; 2]>, Vec<[f64; 2]>) = pairs.iter().copied().unzip();
-                    plot.add(Arrows::new("video ↔ text", from, to).tip_length(0.0).color(Color32::from_gray(170)));
+                    plot.add(
+                        Arrows::new("video ↔ text", from, to)
+                            .tip_length(0.0)
+                            .color(Color32::from_gray(170)),
+                    );
                 }
                 for (name, colour, video, at) in groups {
-                    let shape = if video { MarkerShape::Circle } else { MarkerShape::Diamond };
-                    plot.add(Points::new(name, at).shape(shape).color(colour).radius(3.5).filled(video));
+                    let shape = if video {
+                        MarkerShape::Circle
+                    } else {
+                        MarkerShape::Diamond
+                    };
+                    plot.add(
+                        Points::new(name, at)
+                            .shape(shape)
+                            .color(colour)
+                            .radius(3.5)
+                            .filled(video),
+                    );
                 }
                 if let Some(i) = selected {
                     let at = [f64::from(e.xy[i][0]), f64::from(e.xy[i][1])];
-                    plot.add(Points::new("selected", vec![at]).shape(MarkerShape::Circle).radius(8.0).filled(false).color(Color32::WHITE));
+                    plot.add(
+                        Points::new("selected", vec![at])
+                            .shape(MarkerShape::Circle)
+                            .radius(8.0)
+                            .filled(false)
+                            .color(Color32::WHITE),
+                    );
                 }
                 for (name, at, video) in probes {
-                    let shape = if video { MarkerShape::Asterisk } else { MarkerShape::Cross };
-                    plot.add(Points::new(name, vec![at]).shape(shape).radius(10.0).color(Color32::from_rgb(230, 0, 120)));
+                    let shape = if video {
+                        MarkerShape::Asterisk
+                    } else {
+                        MarkerShape::Cross
+                    };
+                    plot.add(
+                        Points::new(name, vec![at])
+                            .shape(shape)
+                            .radius(10.0)
+                            .color(Color32::from_rgb(230, 0, 120)),
+                    );
                 }
                 plot.pointer_coordinate().map(|p| plot.screen_from_plot(p))
             });
         self.transform = Some(response.transform);
         self.hovered = response.inner.and_then(|pointer| {
-            nearest_on_screen(e, |xy| response.transform.position_from_point(&PlotPoint::new(xy[0], xy[1])), pointer)
+            nearest_on_screen(
+                e,
+                |xy| {
+                    response
+                        .transform
+                        .position_from_point(&PlotPoint::new(xy[0], xy[1]))
+                },
+                pointer,
+            )
         });
         if let Some(i) = self.hovered {
             if response.response.clicked() {
@@ -439,7 +504,11 @@ impl Explorer {
             let point = &e.points[i];
             let thumbs = self.thumbs_for(ui.ctx(), e, point.episode);
             response.response.on_hover_ui_at_pointer(|ui| {
-                ui.label(format!("episode {} ({})", point.episode, if point.video { "video" } else { "text" }));
+                ui.label(format!(
+                    "episode {} ({})",
+                    point.episode,
+                    if point.video { "video" } else { "text" }
+                ));
                 ui.label(&point.instruction);
                 ui.horizontal(|ui| {
                     for t in &thumbs {
@@ -450,7 +519,12 @@ impl Explorer {
         }
     }
 
-    fn thumbs_for(&mut self, ctx: &egui::Context, e: &Embedding, episode: usize) -> Vec<TextureHandle> {
+    fn thumbs_for(
+        &mut self,
+        ctx: &egui::Context,
+        e: &Embedding,
+        episode: usize,
+    ) -> Vec<TextureHandle> {
         self.thumbs
             .entry(episode)
             .or_insert_with(|| {
@@ -458,7 +532,13 @@ impl Explorer {
                 let picks = groot_core::model::agent::subsample(clip.len(), THUMBS);
                 picks
                     .iter()
-                    .map(|&t| ctx.load_texture(format!("thumb {episode} {t}"), color_image(&clip[t]), egui::TextureOptions::NEAREST))
+                    .map(|&t| {
+                        ctx.load_texture(
+                            format!("thumb {episode} {t}"),
+                            color_image(&clip[t]),
+                            egui::TextureOptions::NEAREST,
+                        )
+                    })
                     .collect()
             })
             .clone()
@@ -490,12 +570,18 @@ impl Explorer {
             p.family,
             p.block.full_name(),
             if p.labeled { "labeled" } else { "label hidden" },
-            if p.video { "video latent" } else { "text latent" }
+            if p.video {
+                "video latent"
+            } else {
+                "text latent"
+            }
         ));
         if ui.button("Play in the dataset browser").clicked() {
             actions.push(Action::ShowEpisode(p.episode));
         }
-        if ui.button("Use the clip as the rollout's instruction").clicked()
+        if ui
+            .button("Use the clip as the rollout's instruction")
+            .clicked()
             && let Some(frames) = e.clips.get(&p.episode)
         {
             actions.push(Action::UseVideo(Video {
@@ -503,7 +589,10 @@ impl Explorer {
                 frames: frames.clone(),
             }));
         }
-        if ui.button("Use the sentence as the rollout's instruction").clicked() {
+        if ui
+            .button("Use the sentence as the rollout's instruction")
+            .clicked()
+        {
             actions.push(Action::UseText(p.instruction.clone()));
         }
     }
@@ -595,7 +684,16 @@ pub fn place(e: &Embedding, mu: &[f32]) -> [f32; 2] {
         .points
         .iter()
         .enumerate()
-        .map(|(i, p)| (p.mu.iter().zip(mu).map(|(a, b)| (a - b).powi(2)).sum::<f32>().sqrt(), i))
+        .map(|(i, p)| {
+            (
+                p.mu.iter()
+                    .zip(mu)
+                    .map(|(a, b)| (a - b).powi(2))
+                    .sum::<f32>()
+                    .sqrt(),
+                i,
+            )
+        })
         .collect();
     by_distance.sort_by(|a, b| a.0.total_cmp(&b.0));
     let near = &by_distance[..NEIGHBOURS.min(by_distance.len())];

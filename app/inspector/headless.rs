@@ -67,7 +67,11 @@ pub fn stage(harness: &mut Harness<'_, Inspector>, tab: Tab) -> anyhow::Result<(
         hover_marker(harness, 0)?;
     }
     let errors = harness.state().errors().to_vec();
-    anyhow::ensure!(errors.is_empty(), "the inspector shows errors: {}", errors.join("; "));
+    anyhow::ensure!(
+        errors.is_empty(),
+        "the inspector shows errors: {}",
+        errors.join("; ")
+    );
     Ok(())
 }
 

@@ -141,10 +141,30 @@ impl<T: Send + 'static> Job<T> {
         self.worker.cancel.store(true, Ordering::Relaxed);
     }
 
+    /// Whether [`Job::cancel`] was called.
+    pub fn is_cancelled(&self) -> bool {
+        self.worker.is_cancelled()
+    }
+
     /// Its progress now.
     pub fn progress(&self) -> Progress {
         self.worker.lock().clone()
     }
+}
+
+/// Removes the jobs that have ended from `jobs` and returns their names and results; a
+/// cancelled job is dropped whatever it came back with.
+pub fn finished<T: Send + 'static>(jobs: &mut Vec<Job<T>>) -> Vec<(String, anyhow::Result<T>)> {
+    let mut done = Vec::new();
+    jobs.retain_mut(|job| match job.poll() {
+        Some(_) if job.is_cancelled() => false,
+        Some(result) => {
+            done.push((job.name.clone(), result));
+            false
+        }
+        None => true,
+    });
+    done
 }
 
 fn panic_text(payload: &Box<dyn std::any::Any + Send>) -> String {
@@ -171,7 +191,11 @@ pub fn progress_ui<T: Send + 'static>(ui: &mut egui::Ui, job: &Job<T>) -> bool {
         } else {
             format!("{}: {}", job.name, p.stage)
         };
-        ui.add(egui::ProgressBar::new(fraction).text(text).desired_width(320.0));
+        ui.add(
+            egui::ProgressBar::new(fraction)
+                .text(text)
+                .desired_width(320.0),
+        );
         if ui.button("Cancel").clicked() {
             job.cancel();
             cancel = true;

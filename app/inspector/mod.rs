@@ -146,8 +146,6 @@ pub enum Action {
     OpenDialog,
     /// Report an error in the window.
     Error(String),
-    /// Say something in the status line.
-    Status(String),
 }
 
 enum Loaded {
@@ -278,20 +276,11 @@ impl Inspector {
             }
             Action::OpenDialog => self.open.open(),
             Action::Error(e) => self.errors.push(e),
-            Action::Status(s) => self.status = s,
         }
     }
 
     fn poll_loads(&mut self) {
-        let mut finished = Vec::new();
-        self.loads.retain_mut(|job| match job.poll() {
-            Some(result) => {
-                finished.push((job.name.clone(), result));
-                false
-            }
-            None => true,
-        });
-        for (name, result) in finished {
+        for (name, result) in job::finished(&mut self.loads) {
             match result {
                 Ok(loaded) => self.loaded(loaded),
                 Err(e) => self.errors.push(format!("{name}: {e:#}")),
@@ -302,19 +291,18 @@ impl Inspector {
     fn loaded(&mut self, loaded: Loaded) {
         match loaded {
             Loaded::Checkpoint(c) => {
-                self.status = format!("loaded {}", c.dir.display());
                 self.shared.checkpoints.push(Arc::new(c));
                 self.shared.active = self.shared.checkpoints.len() - 1;
                 self.changed();
             }
             Loaded::Dataset(d) => {
-                self.status = format!("loaded {} ({} episodes)", d.dir().display(), d.len());
                 self.shared.data = Some(Arc::new(d));
                 self.changed();
             }
             Loaded::Video(v) => {
                 self.status = format!("loaded video {} ({} frames)", v.name, v.frames.len());
-                self.explorer.embed_video(&v, &self.shared, self.repaint.clone());
+                self.explorer
+                    .embed_video(&v, &self.shared, self.repaint.clone());
                 self.rollout.use_video(v);
             }
         }
@@ -399,7 +387,8 @@ impl Inspector {
                 job::progress_ui(ui, job);
             }
             if self.loads.is_empty() {
-                ui.label(&self.status);
+                let hint = "drop a run, a dataset or a video on the window · rollout: space plays, ← → step";
+                ui.weak(if self.status.is_empty() { hint } else { &self.status });
             }
         });
     }

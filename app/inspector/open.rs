@@ -47,7 +47,11 @@ impl OpenDialog {
         ui.label("A run directory, a dataset directory, a .gif, a folder of PNG frames, or DATASET#EPISODE:");
         let mut chosen = None;
         ui.horizontal(|ui| {
-            let field = ui.add(egui::TextEdit::singleline(&mut self.path).desired_width(400.0).hint_text("a path"));
+            let field = ui.add(
+                egui::TextEdit::singleline(&mut self.path)
+                    .desired_width(400.0)
+                    .hint_text("a path"),
+            );
             let enter = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
             if ui.button("Open").clicked() || enter {
                 chosen = Some(PathBuf::from(&self.path));
@@ -66,24 +70,30 @@ impl OpenDialog {
         } else {
             path.parent().map(Path::to_path_buf).unwrap_or_default()
         };
-        egui::ScrollArea::vertical().max_height(300.0).show(ui, |ui| {
-            if let Some(parent) = dir.parent()
-                && ui.selectable_label(false, "⬆ ..").clicked()
-            {
-                self.path = parent.display().to_string();
-            }
-            for entry in listing(&dir) {
-                let name = entry.file_name().map(|n| n.to_string_lossy().into_owned());
-                let name = name.unwrap_or_default();
-                let label = if entry.is_dir() { format!("{name}/") } else { name };
-                let response = ui.selectable_label(false, label);
-                if response.double_clicked() {
-                    chosen = Some(entry.clone());
-                } else if response.clicked() {
-                    self.path = entry.display().to_string();
+        egui::ScrollArea::vertical()
+            .max_height(300.0)
+            .show(ui, |ui| {
+                if let Some(parent) = dir.parent()
+                    && ui.selectable_label(false, "⬆ ..").clicked()
+                {
+                    self.path = parent.display().to_string();
                 }
-            }
-        });
+                for entry in listing(&dir) {
+                    let name = entry.file_name().map(|n| n.to_string_lossy().into_owned());
+                    let name = name.unwrap_or_default();
+                    let label = if entry.is_dir() {
+                        format!("{name}/")
+                    } else {
+                        name
+                    };
+                    let response = ui.selectable_label(false, label);
+                    if response.double_clicked() {
+                        chosen = Some(entry.clone());
+                    } else if response.clicked() {
+                        self.path = entry.display().to_string();
+                    }
+                }
+            });
         ui.weak("Click to select, double-click to open. Files can also be dropped on the window.");
         chosen
     }

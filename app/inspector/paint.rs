@@ -39,16 +39,19 @@ impl<K: PartialEq + Clone> CachedTexture<K> {
     }
 }
 
+/// Categorical colours (matplotlib's tab10, first six).
+pub const PALETTE: [Color32; 6] = [
+    Color32::from_rgb(31, 119, 180),
+    Color32::from_rgb(255, 127, 14),
+    Color32::from_rgb(44, 160, 44),
+    Color32::from_rgb(214, 39, 40),
+    Color32::from_rgb(148, 103, 189),
+    Color32::from_rgb(23, 190, 207),
+];
+
 /// One colour per task family.
 pub fn family_colour(family: Family) -> Color32 {
-    const COLOURS: [Color32; 5] = [
-        Color32::from_rgb(31, 119, 180),
-        Color32::from_rgb(255, 127, 14),
-        Color32::from_rgb(44, 160, 44),
-        Color32::from_rgb(214, 39, 40),
-        Color32::from_rgb(148, 103, 189),
-    ];
-    COLOURS[family as usize % COLOURS.len()]
+    PALETTE[family as usize % PALETTE.len()]
 }
 
 /// One colour per block: its own colour, darker for the second shape.

@@ -88,7 +88,10 @@ impl Runner {
                     return wake();
                 }
             };
-            if send.send(Event::Started(Box::new(session.record().clone()))).is_err() {
+            if send
+                .send(Event::Started(Box::new(session.record().clone())))
+                .is_err()
+            {
                 return;
             }
             wake();
@@ -254,7 +257,11 @@ impl RolloutPanel {
             instruction,
             oracle: self.oracle,
         };
-        self.runner = Some(Runner::spawn(self.agent.clone(), setup, self.repaint.clone()));
+        self.runner = Some(Runner::spawn(
+            self.agent.clone(),
+            setup,
+            self.repaint.clone(),
+        ));
         self.record = None;
         self.error = None;
         self.cursor = 0;
@@ -345,6 +352,11 @@ impl RolloutPanel {
                 ui.horizontal(|ui| {
                     ui.spinner();
                     ui.label("starting the episode (encoding the instruction)…");
+                    if ui.button("Cancel").clicked() {
+                        // The runner's thread ends when it finds nobody listening.
+                        self.runner = None;
+                        self.error = Some("cancelled: press Reset to start again".into());
+                    }
                 });
             }
             return;
@@ -412,7 +424,8 @@ impl RolloutPanel {
         }
         // Wake for the next step, not every frame: on a software renderer each frame costs.
         let wait = (self.last_advance + period - now).clamp(0.0, period);
-        ui.ctx().request_repaint_after(std::time::Duration::from_secs_f64(wait));
+        ui.ctx()
+            .request_repaint_after(std::time::Duration::from_secs_f64(wait));
     }
 
     fn setup_row(&mut self, ui: &mut egui::Ui, shared: &Shared) {
@@ -431,7 +444,9 @@ impl RolloutPanel {
                     .selected_text(self.source.title())
                     .show_ui(ui, |ui| {
                         for s in Source::ALL {
-                            reset |= ui.selectable_value(&mut self.source, s, s.title()).changed();
+                            reset |= ui
+                                .selectable_value(&mut self.source, s, s.title())
+                                .changed();
                         }
                     })
                     .response
@@ -448,7 +463,8 @@ impl RolloutPanel {
                     Source::Video => {
                         ui.label(match &self.video {
                             Some(v) => format!("{} ({} frames)", v.name, v.frames.len()),
-                            None => "none yet: pick one in the explorer or browser, or drop a GIF".into(),
+                            None => "none yet: pick one in the explorer or browser, or drop a GIF"
+                                .into(),
                         });
                     }
                     _ => {}
@@ -466,7 +482,10 @@ impl RolloutPanel {
                 .response
                 .labelled_by(name);
             let name = ui.label("seed").id;
-            reset |= ui.add(egui::DragValue::new(&mut self.seed)).labelled_by(name).changed();
+            reset |= ui
+                .add(egui::DragValue::new(&mut self.seed))
+                .labelled_by(name)
+                .changed();
             reset |= ui.button("Reset").clicked();
         });
         if reset {
@@ -488,7 +507,11 @@ impl RolloutPanel {
                 self.playing = false;
                 self.seek(self.shown().saturating_sub(1));
             }
-            let play = if self.playing { "‖ pause" } else { "▶ play" };
+            let play = if self.playing {
+                "‖ pause"
+            } else {
+                "▶ play"
+            };
             if ui.button(play).on_hover_text("space").clicked() {
                 self.toggle_play();
             }
@@ -496,9 +519,17 @@ impl RolloutPanel {
                 self.playing = false;
                 self.seek(self.cursor + 1);
             }
-            ui.add(egui::Slider::new(&mut self.speed, 1.0..=60.0).text("steps/s").logarithmic(true));
+            ui.add(
+                egui::Slider::new(&mut self.speed, 1.0..=60.0)
+                    .text("steps/s")
+                    .logarithmic(true),
+            );
             let mut t = self.shown();
-            let slider = egui::Slider::new(&mut t, 0..=len - 1).text(if done { "step (done)" } else { "step" });
+            let slider = egui::Slider::new(&mut t, 0..=len - 1).text(if done {
+                "step (done)"
+            } else {
+                "step"
+            });
             if ui.add(slider).changed() {
                 self.playing = false;
                 self.seek(t);
@@ -518,9 +549,16 @@ impl RolloutPanel {
         }
         let Some(record) = &self.record else { return };
         if self.export_path.is_empty() {
-            self.export_path = format!("rollout-{}-seed{}.rrd", record.header.family, record.header.seed);
+            self.export_path = format!(
+                "rollout-{}-seed{}.rrd",
+                record.header.family, record.header.seed
+            );
         }
-        ui.add(egui::TextEdit::singleline(&mut self.export_path).desired_width(200.0).hint_text("file.rrd"));
+        ui.add(
+            egui::TextEdit::singleline(&mut self.export_path)
+                .desired_width(200.0)
+                .hint_text("file.rrd"),
+        );
         if ui.button("Export to Rerun").clicked() {
             let record = record.clone();
             let path = PathBuf::from(&self.export_path);
@@ -620,12 +658,23 @@ fn caption(ui: &mut egui::Ui, record: &Record, t: usize) {
             s.distance,
             if s.success { "  solved" } else { "" }
         ),
-        None => format!("step 0/{}  {:.3} m to goal", record.steps.len(), record.distance(0)),
+        None => format!(
+            "step 0/{}  {:.3} m to goal",
+            record.steps.len(),
+            record.distance(0)
+        ),
     };
     ui.monospace(status);
     if record.done {
-        let verdict = if record.success() { "solved" } else { "not solved" };
-        ui.label(format!("episode over: {verdict} after {} steps", record.steps.len()));
+        let verdict = if record.success() {
+            "solved"
+        } else {
+            "not solved"
+        };
+        ui.label(format!(
+            "episode over: {verdict} after {} steps",
+            record.steps.len()
+        ));
     }
 }
 
@@ -650,7 +699,11 @@ fn distance_plot(ui: &mut egui::Ui, record: &Record, t: usize) {
         .allow_scroll(false)
         .show(ui, |plot| {
             plot.line(Line::new("distance", distances).color(Color32::LIGHT_BLUE));
-            plot.add(Points::new("solved", solved).color(Color32::GREEN).radius(3.0));
+            plot.add(
+                Points::new("solved", solved)
+                    .color(Color32::GREEN)
+                    .radius(3.0),
+            );
             plot.add(VLine::new("now", t as f64).color(Color32::GRAY));
         });
 }
@@ -659,7 +712,9 @@ fn distance_plot(ui: &mut egui::Ui, record: &Record, t: usize) {
 /// acted on is drawn solid.
 fn current_distribution(ui: &mut egui::Ui, record: &Record, t: usize, step: &StepRecord) {
     let bins = record.header.bins;
-    ui.label(format!("π(a | o≤{t}, z) at observation {t}; the bin acted on is yellow"));
+    ui.label(format!(
+        "π(a | o≤{t}, z) at observation {t}; the bin acted on is yellow"
+    ));
     let width = ui.available_width().clamp(200.0, 640.0);
     ui.horizontal(|ui| {
         for (axis, name) in ["x", "y"].iter().enumerate() {
@@ -670,7 +725,11 @@ fn current_distribution(ui: &mut egui::Ui, record: &Record, t: usize, step: &Ste
                 .map(|(b, p)| {
                     let bar = egui_plot::Bar::new(f64::from(bins.center(b)), f64::from(*p))
                         .width(f64::from(bins.range) * 2.0 / bins.count as f64 * 0.8);
-                    if b == taken { bar.fill(Color32::from_rgb(253, 231, 37)) } else { bar }
+                    if b == taken {
+                        bar.fill(Color32::from_rgb(253, 231, 37))
+                    } else {
+                        bar
+                    }
                 })
                 .collect();
             Plot::new(format!("pi {name}"))
@@ -683,20 +742,27 @@ fn current_distribution(ui: &mut egui::Ui, record: &Record, t: usize, step: &Ste
                 .allow_zoom(false)
                 .x_axis_label(format!("a_{name} (m)"))
                 .show(ui, |plot| {
-                    plot.add(egui_plot::BarChart::new(format!("a_{name}"), bars).color(Color32::from_rgb(33, 145, 140)));
+                    plot.add(
+                        egui_plot::BarChart::new(format!("a_{name}"), bars)
+                            .color(Color32::from_rgb(33, 145, 140)),
+                    );
                 });
         }
     });
 }
 
 fn latent_strip(ui: &mut egui::Ui, mu: &[f32]) {
-    ui.label(format!("z (mean, {} numbers; colour: value in [-2, 2])", mu.len()));
+    ui.label(format!(
+        "z (mean, {} numbers; colour: value in [-2, 2])",
+        mu.len()
+    ));
     let width = ui.available_width().clamp(200.0, 640.0);
     let (rect, _) = ui.allocate_exact_size(Vec2::new(width, 14.0), Sense::hover());
     let w = rect.width() / mu.len().max(1) as f32;
     for (i, v) in mu.iter().enumerate() {
         let x = rect.left() + i as f32 * w;
-        let cell = egui::Rect::from_min_size(egui::pos2(x, rect.top()), Vec2::new(w, rect.height()));
+        let cell =
+            egui::Rect::from_min_size(egui::pos2(x, rect.top()), Vec2::new(w, rect.height()));
         ui.painter().rect_filled(cell, 0.0, ramp((v + 2.0) / 4.0));
     }
 }

@@ -5,31 +5,20 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use egui::Color32;
 use egui_plot::{Bar, BarChart, Legend, Line, Plot, Points};
 use groot_core::data::Dataset;
 use groot_core::latent::spectrum::{SegmentPoint, spectrum};
 use groot_core::train::batch::Corpus;
 use groot_core::train::run::StepMetrics;
 
-use super::job::{Job, Worker, progress_ui};
-use super::paint::label_colour;
+use super::job::{Job, Worker, finished, progress_ui};
+use super::paint::{PALETTE, label_colour};
 use super::{Action, Checkpoint, Shared};
 
 /// Segments scored per forward pass.
 const BATCH: usize = 16;
 /// Bins of the R histogram.
 const BINS: usize = 24;
-/// Colours of runs in the curves plot.
-const RUN_COLOURS: [Color32; 6] = [
-    Color32::from_rgb(31, 119, 180),
-    Color32::from_rgb(214, 39, 40),
-    Color32::from_rgb(44, 160, 44),
-    Color32::from_rgb(148, 103, 189),
-    Color32::from_rgb(255, 127, 14),
-    Color32::from_rgb(23, 190, 207),
-];
-
 /// One checkpoint's spectrum.
 pub struct Scores {
     /// The run directory.
@@ -56,7 +45,13 @@ pub enum Curve {
 }
 
 impl Curve {
-    const ALL: [Curve; 5] = [Curve::BcPerAction, Curve::Kl, Curve::R, Curve::AlignNll, Curve::Loss];
+    const ALL: [Curve; 5] = [
+        Curve::BcPerAction,
+        Curve::Kl,
+        Curve::R,
+        Curve::AlignNll,
+        Curve::Loss,
+    ];
 
     fn title(self) -> &'static str {
         match self {
@@ -138,7 +133,9 @@ impl SpectrumPanel {
     }
 
     fn score(&mut self, again: bool) {
-        let Some(data) = self.data.clone() else { return };
+        let Some(data) = self.data.clone() else {
+            return;
+        };
         if again {
             self.jobs.iter().for_each(Job::cancel);
             self.jobs.clear();
@@ -146,29 +143,25 @@ impl SpectrumPanel {
         }
         for c in &self.checkpoints {
             let label = c.label();
-            let known = self.scores.iter().any(|s| s.label == label && s.dir == c.dir)
+            let known = self
+                .scores
+                .iter()
+                .any(|s| s.label == label && s.dir == c.dir)
                 || self.jobs.iter().any(|j| j.name == label);
             if known {
                 continue;
             }
             let (c, data, n) = (c.clone(), data.clone(), self.episodes);
-            self.jobs.push(Job::spawn(label.clone(), self.repaint.clone(), move |w| {
-                score(&c, &data, n, w)
-            }));
+            self.jobs
+                .push(Job::spawn(label.clone(), self.repaint.clone(), move |w| {
+                    score(&c, &data, n, w)
+                }));
         }
     }
 
     /// Takes what worker threads finished (every frame, whichever panel is shown).
     pub fn poll(&mut self) {
-        let mut done = Vec::new();
-        self.jobs.retain_mut(|job| match job.poll() {
-            Some(r) => {
-                done.push((job.name.clone(), r));
-                false
-            }
-            None => true,
-        });
-        for (name, result) in done {
+        for (name, result) in finished(&mut self.jobs) {
             match result {
                 Ok(s) => self.scores.push(Arc::new(s)),
                 Err(e) => self.errors.push(format!("{name}: {e:#}")),
@@ -185,19 +178,22 @@ impl SpectrumPanel {
         ui.horizontal_wrapped(|ui| {
             let name = ui.label("episodes (first segment of each)").id;
             let limit = shared.data.as_ref().map_or(4, |d| d.len().max(4));
-            ui.add(egui::DragValue::new(&mut self.episodes).range(4..=limit)).labelled_by(name);
+            ui.add(egui::DragValue::new(&mut self.episodes).range(4..=limit))
+                .labelled_by(name);
             if ui.button("Score again").clicked() {
                 self.score(true);
             }
-            if ui.button("Add a checkpoint…").on_hover_text("opens another run to compare (File ▸ Open…, or drop it on the window)").clicked() {
+            if ui
+                .button("Add a checkpoint…")
+                .on_hover_text(
+                    "opens another run to compare (File ▸ Open…, or drop it on the window)",
+                )
+                .clicked()
+            {
                 actions.push(Action::OpenDialog);
             }
         });
-        let jobs = std::mem::take(&mut self.jobs);
-        for job in &jobs {
-            progress_ui(ui, job);
-        }
-        self.jobs = jobs;
+        self.jobs.retain(|job| !progress_ui(ui, job));
         for e in &self.errors {
             ui.colored_label(ui.visuals().error_fg_color, e);
         }
@@ -240,7 +236,11 @@ impl SpectrumPanel {
                 })
                 .response
                 .labelled_by(name);
-            ui.add(egui::Slider::new(&mut self.smoothing, 1..=500).text("moving average (steps)").logarithmic(true));
+            ui.add(
+                egui::Slider::new(&mut self.smoothing, 1..=500)
+                    .text("moving average (steps)")
+                    .logarithmic(true),
+            );
         });
         let (curve, window) = (self.curve, self.smoothing);
         Plot::new("curves")
@@ -250,7 +250,7 @@ impl SpectrumPanel {
             .show(ui, |plot| {
                 for (i, c) in self.checkpoints.iter().enumerate() {
                     let series = smooth(&c.metrics, curve, window);
-                    let colour = RUN_COLOURS[i % RUN_COLOURS.len()];
+                    let colour = PALETTE[i % PALETTE.len()];
                     plot.line(Line::new(c.label(), series).color(colour));
                 }
             });
@@ -274,7 +274,15 @@ fn score(c: &Checkpoint, data: &Dataset, n: usize, w: &Worker) -> anyhow::Result
     for chunk in indices.chunks(BATCH) {
         w.check()?;
         let segment = c.config.train.segment;
-        points.extend(spectrum(agent.model(), agent.config(), &corpus, chunk, segment, BATCH, &device));
+        points.extend(spectrum(
+            agent.model(),
+            agent.config(),
+            &corpus,
+            chunk,
+            segment,
+            BATCH,
+            &device,
+        ));
         w.set_done(points.len());
     }
     Ok(Scores {
@@ -285,41 +293,65 @@ fn score(c: &Checkpoint, data: &Dataset, n: usize, w: &Worker) -> anyhow::Result
 }
 
 fn summary(ui: &mut egui::Ui, scores: &[Arc<Scores>]) {
-    egui::Grid::new("spectrum summary").striped(true).show(ui, |ui| {
-        for h in ["checkpoint", "segments", "", "BC/action", "BC/action, z=0", "KL", "R"] {
-            ui.strong(h);
-        }
-        ui.end_row();
-        for s in scores {
-            for labeled in [true, false] {
-                let mine: Vec<&SegmentPoint> = s.points.iter().filter(|p| p.labeled == labeled).collect();
-                if mine.is_empty() {
-                    continue;
-                }
-                let steps = mine.iter().map(|p| p.len).sum::<usize>().max(1) as f32;
-                let mean = |f: fn(&SegmentPoint) -> f32| mine.iter().map(|p| f(p)).sum::<f32>() / mine.len() as f32;
-                let per = |f: fn(&SegmentPoint) -> f32| mine.iter().map(|p| f(p)).sum::<f32>() / steps;
-                ui.label(&s.label);
-                ui.label(mine.len().to_string());
-                ui.colored_label(label_colour(labeled), if labeled { "labeled" } else { "unlabeled" });
-                ui.monospace(format!("{:.3}", per(|p| p.bc)));
-                ui.monospace(format!("{:.3}", per(|p| p.bc_without_z)));
-                ui.monospace(format!("{:.3}", mean(|p| p.kl)));
-                ui.monospace(format!("{:.4}", mean(|p| p.r)));
-                ui.end_row();
+    egui::Grid::new("spectrum summary")
+        .striped(true)
+        .show(ui, |ui| {
+            for h in [
+                "checkpoint",
+                "segments",
+                "",
+                "BC/action",
+                "BC/action, z=0",
+                "KL",
+                "R",
+            ] {
+                ui.strong(h);
             }
-        }
-    });
+            ui.end_row();
+            for s in scores {
+                for labeled in [true, false] {
+                    let mine: Vec<&SegmentPoint> =
+                        s.points.iter().filter(|p| p.labeled == labeled).collect();
+                    if mine.is_empty() {
+                        continue;
+                    }
+                    let steps = mine.iter().map(|p| p.len).sum::<usize>().max(1) as f32;
+                    let mean = |f: fn(&SegmentPoint) -> f32| {
+                        mine.iter().map(|p| f(p)).sum::<f32>() / mine.len() as f32
+                    };
+                    let per = |f: fn(&SegmentPoint) -> f32| {
+                        mine.iter().map(|p| f(p)).sum::<f32>() / steps
+                    };
+                    ui.label(&s.label);
+                    ui.label(mine.len().to_string());
+                    ui.colored_label(
+                        label_colour(labeled),
+                        if labeled { "labeled" } else { "unlabeled" },
+                    );
+                    ui.monospace(format!("{:.3}", per(|p| p.bc)));
+                    ui.monospace(format!("{:.3}", per(|p| p.bc_without_z)));
+                    ui.monospace(format!("{:.3}", mean(|p| p.kl)));
+                    ui.monospace(format!("{:.4}", mean(|p| p.r)));
+                    ui.end_row();
+                }
+            }
+        });
 }
 
 /// The range the histograms share: every open checkpoint's R, widened when all are equal.
 fn r_range(scores: &[Arc<Scores>]) -> (f32, f32) {
     let rs = scores.iter().flat_map(|s| s.points.iter().map(|p| p.r));
-    let (lo, hi) = rs.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), r| (lo.min(r), hi.max(r)));
+    let (lo, hi) = rs.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), r| {
+        (lo.min(r), hi.max(r))
+    });
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
-    if hi - lo < 1e-4 { (lo - 5e-3, hi + 5e-3) } else { (lo, hi) }
+    if hi - lo < 1e-4 {
+        (lo - 5e-3, hi + 5e-3)
+    } else {
+        (lo, hi)
+    }
 }
 
 /// Counts of R in `BINS` equal bins over [lo, hi].
@@ -336,7 +368,14 @@ pub fn bin_counts(rs: impl Iterator<Item = f32>, lo: f32, hi: f32) -> Vec<usize>
 fn histogram(ui: &mut egui::Ui, s: &Scores, lo: f32, hi: f32) {
     let width = f64::from((hi - lo) / BINS as f32);
     let chart = |labeled: bool| {
-        let counts = bin_counts(s.points.iter().filter(|p| p.labeled == labeled).map(|p| p.r), lo, hi);
+        let counts = bin_counts(
+            s.points
+                .iter()
+                .filter(|p| p.labeled == labeled)
+                .map(|p| p.r),
+            lo,
+            hi,
+        );
         let bars = counts
             .iter()
             .enumerate()
@@ -376,14 +415,21 @@ fn scatter(ui: &mut egui::Ui, s: &Scores) {
                     .map(|p| [f64::from(p.kl), f64::from(p.bc)])
                     .collect();
                 let name = if labeled { "labeled" } else { "unlabeled" };
-                plot.add(Points::new(name, at).color(label_colour(labeled)).radius(2.5));
+                plot.add(
+                    Points::new(name, at)
+                        .color(label_colour(labeled))
+                        .radius(2.5),
+                );
             }
         });
 }
 
 /// A moving average of `curve` over `window` logged steps.
 fn smooth(metrics: &[StepMetrics], curve: Curve, window: usize) -> Vec<[f64; 2]> {
-    let values: Vec<(usize, f32)> = metrics.iter().filter_map(|m| Some((m.step, curve.value(m)?))).collect();
+    let values: Vec<(usize, f32)> = metrics
+        .iter()
+        .filter_map(|m| Some((m.step, curve.value(m)?)))
+        .collect();
     let mut out = Vec::with_capacity(values.len());
     let mut sum = 0.0f64;
     for (i, &(step, v)) in values.iter().enumerate() {
