@@ -7,9 +7,12 @@ pub mod browser;
 pub mod explorer;
 pub mod headless;
 pub mod job;
+pub mod latent_map;
 pub mod open;
 pub mod paint;
 pub mod rollout;
+pub mod rollout_views;
+pub mod runner;
 pub mod spectrum;
 
 use std::path::{Path, PathBuf};

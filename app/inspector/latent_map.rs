@@ -1,0 +1,240 @@
+//! The latent map behind the explorer, computed on worker threads: dataset latents, their
+//! t-SNE, and where a new latent lands on it.
+
+use std::collections::HashMap;
+
+use groot_core::data::Dataset;
+use groot_core::env::Frame;
+use groot_core::env::tabletop::blocks::Block;
+use groot_core::env::tabletop::tasks::{Family, Objective};
+use groot_core::latent::{TsneOptions, embed_dataset, tsne};
+use groot_core::model::Agent;
+use groot_core::train::batch::Corpus;
+
+use super::job::Worker;
+
+/// Neighbours that place a new latent on the map.
+pub const NEIGHBOURS: usize = 5;
+
+/// One marker of the map.
+#[derive(Clone, Debug)]
+pub struct MapPoint {
+    /// Dataset episode.
+    pub episode: usize,
+    /// Task family.
+    pub family: Family,
+    /// The block the task moves.
+    pub block: Block,
+    /// Whether its label was visible in training.
+    pub labeled: bool,
+    /// A video (true) or its instruction (false).
+    pub video: bool,
+    /// The instruction.
+    pub instruction: String,
+    /// The latent's mean.
+    pub mu: Vec<f32>,
+}
+
+/// Everything the map shows.
+pub struct Embedding {
+    /// Videos first, then their texts in the same order.
+    pub points: Vec<MapPoint>,
+    /// t-SNE coordinates of `points`.
+    pub xy: Vec<[f32; 2]>,
+    /// Per video: frames of its first segment (for previews and as an instruction).
+    pub clips: HashMap<usize, Vec<Frame>>,
+    /// The perplexity used.
+    pub perplexity: f32,
+    /// Seconds spent in t-SNE.
+    pub tsne_seconds: f32,
+}
+
+/// Embeds the first `n` episodes and maps them.
+pub fn embed(
+    agent: &Agent,
+    data: &Dataset,
+    n: usize,
+    segment: usize,
+    perplexity: f32,
+    one_thread: bool,
+    w: &Worker,
+) -> anyhow::Result<Embedding> {
+    w.stage("reading episodes", 0);
+    let indices: Vec<usize> = (0..n).collect();
+    let corpus = Corpus::load_episodes(data, agent.tokenizer(), agent.config(), &indices)?;
+    w.check()?;
+    w.stage("embedding", n);
+    let positions: Vec<usize> = (0..n).collect();
+    let latents = embed_dataset(agent, &corpus, &positions, segment, || {
+        w.abort_if_cancelled();
+        w.tick();
+    })?;
+    let points: Vec<MapPoint> = latents
+        .into_iter()
+        .map(|l| {
+            let e = corpus.episode(l.episode);
+            MapPoint {
+                episode: indices[l.episode],
+                family: l.family,
+                block: e.record.task.moved_block(),
+                labeled: l.labeled,
+                video: l.modality == "video",
+                instruction: l.instruction,
+                mu: l.mu,
+            }
+        })
+        .collect();
+    let clips = positions
+        .iter()
+        .map(|&k| {
+            let e = corpus.episode(k);
+            let frames = (0..=e.length().min(segment)).map(|t| e.frame(t)).collect();
+            (indices[k], frames)
+        })
+        .collect();
+    let mus: Vec<Vec<f32>> = points.iter().map(|p| p.mu.clone()).collect();
+    let (xy, perplexity, tsne_seconds) = map(&mus, perplexity, one_thread, w)?;
+    Ok(Embedding {
+        points,
+        xy,
+        clips,
+        perplexity,
+        tsne_seconds,
+    })
+}
+
+/// t-SNE of `mus`: coordinates, the perplexity used (lowered to what the count allows) and
+/// seconds taken. `one_thread` makes it reproducible.
+pub fn map(
+    mus: &[Vec<f32>],
+    perplexity: f32,
+    one_thread: bool,
+    w: &Worker,
+) -> anyhow::Result<(Vec<[f32; 2]>, f32, f32)> {
+    if one_thread {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+        return pool.install(|| map(mus, perplexity, false, w));
+    }
+    let options = TsneOptions {
+        perplexity: perplexity.min((mus.len().saturating_sub(1)) as f32 / 3.0 - 0.01),
+        ..TsneOptions::default()
+    };
+    w.stage("t-SNE epochs", options.epochs);
+    let start = std::time::Instant::now();
+    let xy = tsne(mus, options, |epoch| {
+        w.abort_if_cancelled();
+        w.set_done(epoch + 1);
+    })?;
+    Ok((xy, options.perplexity, start.elapsed().as_secs_f32()))
+}
+
+/// Where a new latent lands: the inverse-distance-weighted mean position of its
+/// `NEIGHBOURS` nearest map latents in z.
+pub fn place(e: &Embedding, mu: &[f32]) -> [f32; 2] {
+    let mut by_distance: Vec<(f32, usize)> = e
+        .points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            (
+                p.mu.iter()
+                    .zip(mu)
+                    .map(|(a, b)| (a - b).powi(2))
+                    .sum::<f32>()
+                    .sqrt(),
+                i,
+            )
+        })
+        .collect();
+    by_distance.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let near = &by_distance[..NEIGHBOURS.min(by_distance.len())];
+    let weights: Vec<f32> = near.iter().map(|(d, _)| 1.0 / (d + 1e-6)).collect();
+    let total: f32 = weights.iter().sum();
+    let mut at = [0.0; 2];
+    for ((_, i), w) in near.iter().zip(&weights) {
+        at[0] += e.xy[*i][0] * w / total;
+        at[1] += e.xy[*i][1] * w / total;
+    }
+    at
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(mu: Vec<f32>) -> MapPoint {
+        MapPoint {
+            episode: 0,
+            family: Family::Separate,
+            block: Block::ALL[0],
+            labeled: true,
+            video: true,
+            instruction: String::new(),
+            mu,
+        }
+    }
+
+    fn embedding() -> Embedding {
+        let mus = [
+            [0.0, 0.0],
+            [10.0, 0.0],
+            [0.0, 10.0],
+            [10.0, 10.0],
+            [5.0, 5.0],
+            [20.0, 20.0],
+        ];
+        Embedding {
+            points: mus.iter().map(|m| point(m.to_vec())).collect(),
+            xy: mus.iter().map(|m| [m[0] * 2.0, m[1] * 3.0]).collect(),
+            clips: HashMap::new(),
+            perplexity: 1.0,
+            tsne_seconds: 0.0,
+        }
+    }
+
+    #[test]
+    fn a_latent_equal_to_a_map_point_lands_on_it() {
+        let e = embedding();
+        let at = place(&e, &[10.0, 0.0]);
+        assert!((at[0] - 20.0).abs() < 1e-3 && at[1].abs() < 1e-3, "{at:?}");
+    }
+
+    #[test]
+    fn a_latent_lands_at_the_inverse_distance_mean_of_its_five_nearest() {
+        let e = embedding();
+        let q = [7.0f32, 5.0];
+        let weighted = |ids: &[usize]| {
+            let w: Vec<f32> = ids
+                .iter()
+                .map(|&i| {
+                    1.0 / e.points[i]
+                        .mu
+                        .iter()
+                        .zip(&q)
+                        .map(|(a, b)| (a - b).powi(2))
+                        .sum::<f32>()
+                        .sqrt()
+                })
+                .collect();
+            let total: f32 = w.iter().sum();
+            let axis = |k: usize| {
+                ids.iter()
+                    .zip(&w)
+                    .map(|(&i, w)| e.xy[i][k] * w / total)
+                    .sum::<f32>()
+            };
+            [axis(0), axis(1)]
+        };
+        let at = place(&e, &q);
+        let five = weighted(&[0, 1, 2, 3, 4]);
+        let six = weighted(&[0, 1, 2, 3, 4, 5]);
+        assert!(
+            (at[0] - five[0]).abs() < 1e-4 && (at[1] - five[1]).abs() < 1e-4,
+            "{at:?} vs {five:?}"
+        );
+        assert!(
+            (six[0] - five[0]).abs() > 0.5,
+            "the far point would have moved it"
+        );
+    }
+}
