@@ -15,6 +15,17 @@ fn groot() -> Command {
     Command::new(env!("CARGO_BIN_EXE_groot"))
 }
 
+/// Runs `command`; its standard output, after checking that it succeeded.
+fn run_ok(command: &mut Command) -> String {
+    let out = command.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
 fn demo_run() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo/run")
 }
@@ -71,28 +82,22 @@ fn read_rrd(path: &Path) -> BTreeMap<String, Entity> {
 fn an_oracle_rollout_is_recorded_step_by_step_and_reads_back() {
     let dir = tempfile::tempdir().unwrap();
     let (rrd, gif) = (dir.path().join("oracle.rrd"), dir.path().join("oracle.gif"));
-    let out = groot()
-        .args([
-            "rollout",
-            "--policy",
-            "oracle",
-            "--family",
-            "block_to_block",
-            "--seed",
-            "3",
-        ])
-        .arg("--rrd")
-        .arg(&rrd)
-        .arg("--gif")
-        .arg(&gif)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let said = run_ok(
+        groot()
+            .args([
+                "rollout",
+                "--policy",
+                "oracle",
+                "--family",
+                "block_to_block",
+                "--seed",
+                "3",
+            ])
+            .arg("--rrd")
+            .arg(&rrd)
+            .arg("--gif")
+            .arg(&gif),
     );
-    let said = String::from_utf8_lossy(&out.stdout);
     assert!(said.starts_with("solved after "), "{said}");
     let steps: usize = said["solved after ".len()..]
         .split(' ')
@@ -158,26 +163,21 @@ fn an_oracle_rollout_is_recorded_step_by_step_and_reads_back() {
 fn an_agent_rollout_records_its_latent_and_distributions() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("agent.rrd");
-    let out = groot()
-        .arg("rollout")
-        .arg("--ckpt")
-        .arg(demo_run())
-        .args([
-            "--text",
-            "push the red moon to the blue cube",
-            "--seed",
-            "1",
-            "--family",
-            "separate",
-        ])
-        .arg("--rrd")
-        .arg(&rrd)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    run_ok(
+        groot()
+            .arg("rollout")
+            .arg("--ckpt")
+            .arg(demo_run())
+            .args([
+                "--text",
+                "push the red moon to the blue cube",
+                "--seed",
+                "1",
+                "--family",
+                "separate",
+            ])
+            .arg("--rrd")
+            .arg(&rrd),
     );
     let entities = read_rrd(&rrd);
     let agent = Agent::load(&demo_run()).unwrap();

@@ -6,6 +6,7 @@
 //! asks, so stepping and playing never block the window.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use egui::{Color32, Key, Sense, Stroke, Vec2};
 use groot_core::env::tabletop::render::Renderer;
@@ -18,7 +19,7 @@ use super::rollout_views::{
     caption, current_distribution, distance_plot, heat_image, latent_strip,
 };
 use super::runner::{Event, Runner};
-use super::{Action, Shared};
+use super::{Action, Checkpoint, Shared};
 use crate::rrd;
 use crate::session::{Instruction, Record, Setup};
 use crate::video::Video;
@@ -95,6 +96,7 @@ pub struct RolloutPanel {
     export: Option<Job<PathBuf>>,
     repaint: Option<egui::Context>,
     agent: Option<Agent>,
+    acting: Option<Arc<Checkpoint>>,
 }
 
 impl Default for RolloutPanel {
@@ -123,6 +125,7 @@ impl Default for RolloutPanel {
             export: None,
             repaint: None,
             agent: None,
+            acting: None,
         }
     }
 }
@@ -146,6 +149,15 @@ impl RolloutPanel {
     /// The checkpoint changed: start over with it (the oracle when there is none).
     pub fn refresh(&mut self, shared: &Shared, repaint: Option<egui::Context>) {
         self.repaint = repaint;
+        let same = match (&self.acting, shared.checkpoint()) {
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            (a, b) => a.is_none() && b.is_none(),
+        };
+        if same && self.runner.is_some() {
+            // Only the dataset changed: the episode does not depend on it.
+            return;
+        }
+        self.acting = shared.checkpoint().cloned();
         let had_agent = self.agent.is_some();
         self.agent = shared.checkpoint().map(|c| c.agent.clone());
         match (had_agent, self.agent.is_some()) {
