@@ -1,12 +1,14 @@
-//! Training curves from metrics.jsonl drawn to a PNG: BC per action, KL, R = BC/(BC+KL) and
+//! Training curves drawn to a PNG: from metrics.jsonl BC per action, KL, R = BC/(BC+KL) and
 //! the alignment NLL against the step, one colour per run, raw values faint under a moving
-//! average.
+//! average; from validation.jsonl held-out against training BC, and held-out BC under the
+//! posterior, the prior, a shuffled z and the sentence.
 
 use image::RgbImage;
 use tiny_skia::{Color, Paint, PathBuilder, Pixmap, Stroke, Transform};
 
 use crate::text;
-use groot_core::train::StepMetrics;
+use groot_core::latent::SpectrumSummary;
+use groot_core::train::{StepMetrics, ValidationLine};
 
 const PANEL_W: u32 = 520;
 const PANEL_H: u32 = 300;
@@ -25,7 +27,7 @@ const COLOURS: [[u8; 3]; 6] = [
     [23, 190, 207],
 ];
 
-/// One quantity to plot.
+/// One quantity of metrics.jsonl to plot.
 struct Series {
     title: &'static str,
     value: fn(&StepMetrics) -> Option<f32>,
@@ -33,7 +35,7 @@ struct Series {
 
 const SERIES: [Series; 4] = [
     Series {
-        title: "BC per action (nats)",
+        title: "BC per action, training batches (nats)",
         value: |m| Some(m.bc_per_step),
     },
     Series {
@@ -50,32 +52,71 @@ const SERIES: [Series; 4] = [
     },
 ];
 
-/// Draws the curves of `runs` (name, metrics) into one image.
-pub fn curves(runs: &[(String, Vec<StepMetrics>)]) -> RgbImage {
-    let (w, h) = (2 * PANEL_W, 2 * PANEL_H + TITLE_H);
+/// The z each held-out BC is measured under, with its colour in the baselines panel.
+const BASELINES: [(&str, [u8; 3], fn(&SpectrumSummary) -> f32); 4] = [
+    ("posterior", [31, 119, 180], |s| s.bc),
+    ("prior", [214, 39, 40], |s| s.bc_prior),
+    ("shuffled z", [127, 127, 127], |s| s.bc_shuffled),
+    ("sentence", [44, 160, 44], |s| s.bc_text),
+];
+
+/// One run's logs.
+pub struct RunLogs {
+    /// Shown in the legend.
+    pub name: String,
+    /// metrics.jsonl.
+    pub metrics: Vec<StepMetrics>,
+    /// validation.jsonl (empty for runs without validation).
+    pub validation: Vec<ValidationLine>,
+}
+
+/// One polyline of a panel.
+struct Line {
+    colour: [u8; 3],
+    points: Vec<(f32, f32)>,
+    /// Raw values faint under a moving average (noisy per-batch series), or one solid line.
+    smooth: bool,
+    width: f32,
+}
+
+/// Draws the curves of `runs` into one image: four panels of training metrics and, below,
+/// held-out against training BC and the first run's held-out BC under each z.
+pub fn curves(runs: &[RunLogs]) -> RgbImage {
+    let (w, h) = (2 * PANEL_W, 3 * PANEL_H + TITLE_H);
     let mut pixmap = Pixmap::new(w, h).expect("non-zero size");
     pixmap.fill(Color::WHITE);
     let mut labels = Vec::new();
+    let origin = |i: u32| ((i % 2) * PANEL_W, TITLE_H + (i / 2) * PANEL_H);
     for (i, series) in SERIES.iter().enumerate() {
-        let origin = ((i as u32 % 2) * PANEL_W, TITLE_H + (i as u32 / 2) * PANEL_H);
-        labels.extend(panel(&mut pixmap, origin, series, runs));
+        let lines = runs
+            .iter()
+            .enumerate()
+            .map(|(r, run)| Line {
+                colour: COLOURS[r % COLOURS.len()],
+                points: run
+                    .metrics
+                    .iter()
+                    .filter_map(|m| (series.value)(m).map(|v| (m.step as f32, v)))
+                    .collect(),
+                smooth: true,
+                width: 2.0,
+            })
+            .collect();
+        labels.extend(panel(&mut pixmap, origin(i as u32), series.title, lines));
     }
+    labels.extend(panel(
+        &mut pixmap,
+        origin(4),
+        "BC per action, held-out (thick) / training (thin)",
+        held_out_against_training(runs),
+    ));
+    let title = "held-out BC per action under each z (first run)";
+    labels.extend(panel(&mut pixmap, origin(5), title, baselines(runs)));
     let mut image = to_rgb(&pixmap);
-    let mut x = 12.0;
-    for (r, (name, metrics)) in runs.iter().enumerate() {
-        let last = metrics
-            .last()
-            .map_or(String::new(), |m| format!(" ({} steps)", m.step + 1));
-        let label = format!("{name}{last}");
-        text::draw(
-            &mut image,
-            &label,
-            x,
-            10.0,
-            18.0,
-            COLOURS[r % COLOURS.len()],
-        );
-        x += 14.0 + 9.0 * label.len() as f32;
+    legend(&mut image, runs);
+    let (x, y) = (PANEL_W as f32 + MARGIN_L + 8.0, (TITLE_H + 2 * PANEL_H) as f32 + MARGIN_T + 4.0);
+    for (k, (name, colour, _)) in BASELINES.iter().enumerate() {
+        text::draw(&mut image, name, x + 110.0 * k as f32, y, 14.0, *colour);
     }
     for (s, x, y, size) in labels {
         text::draw(&mut image, &s, x, y, size, [60, 60, 60]);
@@ -83,31 +124,72 @@ pub fn curves(runs: &[(String, Vec<StepMetrics>)]) -> RgbImage {
     image
 }
 
+fn legend(image: &mut RgbImage, runs: &[RunLogs]) {
+    let mut x = 12.0;
+    for (r, run) in runs.iter().enumerate() {
+        let last = run
+            .metrics
+            .last()
+            .map_or(String::new(), |m| format!(" ({} steps)", m.step + 1));
+        let label = format!("{}{last}", run.name);
+        text::draw(image, &label, x, 10.0, 18.0, COLOURS[r % COLOURS.len()]);
+        x += 14.0 + 9.0 * label.len() as f32;
+    }
+}
+
+fn validation_points(
+    run: &RunLogs,
+    split: &str,
+    value: fn(&SpectrumSummary) -> f32,
+) -> Vec<(f32, f32)> {
+    run.validation
+        .iter()
+        .filter(|v| v.split == split)
+        .map(|v| (v.step as f32, value(&v.all)))
+        .collect()
+}
+
+fn held_out_against_training(runs: &[RunLogs]) -> Vec<Line> {
+    let mut lines = Vec::new();
+    for (r, run) in runs.iter().enumerate() {
+        for (split, width) in [("validation", 2.5), ("training", 1.0)] {
+            lines.push(Line {
+                colour: COLOURS[r % COLOURS.len()],
+                points: validation_points(run, split, |s| s.bc),
+                smooth: false,
+                width,
+            });
+        }
+    }
+    lines
+}
+
+fn baselines(runs: &[RunLogs]) -> Vec<Line> {
+    let Some(run) = runs.first() else {
+        return Vec::new();
+    };
+    BASELINES
+        .iter()
+        .map(|(_, colour, value)| Line {
+            colour: *colour,
+            points: validation_points(run, "validation", *value),
+            smooth: false,
+            width: 2.0,
+        })
+        .collect()
+}
+
 type Label = (String, f32, f32, f32);
 
-fn panel(
-    pixmap: &mut Pixmap,
-    (ox, oy): (u32, u32),
-    series: &Series,
-    runs: &[(String, Vec<StepMetrics>)],
-) -> Vec<Label> {
+fn panel(pixmap: &mut Pixmap, (ox, oy): (u32, u32), title: &str, mut lines: Vec<Line>) -> Vec<Label> {
     let (ox, oy) = (ox as f32, oy as f32);
     let (x0, x1) = (ox + MARGIN_L, ox + PANEL_W as f32 - MARGIN_R);
     let (y0, y1) = (oy + MARGIN_T, oy + PANEL_H as f32 - MARGIN_B);
-    let points: Vec<Vec<(f32, f32)>> = runs
-        .iter()
-        .map(|(_, m)| {
-            m.iter()
-                .filter_map(|m| {
-                    (series.value)(m)
-                        .filter(|v| v.is_finite())
-                        .map(|v| (m.step as f32, v))
-                })
-                .collect()
-        })
-        .collect();
-    let all: Vec<&(f32, f32)> = points.iter().flatten().collect();
-    let mut labels = vec![(series.title.to_string(), x0, oy + 6.0, 16.0)];
+    for line in &mut lines {
+        line.points.retain(|p| p.1.is_finite());
+    }
+    let all: Vec<&(f32, f32)> = lines.iter().flat_map(|l| &l.points).collect();
+    let mut labels = vec![(title.to_string(), x0, oy + 6.0, 16.0)];
     stroke(
         pixmap,
         &[(x0, y0), (x0, y1), (x1, y1)],
@@ -117,7 +199,7 @@ fn panel(
     );
     if all.is_empty() {
         labels.push((
-            "not logged by this objective".into(),
+            "not logged by this run".into(),
             x0 + 12.0,
             (y0 + y1) / 2.0,
             14.0,
@@ -141,12 +223,16 @@ fn panel(
             y1 - (y1 - y0) * (y - lo) / (hi - lo),
         )
     };
-    for (r, pts) in points.iter().enumerate() {
-        let colour = COLOURS[r % COLOURS.len()];
-        let raw: Vec<(f32, f32)> = pts.iter().map(|&p| to_px(p)).collect();
-        stroke(pixmap, &raw, colour, 1.0, 60);
-        let smooth: Vec<(f32, f32)> = moving_average(pts).into_iter().map(to_px).collect();
-        stroke(pixmap, &smooth, colour, 2.0, 255);
+    for line in &lines {
+        let raw: Vec<(f32, f32)> = line.points.iter().map(|&p| to_px(p)).collect();
+        if line.smooth {
+            stroke(pixmap, &raw, line.colour, 1.0, 60);
+            let smooth: Vec<(f32, f32)> =
+                moving_average(&line.points).into_iter().map(to_px).collect();
+            stroke(pixmap, &smooth, line.colour, line.width, 255);
+        } else {
+            stroke(pixmap, &raw, line.colour, line.width, 255);
+        }
     }
     for k in 0..=2 {
         let v = lo + (hi - lo) * k as f32 / 2.0;

@@ -108,7 +108,7 @@ fn train_resume_eval_and_plot_a_tiny_model() {
         ]));
         let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
         for key in ["block_to_block", "separate", "overall"] {
-            let rate = v[key].as_f64().unwrap();
+            let rate = v[instruction][key]["mean"].as_f64().unwrap();
             assert!((0.0..=1.0).contains(&rate), "{key}: {rate}");
         }
     }
@@ -279,7 +279,68 @@ fn an_exported_half_precision_run_loads_and_a_slice_keeps_labels() {
     }
     let summary = ok(groot(&["spectrum", "--ckpt", p(&run), "--data", p(&small)]));
     assert!(
-        summary.contains("labeled") && summary.contains("BC per action"),
+        summary.contains("labeled") && summary.contains("nats per action"),
         "{summary}"
     );
+}
+
+fn log_lines(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn a_run_holds_out_episodes_and_logs_validation_that_resumes_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, run) = (tmp.path().join("data"), tmp.path().join("run"));
+    let generate = ["gen", "tabletop", "--episodes", "15", "--image-size", "16"];
+    ok(groot(&[&generate[..], &["--seed", "6", "--out", p(&data)]].concat()));
+    let train = ["train", "--data", p(&data), "--out", p(&run)];
+    ok(groot(&[&train[..], &["--config", "tiny", "--steps", "4"]].concat()));
+    ok(groot(&[&train[..], &["--steps", "6", "--resume"]].concat()));
+    let held: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("validation.json")).unwrap())
+            .unwrap();
+    let held: Vec<u64> = held["validation"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    assert_eq!(held.len(), 3, "a fifth of 15 episodes");
+    let lines = log_lines(&run.join("validation.jsonl"));
+    let at: Vec<(u64, &str)> = lines
+        .iter()
+        .map(|l| (l["step"].as_u64().unwrap(), l["split"].as_str().unwrap()))
+        .collect();
+    // Every 3 steps and at the end of each invocation; the resumed run dropped nothing
+    // and repeated nothing.
+    let expected = [2, 2, 3, 3, 5, 5];
+    assert_eq!(at.iter().map(|a| a.0).collect::<Vec<_>>(), expected);
+    assert!(at.iter().step_by(2).all(|a| a.1 == "validation"));
+    for l in &lines {
+        let all = &l["all"];
+        for key in ["bc", "bc_prior", "bc_shuffled", "bc_text", "bc_first", "kl", "kl_text"] {
+            let v = all[key].as_f64().unwrap();
+            assert!(v.is_finite() && v >= 0.0, "{key} = {v}");
+        }
+        let n = all["segments"].as_u64().unwrap();
+        if l["split"] == "validation" {
+            assert_eq!(n, 3);
+        }
+    }
+    // `groot spectrum` scores the held-out episodes by default and says so.
+    let out = ok(groot(&["spectrum", "--ckpt", p(&run)]));
+    assert!(out.contains("3 held-out episodes"), "{out}");
+    assert!(out.contains("prior") && out.contains("shuffled"), "{out}");
+    let json = ok(groot(&["spectrum", "--ckpt", p(&run), "--json"]));
+    let scored: Vec<u64> = json
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["episode"].as_u64().unwrap())
+        .collect();
+    assert_eq!(scored, held);
+    ok(groot(&["plot", p(&run)]));
 }

@@ -7,9 +7,11 @@ use groot_core::data::Dataset;
 use groot_core::latent::embed::retrieval;
 use groot_core::latent::{TsneOptions, embed_dataset, tsne};
 use groot_core::model::Agent;
+
 use groot_core::model::checkpoint::Run;
 use groot_core::train::Corpus;
 
+use super::spectrum::{Split, choose_episodes, scored_dataset};
 use crate::progress;
 
 #[derive(Args, Debug)]
@@ -17,10 +19,13 @@ pub struct EmbedArgs {
     /// Run directory (from `groot train`).
     #[arg(long)]
     ckpt: PathBuf,
-    /// Dataset whose episodes are embedded.
+    /// Dataset whose episodes are embedded (default: the run's own, from validation.json).
     #[arg(long)]
-    data: PathBuf,
-    /// Episodes to embed (the first N): each gives a video point and a text point.
+    data: Option<PathBuf>,
+    /// Which episodes of the run's own dataset: held out (default), training, or all.
+    #[arg(long, value_enum, default_value_t = Split::HeldOut)]
+    split: Split,
+    /// Episodes to embed at most: each gives a video point and a text point.
     #[arg(long, default_value_t = 200)]
     episodes: usize,
     /// t-SNE perplexity.
@@ -34,19 +39,31 @@ pub struct EmbedArgs {
 pub fn run(args: EmbedArgs) -> anyhow::Result<()> {
     let run = Run::open(&args.ckpt).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
     let agent = Agent::load(&args.ckpt)?;
-    let corpus = Corpus::load(
-        &Dataset::open(&args.data)?,
-        &run.tokenizer,
-        &run.config.model,
-    )?;
-    let episodes: Vec<usize> = (0..args.episodes.min(corpus.len())).collect();
-    let points = embed_dataset(&agent, &corpus, &episodes, run.config.train.segment, || {})?;
-    let (family, own) = retrieval(&points);
+    let (data, held) = scored_dataset(&args.ckpt, args.data.as_deref())?;
+    let dataset = Dataset::open(&data).map_err(|e| anyhow::anyhow!("--data: {e:#}"))?;
+    let (mut indices, what) = choose_episodes(held.as_ref(), &data, args.split, dataset.len());
+    anyhow::ensure!(!indices.is_empty(), "{}: no {what} to embed", data.display());
+    indices.truncate(args.episodes);
+    let corpus = Corpus::load_episodes(&dataset, &run.tokenizer, &run.config.model, &indices)?;
+    let episodes: Vec<usize> = (0..corpus.len()).collect();
+    let mut points = embed_dataset(&agent, &corpus, &episodes, run.config.train.segment, || {})?;
+    for p in &mut points {
+        p.episode = indices[p.episode]; // the dataset's index
+    }
+    let r = retrieval(&points);
+    println!("{} {what} of {}:", r.videos, data.display());
     println!(
-        "{} videos: nearest text latent is of the same family for {:.1}%, their own instruction for {:.1}%",
-        episodes.len(),
-        100.0 * family,
-        100.0 * own
+        "  nearest sentence of the video's family: {:.1}% (chance {:.1}%)",
+        100.0 * r.family_top1,
+        100.0 * r.family_chance
+    );
+    println!(
+        "  own sentence nearest: {:.1}%, among the 5 nearest: {:.1}% (chance {:.1}% / {:.1}%, {} distinct sentences)",
+        100.0 * r.own_top1,
+        100.0 * r.own_top5,
+        100.0 * r.own_chance.0,
+        100.0 * r.own_chance.1,
+        r.sentences
     );
     if let Some(out) = &args.out {
         let options = TsneOptions {

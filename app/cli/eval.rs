@@ -1,10 +1,11 @@
-//! `groot eval`: a checkpoint's success per family under text or video instructions.
+//! `groot eval`: a checkpoint's success per family under text, video or no instructions,
+//! over one or more seeds.
 
 use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
 use groot_core::env::tabletop::TabletopConfig;
-use groot_core::eval::{self, FamilyResult, InstructionKind};
+use groot_core::eval::{self, Column, Condition, InstructionKind, References, Summary};
 use groot_core::model::Agent;
 
 use super::table::TableArgs;
@@ -15,32 +16,83 @@ pub struct EvalArgs {
     /// Run directory (from `groot train`) whose latest checkpoint is evaluated.
     #[arg(long)]
     ckpt: PathBuf,
-    /// How the task is given: its generated sentence, or a reference video (an oracle
-    /// demonstration of the same task from another layout).
-    #[arg(long, value_enum, default_value_t = Instruction::Text)]
-    instruction: Instruction,
-    /// Episodes per family.
+    /// How the task is given, comma-separated for one column each: its generated sentence
+    /// (text), a reference video of the same task in another layout (video), nothing (none:
+    /// the prior on the first frame, the no-instruction baseline), or all three (all).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "text")]
+    instruction: Vec<Instruction>,
+    /// Where video instructions' reference videos come from, comma-separated for one column
+    /// each: a fresh layout per episode (random), or the five fixed layouts per family of
+    /// assets/references/tabletop.json (curated).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "random")]
+    references: Vec<ReferencesArg>,
+    /// Episodes per family and seed.
     #[arg(long, default_value_t = 50)]
     episodes: usize,
-    /// Seeds the evaluation layouts (a stream disjoint from the training data's).
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    /// Seeds of the evaluation layouts (a stream disjoint from the training data's),
+    /// comma-separated; with several, rates are averaged over seeds.
+    #[arg(long, alias = "seed", value_delimiter = ',', default_value = "0")]
+    seeds: Vec<u64>,
     #[command(flatten)]
     table: TableArgs,
-    /// Print one JSON object: family name to success rate, plus "overall".
+    /// Print one JSON object: condition, then family (and "overall"), to the mean rate, its
+    /// standard error, and each seed's rate.
     #[arg(long)]
     json: bool,
 }
 
-#[derive(Clone, Copy, Debug, ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, ValueEnum)]
 enum Instruction {
     Text,
     Video,
+    None,
+    All,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, ValueEnum)]
+enum ReferencesArg {
+    Random,
+    Curated,
+}
+
+impl EvalArgs {
+    /// One condition per column: the kinds in the order given, video once per reference
+    /// source.
+    fn conditions(&self) -> Vec<Condition> {
+        let kinds = self.instruction.iter().flat_map(|i| match i {
+            Instruction::Text => vec![InstructionKind::Text],
+            Instruction::Video => vec![InstructionKind::Video],
+            Instruction::None => vec![InstructionKind::None],
+            Instruction::All => InstructionKind::ALL.to_vec(),
+        });
+        let mut conditions: Vec<Condition> = Vec::new();
+        for kind in kinds {
+            let sources: Vec<References> = match kind {
+                InstructionKind::Video => self
+                    .references
+                    .iter()
+                    .map(|r| match r {
+                        ReferencesArg::Random => References::Random,
+                        ReferencesArg::Curated => References::Curated,
+                    })
+                    .collect(),
+                _ => vec![References::Random],
+            };
+            for references in sources {
+                let condition = Condition { kind, references };
+                if !conditions.contains(&condition) {
+                    conditions.push(condition);
+                }
+            }
+        }
+        conditions
+    }
 }
 
 pub fn run(args: EvalArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
     let families = args.table.families()?;
+    let conditions = args.conditions();
     let agent = Agent::load(&args.ckpt).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
     let size = agent.config().image_size as u32;
     let tabletop = TabletopConfig {
@@ -49,62 +101,99 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         height: size,
         ..TabletopConfig::default()
     };
-    let kind = match args.instruction {
-        Instruction::Text => InstructionKind::Text,
-        Instruction::Video => InstructionKind::Video,
-    };
-    let bar = progress::bar(families.len() * args.episodes, "episodes");
-    let results = eval::evaluate(
-        &agent,
-        &tabletop,
-        kind,
-        &families,
-        args.episodes,
-        args.seed,
-        &|| bar.inc(1),
-    )?;
+    let total = conditions.len() * args.seeds.len() * families.len() * args.episodes;
+    let bar = progress::bar(total, "episodes");
+    let columns = conditions
+        .iter()
+        .map(|&condition| {
+            let per_seed = args
+                .seeds
+                .iter()
+                .map(|&seed| {
+                    eval::evaluate(
+                        &agent,
+                        &tabletop,
+                        condition,
+                        &families,
+                        args.episodes,
+                        seed,
+                        &|| bar.inc(1),
+                    )
+                })
+                .collect::<anyhow::Result<Vec<_>>>()
+                .map_err(|e| anyhow::anyhow!("{} instructions: {e:#}", condition.name()))?;
+            Ok(Column::of(condition, &per_seed))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
     bar.finish_and_clear();
     if args.json {
-        println!("{}", json(&results));
+        println!("{}", json(&columns));
     } else {
-        print!("{}", markdown(&results, kind));
+        print!("{}", markdown(&columns, args.episodes, &args.seeds));
     }
     Ok(())
 }
 
-fn json(results: &[FamilyResult]) -> serde_json::Value {
-    let mut object: serde_json::Map<String, serde_json::Value> = results
+fn json(columns: &[Column]) -> serde_json::Value {
+    let cell = |s: &Summary| {
+        serde_json::json!({
+            "mean": s.mean,
+            "standard_error": s.standard_error,
+            "rates": s.rates,
+            "successes": s.successes,
+            "episodes": s.episodes,
+        })
+    };
+    let object = columns
         .iter()
-        .map(|r| {
-            (
-                r.family.name().to_string(),
-                serde_json::json!(r.score.rate()),
-            )
+        .map(|c| {
+            let mut families: serde_json::Map<String, serde_json::Value> = c
+                .families
+                .iter()
+                .map(|(f, s)| (f.name().to_string(), cell(s)))
+                .collect();
+            families.insert("overall".into(), cell(&c.overall));
+            (c.condition.name().to_string(), families.into())
         })
         .collect();
-    object.insert(
-        "overall".into(),
-        serde_json::json!(eval::overall(results).rate()),
-    );
     serde_json::Value::Object(object)
 }
 
-/// A Markdown table: family, successes, rate ± standard error.
-fn markdown(results: &[FamilyResult], kind: InstructionKind) -> String {
-    let mut out = format!("| family ({kind:?} instructions) | success | rate |\n|---|---:|---:|\n");
-    let overall = eval::overall(results);
-    let rows = results
-        .iter()
-        .map(|r| (r.family.name(), r.score))
-        .chain([("overall", overall)]);
-    for (name, s) in rows {
-        out += &format!(
-            "| {name} | {}/{} | {:.1}% ± {:.1} |\n",
-            s.successes,
-            s.episodes,
-            100.0 * s.rate(),
-            100.0 * s.standard_error()
-        );
+/// A Markdown table: a row per family and overall, a column per condition, each cell the
+/// mean success rate ± its standard error.
+fn markdown(columns: &[Column], episodes: usize, seeds: &[u64]) -> String {
+    let seeds_text: Vec<String> = seeds.iter().map(u64::to_string).collect();
+    let (seed, spread) = if seeds.len() > 1 {
+        ("seeds", "standard error across seeds")
+    } else {
+        ("seed", "binomial standard error")
+    };
+    let mut out = format!(
+        "{episodes} episodes per family, {seed} {}; success rate ± {spread}\n\n| family |",
+        seeds_text.join(",")
+    );
+    for c in columns {
+        out += &format!(" {} |", c.condition.name());
+    }
+    out += "\n|---|";
+    out += &"---:|".repeat(columns.len());
+    out += "\n";
+    let rows = columns.first().map_or(0, |c| c.families.len());
+    for row in 0..=rows {
+        let name = match columns.first().and_then(|c| c.families.get(row)) {
+            Some((family, _)) => family.name(),
+            None => "overall",
+        };
+        out += &format!("| {name} |");
+        for c in columns {
+            let s = c.families.get(row).map_or(&c.overall, |(_, s)| s);
+            out += &format!(
+                " {:.1}% ± {:.1} |",
+                100.0 * s.mean,
+                100.0 * s.standard_error
+            );
+        }
+        out += "\n";
     }
     out
 }

@@ -2,8 +2,9 @@
 
 use super::table::TableArgs;
 use crate::progress;
-use clap::{Args, Subcommand};
+use clap::{Args, Subcommand, ValueEnum};
 use groot_core::data::generate::{GenConfig, generate};
+use groot_core::data::manifest::FrameStorage;
 use groot_core::data::split::check_fraction;
 use groot_core::env::tabletop::TabletopConfig;
 use std::path::PathBuf;
@@ -12,6 +13,12 @@ use std::path::PathBuf;
 pub enum GenCommand {
     /// Oracle demonstrations on the tabletop benchmark.
     Tabletop(TabletopArgs),
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum Frames {
+    Stored,
+    Rendered,
 }
 
 #[derive(Args, Debug)]
@@ -33,6 +40,10 @@ pub struct TabletopArgs {
     /// Episodes per shard file.
     #[arg(long, default_value_t = 100)]
     episodes_per_shard: usize,
+    /// Store every frame in the shards, or only states and actions (frames are rendered
+    /// from the states when read, bit-identical; about 50x smaller at 64x64).
+    #[arg(long, value_enum, default_value_t = Frames::Rendered)]
+    frames: Frames,
     /// Output directory (must not exist, unless --force).
     #[arg(long)]
     out: PathBuf,
@@ -62,6 +73,10 @@ pub fn run(command: GenCommand) -> anyhow::Result<()> {
         oracle: args.table.oracle()?,
         families: args.table.families()?,
         episodes_per_shard: args.episodes_per_shard,
+        frames: match args.frames {
+            Frames::Stored => FrameStorage::Stored,
+            Frames::Rendered => FrameStorage::Rendered,
+        },
     };
     let bar = progress::bar(args.episodes, "episodes");
     let started = std::time::Instant::now();

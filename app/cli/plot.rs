@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
+use groot_core::train::read_validation;
 use groot_core::train::run::read_metrics;
 
 #[derive(Args, Debug)]
@@ -28,7 +29,11 @@ pub fn run(args: PlotArgs) -> anyhow::Result<()> {
             || dir.display().to_string(),
             |n| n.to_string_lossy().into_owned(),
         );
-        runs.push((name, metrics));
+        runs.push(crate::plot::RunLogs {
+            name,
+            metrics,
+            validation: read_validation(dir),
+        });
     }
     let out = args.out.unwrap_or_else(|| args.runs[0].join("curves.png"));
     let image = crate::plot::curves(&runs);

@@ -490,7 +490,7 @@ impl Explorer {
             .entry(episode)
             .or_insert_with(|| {
                 let clip = e.clips.get(&episode).map(Vec::as_slice).unwrap_or(&[]);
-                let picks = groot_core::model::agent::subsample(clip.len(), THUMBS);
+                let picks = groot_core::model::config::subsample(clip.len(), THUMBS);
                 picks
                     .iter()
                     .map(|&t| {

@@ -301,7 +301,8 @@ fn summary(ui: &mut egui::Ui, scores: &[Arc<Scores>]) {
                 "segments",
                 "",
                 "BC/action",
-                "BC/action, z=0",
+                "prior z",
+                "shuffled z",
                 "KL",
                 "R",
             ] {
@@ -329,7 +330,8 @@ fn summary(ui: &mut egui::Ui, scores: &[Arc<Scores>]) {
                         if labeled { "labeled" } else { "unlabeled" },
                     );
                     ui.monospace(format!("{:.3}", per(|p| p.bc)));
-                    ui.monospace(format!("{:.3}", per(|p| p.bc_without_z)));
+                    ui.monospace(format!("{:.3}", per(|p| p.bc_prior)));
+                    ui.monospace(format!("{:.3}", per(|p| p.bc_shuffled)));
                     ui.monospace(format!("{:.3}", mean(|p| p.kl)));
                     ui.monospace(format!("{:.4}", mean(|p| p.r)));
                     ui.end_row();

@@ -1,11 +1,15 @@
 //! Reading a dataset back: episodes by index, with their frames, actions and states.
 
-use super::manifest::{EpisodeRecord, Manifest};
+use super::manifest::{EpisodeRecord, FrameStorage, Manifest};
 use super::shard::{self, RowShape, Rows};
 use super::split::{check_fraction, labeled_flags};
 use crate::env::Frame;
+use crate::env::tabletop::blocks::Block;
 use crate::env::tabletop::physics::SimState;
+use crate::env::tabletop::render::Renderer;
+use crate::env::tabletop::scene::Scene;
 
+use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 
 /// An opened dataset.
@@ -20,9 +24,11 @@ pub struct Dataset {
 pub struct Episode {
     /// Its manifest record.
     pub record: EpisodeRecord,
-    /// Its `length + 1` rows.
+    /// Its `length + 1` rows (`rows.frames` is empty when frames are rendered on read).
     pub rows: Rows,
     shape: RowShape,
+    /// The blocks to render frames with, when the dataset stores none.
+    render: Option<&'static [Block]>,
 }
 
 impl Dataset {
@@ -35,6 +41,7 @@ impl Dataset {
             height: manifest.image.height as usize,
             action_dim: manifest.action.dim,
             state_dim: manifest.state.dim,
+            frames: manifest.frames == FrameStorage::Stored,
         };
         let dataset = Self {
             dir: dir.to_path_buf(),
@@ -101,10 +108,12 @@ impl Dataset {
         let shard = &self.manifest.shards[record.shard];
         let path = self.dir.join(&shard.file);
         let rows = Rows::read_range(&path, shard.rows, self.shape, record.offset, record.rows())?;
+        let render = (!self.shape.frames).then(|| self.manifest.block_set.blocks());
         Ok(Episode {
             record,
             rows,
             shape: self.shape,
+            render,
         })
     }
 }
@@ -115,12 +124,16 @@ impl Episode {
         self.record.length
     }
 
-    /// Observation `t`, for `t` in `0..=length`.
+    /// Observation `t`, for `t` in `0..=length`: stored, or rendered from state `t`.
     pub fn frame(&self, t: usize) -> Frame {
-        let n = self.shape.frame_len();
-        let rgb = self.rows.frames[t * n..(t + 1) * n].to_vec();
-        Frame::new(self.shape.width as u32, self.shape.height as u32, rgb)
-            .expect("rows hold whole frames")
+        let (width, height) = (self.shape.width as u32, self.shape.height as u32);
+        let Some(blocks) = self.render else {
+            let n = self.shape.frame_len();
+            let rgb = self.rows.frames[t * n..(t + 1) * n].to_vec();
+            return Frame::new(width, height, rgb).expect("rows hold whole frames");
+        };
+        let state = self.state(t).expect("states were checked against the manifest");
+        render_cached(blocks, width, height, &state)
     }
 
     /// Action `t`, for `t` in `0..length`.
@@ -134,4 +147,26 @@ impl Episode {
         let d = self.shape.state_dim;
         SimState::from_flat(&self.rows.states[t * d..(t + 1) * d])
     }
+}
+
+thread_local! {
+    /// One renderer per thread and (blocks, size): building one allocates its pixmap and paths.
+    static RENDERERS: RefCell<Vec<((usize, u32, u32), Renderer)>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Renders `state` exactly as the environment does, reusing this thread's renderer.
+fn render_cached(blocks: &'static [Block], width: u32, height: u32, state: &SimState) -> Frame {
+    let key = (blocks.as_ptr() as usize, width, height);
+    RENDERERS.with_borrow_mut(|cache| {
+        let at = match cache.iter().position(|(k, _)| *k == key) {
+            Some(at) => at,
+            None => {
+                let renderer = Renderer::new(blocks, width, height)
+                    .expect("the manifest's image size was checked");
+                cache.push((key, renderer));
+                cache.len() - 1
+            }
+        };
+        cache[at].1.render(&Scene::new(blocks, state))
+    })
 }

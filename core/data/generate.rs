@@ -2,7 +2,8 @@
 //! deterministically from one seed.
 
 use super::manifest::{
-    EpisodeRecord, FORMAT, GENERATOR_VERSION, ImageSpec, MANIFEST, Manifest, ShardRecord, VERSION,
+    EpisodeRecord, FORMAT, FrameStorage, GENERATOR_VERSION, ImageSpec, MANIFEST, Manifest,
+    ShardRecord, VERSION,
 };
 use super::shard::{RowShape, Rows};
 use super::split::{check_fraction, label_ranks, labeled_flags};
@@ -37,6 +38,8 @@ pub struct GenConfig {
     pub families: Vec<Family>,
     /// Episodes per shard file.
     pub episodes_per_shard: usize,
+    /// Whether shards store frames or only states (frames rendered when read).
+    pub frames: FrameStorage,
 }
 
 impl Default for GenConfig {
@@ -49,6 +52,7 @@ impl Default for GenConfig {
             oracle: OracleConfig::default(),
             families: Family::ALL.to_vec(),
             episodes_per_shard: 100,
+            frames: FrameStorage::Stored,
         }
     }
 }
@@ -154,6 +158,7 @@ pub fn generate(
         height: config.tabletop.height as usize,
         action_dim: action.dim,
         state_dim: state.dim,
+        frames: config.frames == FrameStorage::Stored,
     };
     let mut episodes = Vec::with_capacity(config.episodes);
     let mut shards = Vec::new();
@@ -188,7 +193,11 @@ pub fn generate(
                 shard: k,
                 offset: rows.len(),
             });
-            rows.extend(demo.rows);
+            let mut demo_rows = demo.rows;
+            if !shape.frames {
+                demo_rows.frames = Vec::new();
+            }
+            rows.extend(demo_rows);
         }
         let file = shard_name(k);
         rows.write(&pending.path().join(&file), shape)?;
@@ -216,6 +225,7 @@ pub fn generate(
             height: config.tabletop.height,
             channels: 3,
         },
+        frames: config.frames,
         action,
         control_hz: CONTROL_HZ,
         block_set: config.tabletop.block_set,

@@ -15,7 +15,10 @@ pub const FORMAT: &str = "groot-dataset";
 /// The format version this code reads and writes.
 pub const VERSION: u32 = 1;
 /// Names the code that generated a dataset; bump when episodes would come out differently.
-pub const GENERATOR_VERSION: &str = concat!("groot-tabletop-oracle/", env!("CARGO_PKG_VERSION"));
+/// "+lt2": Language Table's pentagon origin, ten-point block-to-block-relative test and
+/// separate resets that may start solved.
+pub const GENERATOR_VERSION: &str =
+    concat!("groot-tabletop-oracle/", env!("CARGO_PKG_VERSION"), "+lt2");
 
 /// Frame size.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -53,6 +56,18 @@ pub struct StateSpec {
     pub layout: String,
     /// The blocks, in the order their floats appear.
     pub blocks: Vec<String>,
+}
+
+/// Where a dataset's frames come from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FrameStorage {
+    /// Shards hold every frame.
+    #[default]
+    Stored,
+    /// Shards hold states and actions only; each frame is rendered from its state when read,
+    /// bit-identical to the frame the environment produced (`data verify` checks it).
+    Rendered,
 }
 
 /// One shard file.
@@ -119,6 +134,10 @@ pub struct Manifest {
     pub label_fraction: f64,
     /// Frame size.
     pub image: ImageSpec,
+    /// Whether shards store frames or frames are rendered from the states when read
+    /// (absent in datasets written before rendering on read existed: stored).
+    #[serde(default)]
+    pub frames: FrameStorage,
     /// Action layout.
     pub action: ActionSpec,
     /// Control steps per second.

@@ -1,5 +1,6 @@
 //! Shard files: safetensors holding `frames` (u8, rows x H x W x 3), `actions` (f32, rows x
-//! 2), `rewards` (f32, rows) and `states` (f32, rows x state dim).
+//! 2), `rewards` (f32, rows) and `states` (f32, rows x state dim). Tabletop shards may leave
+//! `frames` out: they are rendered from `states` when read (DESIGN §4).
 
 use anyhow::{Context, bail, ensure};
 use safetensors::{Dtype, tensor::TensorView};
@@ -9,7 +10,7 @@ use std::path::Path;
 /// The rows of one shard, in memory.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Rows {
-    /// `rows * height * width * 3` bytes.
+    /// `rows * height * width * 3` bytes; empty when the shard stores no frames.
     pub frames: Vec<u8>,
     /// `rows * action dim` floats.
     pub actions: Vec<f32>,
@@ -30,6 +31,8 @@ pub struct RowShape {
     pub action_dim: usize,
     /// Floats per state.
     pub state_dim: usize,
+    /// Whether shards hold a `frames` tensor (otherwise frames are rendered from states).
+    pub frames: bool,
 }
 
 impl RowShape {
@@ -69,15 +72,7 @@ impl Rows {
         let view = |dtype, dims: Vec<usize>, data| {
             TensorView::new(dtype, dims, data).context("shard tensor does not match its shape")
         };
-        let tensors = [
-            (
-                "frames",
-                view(
-                    Dtype::U8,
-                    vec![rows, shape.height, shape.width, 3],
-                    &self.frames,
-                )?,
-            ),
+        let mut tensors = vec![
             (
                 "actions",
                 view(Dtype::F32, vec![rows, shape.action_dim], &actions)?,
@@ -88,6 +83,10 @@ impl Rows {
                 view(Dtype::F32, vec![rows, shape.state_dim], &states)?,
             ),
         ];
+        if shape.frames {
+            let dims = vec![rows, shape.height, shape.width, 3];
+            tensors.push(("frames", view(Dtype::U8, dims, &self.frames)?));
+        }
         safetensors::serialize_to_file(tensors, None, path)
             .with_context(|| format!("{}: cannot write shard", path.display()))
     }
@@ -127,7 +126,11 @@ impl Rows {
             .with_context(|| format!("{}: truncated shard", path.display()))?;
             Ok(bytes)
         };
-        let frames = read("frames", shape.frame_len())?;
+        let frames = if shape.frames {
+            read("frames", shape.frame_len())?
+        } else {
+            Vec::new()
+        };
         let actions = from_le_bytes(&read("actions", 4 * shape.action_dim)?);
         let rewards = from_le_bytes(&read("rewards", 4)?);
         let states = from_le_bytes(&read("states", 4 * shape.state_dim)?);
@@ -156,17 +159,20 @@ pub fn check(path: &Path, rows: usize, shape: RowShape) -> anyhow::Result<()> {
 impl RowShape {
     /// Each tensor's dtype and shape for `rows` rows.
     fn dims(&self, rows: usize) -> std::collections::HashMap<&'static str, (Dtype, Vec<usize>)> {
-        [
-            (
-                "frames",
-                (Dtype::U8, vec![rows, self.height, self.width, 3]),
-            ),
+        let mut dims: std::collections::HashMap<_, _> = [
             ("actions", (Dtype::F32, vec![rows, self.action_dim])),
             ("rewards", (Dtype::F32, vec![rows])),
             ("states", (Dtype::F32, vec![rows, self.state_dim])),
         ]
         .into_iter()
-        .collect()
+        .collect();
+        if self.frames {
+            dims.insert(
+                "frames",
+                (Dtype::U8, vec![rows, self.height, self.width, 3]),
+            );
+        }
+        dims
     }
 }
 
@@ -280,6 +286,7 @@ mod tests {
         height: 2,
         action_dim: 2,
         state_dim: 3,
+        frames: true,
     };
 
     fn slice(rows: &Rows, start: usize, count: usize) -> Rows {
@@ -338,6 +345,23 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("'frames'"), "{err}");
+    }
+
+    #[test]
+    fn a_shard_without_frames_reads_back_its_other_tensors() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.safetensors");
+        let shape = RowShape {
+            frames: false,
+            ..SHAPE
+        };
+        rows(4).write(&path, shape).unwrap();
+        let back = Rows::read(&path, 4, shape).unwrap();
+        assert!(back.frames.is_empty());
+        assert_eq!(back.states, rows(4).states);
+        assert_eq!(back.actions, rows(4).actions);
+        let err = Rows::read(&path, 4, SHAPE).unwrap_err().to_string();
+        assert!(err.contains("no tensor 'frames'"), "{err}");
     }
 
     #[test]

@@ -47,6 +47,25 @@ pub fn label_ranks(families: &[Family], seed: u64) -> Vec<usize> {
 /// Keeps the split's shuffles apart from every other use of the dataset seed.
 const SPLIT_STREAM: u64 = 0x5EED_0F1A_BE15;
 
+/// Keeps the held-out validation draw apart from every other use of the dataset seed.
+const VALIDATION_STREAM: u64 = 0x7A11_DA7E;
+
+/// The episodes held out for validation: `count` of `episodes` (at most a fifth of them),
+/// drawn by the dataset's seed alone, so every run on one dataset holds out the same ones.
+/// Episode seeds are distinct per index, so held-out layouts are disjoint from training's.
+/// Returns (training, validation) indices, each ascending.
+pub fn validation_split(episodes: usize, count: usize, seed: u64) -> (Vec<usize>, Vec<usize>) {
+    let count = count.min(episodes / 5);
+    let mut order: Vec<usize> = (0..episodes).collect();
+    order.sort_by_key(|&i| derive(seed, VALIDATION_STREAM, i as u64));
+    let mut held: Vec<usize> = order[..count].to_vec();
+    held.sort_unstable();
+    let mut is_held = vec![false; episodes];
+    held.iter().for_each(|&i| is_held[i] = true);
+    let train = (0..episodes).filter(|&i| !is_held[i]).collect();
+    (train, held)
+}
+
 /// How many of `episodes` are labeled at `fraction`.
 pub fn labeled_count(episodes: usize, fraction: f64) -> usize {
     (fraction * episodes as f64).round() as usize
@@ -127,6 +146,25 @@ mod tests {
         let fams = families(40);
         assert_eq!(label_ranks(&fams, 5), label_ranks(&fams, 5));
         assert_ne!(label_ranks(&fams, 5), label_ranks(&fams, 6));
+    }
+
+    #[test]
+    fn validation_episodes_are_disjoint_from_training_and_fixed_by_the_seed() {
+        let (train, val) = validation_split(1000, 200, 7);
+        assert_eq!(val.len(), 200);
+        assert_eq!(train.len(), 800);
+        assert!(val.iter().all(|v| train.binary_search(v).is_err()));
+        assert_eq!(validation_split(1000, 200, 7), (train.clone(), val.clone()));
+        assert_ne!(validation_split(1000, 200, 8).1, val);
+        // Not simply the last or first episodes.
+        assert!(val.iter().any(|&i| i < 500) && val.iter().any(|&i| i >= 500));
+    }
+
+    #[test]
+    fn at_most_a_fifth_of_a_small_dataset_is_held_out() {
+        assert_eq!(validation_split(20, 200, 0).1.len(), 4);
+        assert_eq!(validation_split(4, 200, 0).1.len(), 0);
+        assert_eq!(validation_split(10, 0, 0).0.len(), 10);
     }
 
     #[test]

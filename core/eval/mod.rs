@@ -1,26 +1,26 @@
 //! Evaluation (DESIGN §6): success within 200 steps per task family, with the instruction
-//! given as a generated sentence or as a reference video (an oracle demonstration of the same
-//! task from another layout), on seeded layouts disjoint from the training data's.
+//! given as a generated sentence, as a reference video (an oracle demonstration of the same
+//! task in another layout, see [`references`]), or not at all (the prior e(z|o_1), the
+//! no-instruction baseline), on seeded layouts disjoint from the training data's.
 
+pub mod references;
 pub mod rollout;
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::tabletop::oracle::{Oracle, OracleConfig, per_family_episode};
+use crate::env::tabletop::oracle::per_family_episode;
 use crate::env::tabletop::tasks::Family;
 use crate::env::tabletop::{MAX_STEPS, Tabletop, TabletopConfig, TaskSpec};
 use crate::env::{Environment, Frame};
 use crate::model::Agent;
-use crate::seed::{derive, mix};
+use crate::model::agent::Latent;
+use crate::seed::derive;
 
+pub use references::{Curated, References, reference_video};
 pub use rollout::{Rollout, Step, rollout};
 
 /// Seed stream of evaluation layouts (training episodes use `derive(seed, index, attempt)`).
 const STREAM_EVAL: u64 = 0x0e7a_1000;
-/// Seed stream of the reference videos' layouts.
-const STREAM_REFERENCE: u64 = 0x0e7a_2000;
-/// Reference layouts tried before giving up on a task the oracle cannot demonstrate.
-const REFERENCE_ATTEMPTS: u64 = 16;
 
 /// How the instruction is given.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -30,6 +30,84 @@ pub enum InstructionKind {
     Text,
     /// An oracle demonstration of the same task in another layout, through e(z|o_1:N).
     Video,
+    /// No instruction: the prior e(z|o_1) on the episode's first frame, the same encoder
+    /// call as the KL term of L_dem.
+    None,
+}
+
+impl InstructionKind {
+    /// Every kind, in table order.
+    pub const ALL: [InstructionKind; 3] = [Self::Text, Self::Video, Self::None];
+
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Text => "text",
+            Self::Video => "video",
+            Self::None => "none",
+        }
+    }
+}
+
+/// One column of a success table: how episodes are instructed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Condition {
+    /// The instruction's modality.
+    pub kind: InstructionKind,
+    /// Where reference videos come from (only read for [`InstructionKind::Video`]).
+    pub references: References,
+}
+
+impl Condition {
+    /// `text`, `video`, `video_curated` or `none`: the column's name in tables and JSON.
+    pub fn name(&self) -> &'static str {
+        match (self.kind, self.references) {
+            (InstructionKind::Video, References::Curated) => "video_curated",
+            (kind, _) => kind.name(),
+        }
+    }
+}
+
+/// A condition ready to instruct episodes, with the curated set loaded when it needs one.
+pub struct Instructor {
+    condition: Condition,
+    curated: Option<Curated>,
+}
+
+impl Instructor {
+    /// Loads what `condition` needs.
+    pub fn new(condition: Condition) -> anyhow::Result<Self> {
+        let curated = (condition.kind == InstructionKind::Video
+            && condition.references == References::Curated)
+            .then(Curated::bundled)
+            .transpose()?;
+        Ok(Self { condition, curated })
+    }
+
+    /// The latent evaluation episode `index` (environment seed `seed`) acts on; `env` holds
+    /// the episode as reset, `first` its frame, and `reference` is a spare environment of
+    /// the same configuration for drawing reference videos.
+    pub fn latent(
+        &self,
+        agent: &Agent,
+        env: &Tabletop,
+        first: &Frame,
+        reference: &mut Tabletop,
+        (index, seed): (usize, u64),
+    ) -> anyhow::Result<Latent> {
+        match self.condition.kind {
+            InstructionKind::Text => agent.encode_text(env.instruction()),
+            // The whole demonstration: the encoder picks the frames it was trained on.
+            InstructionKind::Video => {
+                let video = match &self.curated {
+                    Some(curated) => curated.reference_video(reference, env.task(), index)?,
+                    None => reference_video(reference, TaskSpec::Exact(env.task().clone()), seed)?,
+                };
+                agent.encode_video(&video)
+            }
+            InstructionKind::None => agent.encode_prior(first),
+        }
+    }
 }
 
 /// Episodes solved out of episodes run.
@@ -69,29 +147,31 @@ pub fn eval_seed(seed: u64, family: Family, index: usize) -> u64 {
     derive(derive(seed, STREAM_EVAL, 0), family as u64, index as u64)
 }
 
-/// Rolls out `episodes` per family under `kind` instructions, in parallel; `progress` is
-/// called after each episode.
+/// Rolls out `episodes` per family under `condition`, in parallel; `progress` is called
+/// after each episode.
 pub fn evaluate(
     agent: &Agent,
     tabletop: &TabletopConfig,
-    kind: InstructionKind,
+    condition: Condition,
     families: &[Family],
     episodes: usize,
     seed: u64,
     progress: &(dyn Fn() + Sync),
 ) -> anyhow::Result<Vec<FamilyResult>> {
     Tabletop::new(tabletop.clone())?;
+    let instructor = Instructor::new(condition)?;
     let outcomes = per_family_episode(
         families,
         episodes,
         || {
-            (
-                agent.clone(),
-                Tabletop::new(tabletop.clone()).expect("checked above"),
-            )
+            let env = || Tabletop::new(tabletop.clone()).expect("checked above");
+            (agent.clone(), env(), env())
         },
-        |(agent, env), family, index| {
-            let success = episode(agent, env, kind, family, eval_seed(seed, family, index))?;
+        |(agent, env, reference), family, index| {
+            let seed = eval_seed(seed, family, index);
+            let first = env.reset(seed, TaskSpec::Family(family))?;
+            let latent = instructor.latent(agent, env, &first, reference, (index, seed))?;
+            let success = rollout(agent, env, first, &latent.mu, MAX_STEPS, false)?.success;
             progress();
             Ok(success)
         },
@@ -113,58 +193,82 @@ pub fn evaluate(
         .collect())
 }
 
-/// One evaluation episode: reset, instruct, roll out.
-fn episode(
-    agent: &mut Agent,
-    env: &mut Tabletop,
-    kind: InstructionKind,
-    family: Family,
-    seed: u64,
-) -> anyhow::Result<bool> {
-    let first = env.reset(seed, TaskSpec::Family(family))?;
-    let latent = match kind {
-        InstructionKind::Text => agent.encode_text(env.instruction())?,
-        InstructionKind::Video => {
-            let mut reference = Tabletop::new(env.config().clone())?;
-            let video = reference_video(&mut reference, TaskSpec::Exact(env.task().clone()), seed)?;
-            agent.encode_video(&video)?
-        }
-    };
-    Ok(rollout(agent, env, first, &latent.mu, MAX_STEPS, false)?.success)
-}
-
-/// An oracle demonstration of `task` from a layout other than the evaluation one.
-pub fn reference_video(
-    env: &mut Tabletop,
-    task: TaskSpec,
-    seed: u64,
-) -> anyhow::Result<Vec<Frame>> {
-    for attempt in 0..REFERENCE_ATTEMPTS {
-        let layout = derive(seed, STREAM_REFERENCE, attempt);
-        let mut frames = vec![env.reset(layout, task.clone())?];
-        let mut oracle = Oracle::new(OracleConfig::default(), mix(layout));
-        loop {
-            let action = oracle.act(env);
-            let transition = env.step(&action);
-            frames.push(transition.observation);
-            if transition.outcome.done {
-                if transition.outcome.success {
-                    return Ok(frames);
-                }
-                break;
-            }
-        }
-    }
-    anyhow::bail!(
-        "the oracle could not demonstrate {:?} in {REFERENCE_ATTEMPTS} layouts",
-        task
-    )
-}
-
 /// All families' successes over all their episodes.
 pub fn overall(results: &[FamilyResult]) -> Score {
     Score {
         successes: results.iter().map(|r| r.score.successes).sum(),
         episodes: results.iter().map(|r| r.score.episodes).sum(),
+    }
+}
+
+/// A success rate over one or more seeds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Mean of the seeds' rates.
+    pub mean: f64,
+    /// Standard error of that mean: the spread of the seeds' rates over the square root of
+    /// their number; with one seed, the binomial standard error of its rate.
+    pub standard_error: f64,
+    /// Each seed's rate, in seed order.
+    pub rates: Vec<f64>,
+    /// Successes over all seeds.
+    pub successes: usize,
+    /// Episodes over all seeds.
+    pub episodes: usize,
+}
+
+impl Summary {
+    /// Summarises one score per seed.
+    pub fn of(scores: &[Score]) -> Self {
+        let rates: Vec<f64> = scores.iter().map(Score::rate).collect();
+        let n = rates.len().max(1) as f64;
+        let mean = rates.iter().sum::<f64>() / n;
+        let standard_error = match scores {
+            [one] => one.standard_error(),
+            _ => {
+                let variance =
+                    rates.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+                (variance / n).sqrt()
+            }
+        };
+        Self {
+            mean,
+            standard_error,
+            rates,
+            successes: scores.iter().map(|s| s.successes).sum(),
+            episodes: scores.iter().map(|s| s.episodes).sum(),
+        }
+    }
+}
+
+/// One condition's results over seeds, per family and overall.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Column {
+    /// How episodes were instructed.
+    pub condition: Condition,
+    /// Per family, in the order evaluated.
+    pub families: Vec<(Family, Summary)>,
+    /// All families together, per seed, then across seeds.
+    pub overall: Summary,
+}
+
+impl Column {
+    /// Summarises [`evaluate`]'s results for each seed (same families in each).
+    pub fn of(condition: Condition, per_seed: &[Vec<FamilyResult>]) -> Self {
+        let families = per_seed.first().map_or(&[][..], Vec::as_slice);
+        let families = families
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let scores: Vec<Score> = per_seed.iter().map(|seed| seed[i].score).collect();
+                (r.family, Summary::of(&scores))
+            })
+            .collect();
+        let overall: Vec<Score> = per_seed.iter().map(|seed| overall(seed)).collect();
+        Self {
+            condition,
+            families,
+            overall: Summary::of(&overall),
+        }
     }
 }

@@ -25,9 +25,10 @@ pub struct LatentPoint {
     pub mu: Vec<f32>,
 }
 
-/// For each of `episodes`: the video latent of its first `len` frames and the text latent of
-/// its instruction (videos first, then texts, in the same order); `progress` sees each
-/// episode done.
+/// For each of `episodes`: the video latent and the text latent of its instruction (videos
+/// first, then texts, in the same order); `progress` sees each episode done. The video is
+/// what training's posterior saw: the whole episode when the model spreads its posterior
+/// frames over it, otherwise its first `len` frames.
 pub fn embed_dataset(
     agent: &Agent,
     corpus: &Corpus,
@@ -39,9 +40,12 @@ pub fn embed_dataset(
     let mut texts = Vec::new();
     for &i in episodes {
         let e = corpus.episode(i);
-        let frames: Vec<Frame> = (0..=e.length().min(len.saturating_sub(1)))
-            .map(|t| e.frame(t))
-            .collect();
+        let last = if agent.config().posterior_frames > 0 {
+            e.length()
+        } else {
+            e.length().min(len.saturating_sub(1))
+        };
+        let frames: Vec<Frame> = (0..=last).map(|t| e.frame(t)).collect();
         let point = |modality: &str, mu: Vec<f32>| LatentPoint {
             episode: i,
             family: e.record.family,
@@ -58,23 +62,61 @@ pub fn embed_dataset(
     Ok(videos)
 }
 
-/// The share of video latents whose nearest text latent (Euclidean, in z) is of the same
-/// family, and the share whose nearest is their own instruction.
-pub fn retrieval(points: &[LatentPoint]) -> (f64, f64) {
-    let texts: Vec<&LatentPoint> = points.iter().filter(|p| p.modality == "text").collect();
+/// Retrieval from videos to sentences: for each video latent, the text latents ranked by
+/// Euclidean distance in z. Identical sentences are one candidate.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Retrieval {
+    /// Videos queried.
+    pub videos: usize,
+    /// Distinct sentences among the candidates.
+    pub sentences: usize,
+    /// Share of videos whose nearest sentence is of their own family.
+    pub family_top1: f64,
+    /// The same share for a nearest sentence drawn at random (sum of squared family shares).
+    pub family_chance: f64,
+    /// Share of videos whose own sentence is the nearest.
+    pub own_top1: f64,
+    /// Share whose own sentence is among the five nearest.
+    pub own_top5: f64,
+    /// Chance of each: 1 / sentences and 5 / sentences.
+    pub own_chance: (f64, f64),
+}
+
+/// Ranks the text latents of `points` for each video latent.
+pub fn retrieval(points: &[LatentPoint]) -> Retrieval {
+    let mut texts: Vec<&LatentPoint> = points.iter().filter(|p| p.modality == "text").collect();
+    texts.sort_by(|a, b| a.instruction.cmp(&b.instruction));
+    texts.dedup_by(|a, b| a.instruction == b.instruction);
     let videos: Vec<&LatentPoint> = points.iter().filter(|p| p.modality == "video").collect();
-    let (mut family, mut own) = (0usize, 0usize);
+    let (mut family, mut top1, mut top5) = (0usize, 0usize, 0usize);
     for v in &videos {
-        let nearest = texts
-            .iter()
-            .min_by(|a, b| distance(&a.mu, &v.mu).total_cmp(&distance(&b.mu, &v.mu)));
-        if let Some(t) = nearest {
+        let mut ranked: Vec<&&LatentPoint> = texts.iter().collect();
+        ranked.sort_by(|a, b| distance(&a.mu, &v.mu).total_cmp(&distance(&b.mu, &v.mu)));
+        if let Some(t) = ranked.first() {
             family += usize::from(t.family == v.family);
-            own += usize::from(t.episode == v.episode);
+            top1 += usize::from(t.instruction == v.instruction);
         }
+        top5 += usize::from(ranked.iter().take(5).any(|t| t.instruction == v.instruction));
     }
     let n = videos.len().max(1) as f64;
-    (family as f64 / n, own as f64 / n)
+    let family_chance = Family::ALL
+        .iter()
+        .map(|f| {
+            let share = texts.iter().filter(|t| t.family == *f).count() as f64;
+            let own = videos.iter().filter(|v| v.family == *f).count() as f64;
+            (share / texts.len().max(1) as f64) * (own / n)
+        })
+        .sum();
+    let m = texts.len().max(1) as f64;
+    Retrieval {
+        videos: videos.len(),
+        sentences: texts.len(),
+        family_top1: family as f64 / n,
+        family_chance,
+        own_top1: top1 as f64 / n,
+        own_top5: top5 as f64 / n,
+        own_chance: (1.0 / m, (5.0 / m).min(1.0)),
+    }
 }
 
 fn distance(a: &[f32], b: &[f32]) -> f32 {

@@ -120,11 +120,11 @@ impl Agent {
         &self.model
     }
 
-    /// e(z | o_1:N) of a reference video; videos longer than the encoder's limit are
-    /// subsampled evenly.
+    /// e(z | o_1:N) of a reference video, through the frames training's posterior saw
+    /// (`ModelConfig::posterior_indices`: spread over the whole video, last frame included).
     pub fn encode_video(&self, frames: &[Frame]) -> anyhow::Result<Latent> {
         ensure!(!frames.is_empty(), "the reference video has no frames");
-        let picked = subsample(frames.len(), self.config.video_max_len);
+        let picked = self.config.posterior_indices(frames.len());
         let chosen: Vec<&Frame> = picked.iter().map(|&i| &frames[i]).collect();
         let tokens = self.model.observe(self.patches(&chosen)?);
         let video = Groot::video_tokens(tokens, 1);
@@ -223,15 +223,6 @@ impl Agent {
     }
 }
 
-/// Indices of `limit` frames spread evenly over `len` (all of them when `len <= limit`).
-pub fn subsample(len: usize, limit: usize) -> Vec<usize> {
-    if len <= limit {
-        return (0..len).collect();
-    }
-    (0..limit)
-        .map(|i| i * (len - 1) / (limit - 1).max(1))
-        .collect()
-}
 
 fn to_latent(g: &Gaussian) -> Latent {
     Latent {

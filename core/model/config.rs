@@ -44,13 +44,20 @@ pub struct ModelConfig {
     pub text_max_len: usize,
     /// Longest instruction video, in frames; longer ones are subsampled evenly.
     pub video_max_len: usize,
+    /// Frames the posterior e(z | o_1:N) sees: this many spread evenly over the whole
+    /// episode, first and last frame included, in training and in evaluation alike. 0 keeps
+    /// round 1's behaviour: the posterior sees the training segment itself (at most
+    /// `video_max_len` frames of a reference video).
+    #[serde(default)]
+    pub posterior_frames: usize,
     /// Add a linear readout of the whole patch grid to each pre-fused token (not in the
     /// paper, which pools frames only by cross-attention from z). With it and board-centred
     /// pixels the cpu config's BC left the actions' marginal entropy within 400 steps; without
     /// both it had not after 1,200. Which of the two mattered was not measured.
     #[serde(default)]
     pub spatial_readout: bool,
-    /// Transformer-XL memory: each step attends to itself and this many previous steps.
+    /// Transformer-XL memory: each step attends to itself and this many previous steps (0:
+    /// to itself only, a policy without history).
     pub memory: usize,
     /// Bins per action axis of the categorical action head.
     pub action_bins: usize,
@@ -109,6 +116,25 @@ pub struct TrainConfig {
     /// Fraction of episodes whose label is visible; absent means the dataset's own split.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub label_fraction: Option<f64>,
+    /// Episodes held out of training for validation (seeded by the dataset's seed, so every
+    /// run on one dataset holds out the same ones); at most a fifth of the dataset.
+    #[serde(default = "default_val_episodes")]
+    pub val_episodes: usize,
+    /// Steps between validation passes (and after the last step).
+    #[serde(default = "default_val_every")]
+    pub val_every: usize,
+    /// Train on the exact left-right mirror of each sampled segment with probability 1/2
+    /// (frames, states, actions and the words left/right swapped).
+    #[serde(default)]
+    pub mirror: bool,
+}
+
+fn default_val_episodes() -> usize {
+    200
+}
+
+fn default_val_every() -> usize {
+    200
 }
 
 impl Config {
@@ -158,8 +184,8 @@ impl Config {
         );
         ensure!(m.action_range > 0.0, "action_range must be positive");
         ensure!(
-            m.memory >= 1 && m.video_max_len >= 1 && m.text_max_len >= 3,
-            "memory, video_max_len and text_max_len must be positive (text_max_len >= 3)"
+            m.video_max_len >= 1 && m.text_max_len >= 3,
+            "video_max_len and text_max_len must be positive (text_max_len >= 3)"
         );
         let t = &self.train;
         ensure!(
@@ -174,8 +200,8 @@ impl Config {
             "lr and warmup must be positive"
         );
         ensure!(
-            t.clip_norm > 0.0 && t.checkpoint_every >= 1,
-            "clip_norm and checkpoint_every must be positive"
+            t.clip_norm > 0.0 && t.checkpoint_every >= 1 && t.val_every >= 1,
+            "clip_norm, checkpoint_every and val_every must be positive"
         );
         Ok(())
     }
@@ -191,9 +217,53 @@ impl ModelConfig {
     pub fn patch_dim(&self) -> usize {
         self.patch_size * self.patch_size * 3
     }
+
+    /// Which of a video's `len` frames the posterior sees (see `posterior_frames`).
+    pub fn posterior_indices(&self, len: usize) -> Vec<usize> {
+        if self.posterior_frames == 0 {
+            return subsample(len, self.video_max_len);
+        }
+        spread(len, self.posterior_frames)
+    }
+}
+
+/// Exactly `count` indices spread evenly over `0..len`, first and last included (repeated
+/// when `len < count`).
+pub fn spread(len: usize, count: usize) -> Vec<usize> {
+    if count == 1 || len <= 1 {
+        return vec![0; count];
+    }
+    (0..count)
+        .map(|i| (i * (len - 1) + (count - 1) / 2) / (count - 1))
+        .collect()
+}
+
+/// Indices of at most `limit` frames spread evenly over `len` (all of them when `len <= limit`).
+pub fn subsample(len: usize, limit: usize) -> Vec<usize> {
+    if len <= limit {
+        return (0..len).collect();
+    }
+    (0..limit)
+        .map(|i| i * (len - 1) / (limit - 1).max(1))
+        .collect()
 }
 
 /// Collapses a multi-line message (toml, store errors) onto one line.
 pub(crate) fn one_line(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn posterior_frames_spread_over_the_whole_video_first_and_last_included() {
+        assert_eq!(spread(50, 8), vec![0, 7, 14, 21, 28, 35, 42, 49]);
+        assert_eq!(spread(3, 5), vec![0, 1, 1, 2, 2]);
+        assert_eq!(spread(1, 3), vec![0, 0, 0]);
+        assert_eq!(spread(9, 1), vec![0]);
+        assert_eq!(subsample(5, 8), vec![0, 1, 2, 3, 4]);
+        assert_eq!(subsample(9, 3), vec![0, 4, 8]);
+    }
 }

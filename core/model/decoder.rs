@@ -1,7 +1,8 @@
 //! The causal Transformer-XL decoder. Each layer caches the keys and values of the last
 //! `memory` steps, and every step attends to itself and that memory with a learned bias per
 //! head and relative distance. Training runs a whole segment as one chunk; inference runs
-//! chunks of one step, reusing the cache, so a step costs O(memory), not O(t).
+//! chunks of one step, reusing the cache, so a step costs O(memory), not O(t). With memory 0
+//! each step sees only its own observation (no history to copy the last action from).
 
 use burn::module::{Module, Param};
 use burn::nn::{LayerNorm, LayerNormConfig};
@@ -93,7 +94,9 @@ impl Decoder {
                 .attn
                 .attend(h, &kv, Some(bias), Some(mask.clone()));
             x = layer.block.feed_forward(x);
-            next.layers.push(self.keep_last(kv));
+            if self.memory > 0 {
+                next.layers.push(self.keep_last(kv));
+            }
         }
         (self.norm.forward(x), next)
     }

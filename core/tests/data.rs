@@ -257,3 +257,57 @@ fn a_truncated_or_missing_shard_is_an_error_naming_it() {
         "{err}"
     );
 }
+
+fn dir_bytes(dir: &Path) -> u64 {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().metadata().unwrap().len())
+        .sum()
+}
+
+#[test]
+fn state_only_shards_render_the_same_frames_as_stored_ones() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (stored, rendered) = (tmp.path().join("stored"), tmp.path().join("rendered"));
+    let config = small(10, 4);
+    generated(&stored, &config);
+    let state_only = GenConfig {
+        frames: groot_core::data::manifest::FrameStorage::Rendered,
+        ..config
+    };
+    let manifest = generated(&rendered, &state_only);
+    let (a, b) = (Dataset::open(&stored).unwrap(), Dataset::open(&rendered).unwrap());
+    for k in 0..manifest.episodes.len() {
+        let (x, y) = (a.episode(k).unwrap(), b.episode(k).unwrap());
+        assert!(y.rows.frames.is_empty(), "episode {k} stored frames");
+        assert_eq!(x.record, y.record);
+        assert_eq!(x.rows.states, y.rows.states);
+        for t in 0..=x.length() {
+            assert!(x.frame(t) == y.frame(t), "episode {k} frame {t}");
+        }
+    }
+    // Replay compares the rendered frames with the environment's, bit for bit.
+    assert_eq!(replay_all(&b, &|| {}).unwrap(), vec![]);
+    assert!(dir_bytes(&rendered) * 5 < dir_bytes(&stored));
+}
+
+#[test]
+fn replay_finds_a_state_only_episode_whose_state_was_altered() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("ds");
+    let config = GenConfig {
+        frames: groot_core::data::manifest::FrameStorage::Rendered,
+        ..small(5, 2)
+    };
+    let manifest = generated(&dir, &config);
+    let shard = dir.join(&manifest.shards[0].file);
+    let shape = Dataset::open(&dir).unwrap().shape();
+    let rows = manifest.shards[0].rows;
+    let mut all = groot_core::data::shard::Rows::read(&shard, rows, shape).unwrap();
+    // Move block 0 of episode 0's third state by 1 cm.
+    all.states[2 * shape.state_dim + 2] += 0.01;
+    all.write(&shard, shape).unwrap();
+    let mismatches = replay_all(&Dataset::open(&dir).unwrap(), &|| {}).unwrap();
+    assert_eq!(mismatches.len(), 1, "{mismatches:?}");
+    assert_eq!((mismatches[0].episode, mismatches[0].row), (0, 2));
+}

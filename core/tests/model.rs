@@ -152,6 +152,7 @@ fn batch(
                 episode,
                 start: 0,
                 len,
+                mirror: false,
             }
         })
         .collect();
@@ -462,4 +463,70 @@ fn bad_checkpoints_give_a_clear_error() {
     let e = error(Run::open(&run).unwrap().load_model(&Device::flex()));
     assert!(e.contains("missing weights"), "{e}");
     let _ = TrainState::default();
+}
+
+#[test]
+fn the_training_posterior_sees_what_encode_video_sees_of_the_whole_episode() {
+    let config = tiny();
+    assert!(config.model.posterior_frames > 0);
+    let device = Device::flex();
+    let corpus = corpus(&config);
+    let agent = agent(&config, model(&config, &device));
+    let episode = (0..corpus.len())
+        .find(|&e| corpus.episode(e).length() > config.train.segment + 4)
+        .unwrap();
+    // A segment from the middle: the posterior still sees the whole episode.
+    let segments = vec![Segment {
+        episode,
+        start: 3,
+        len: config.train.segment,
+        mirror: false,
+    }];
+    let eps = vec![0.0; config.model.z_dim];
+    let time = config.train.segment;
+    let batch = corpus.batch(segments, 0, &eps, time, &config.model, &device);
+    let (_, video, valid) = groot_core::train::objective::observe(agent.model(), &batch);
+    assert_eq!(video.dims()[1], config.model.posterior_frames);
+    let trained = values(agent.model().posterior(video, valid).mu);
+    let e = corpus.episode(episode);
+    let whole: Vec<Frame> = (0..=e.length()).map(|t| e.frame(t)).collect();
+    let evaluated = agent.encode_video(&whole).unwrap().mu;
+    let worst = trained
+        .iter()
+        .zip(&evaluated)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-5, "training and evaluation posteriors differ by {worst}");
+    // And it depends on the last frame, which no training window of round 1 showed it.
+    let mut changed = whole.clone();
+    *changed.last_mut().unwrap() = corpus.episode((episode + 1) % corpus.len()).frame(0);
+    assert_ne!(agent.encode_video(&changed).unwrap().mu, evaluated);
+}
+
+#[test]
+fn without_memory_each_step_sees_only_its_own_frame() {
+    let mut config = tiny();
+    config.model.memory = 0;
+    config.check().unwrap();
+    let corpus = corpus(&config);
+    let mut agent = agent(&config, model(&config, &Device::flex()));
+    let z = vec![0.3; config.model.z_dim];
+    let a = frames(&config, &corpus, 0, 8);
+    let mut b = a.clone();
+    b[3] = corpus.episode(2).frame(4);
+    let (la, lb) = (full_forward(&agent, &z, &a), full_forward(&agent, &z, &b));
+    let per_step = la.len() / 8;
+    assert_ne!(la[3 * per_step..4 * per_step], lb[3 * per_step..4 * per_step]);
+    assert_eq!(la[4 * per_step..], lb[4 * per_step..], "later steps do not see frame 3");
+    agent.reset(&z).unwrap();
+    let mut stepped = Vec::new();
+    for f in &a {
+        stepped.extend(agent.step(f).unwrap().log_probs.into_iter().flatten());
+    }
+    let worst = la
+        .iter()
+        .zip(&stepped)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-4, "stepping differs from the full forward by {worst}");
 }

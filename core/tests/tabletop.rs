@@ -93,27 +93,39 @@ fn resets_honour_language_table_constraints() {
         assert!(Rect::RESET.contains(scene.effector()), "seed {seed}");
         let blocks = &scene.state.blocks;
         assert_eq!(blocks.len(), 8);
+        // Distances are Language Table's, between block translations (Scene::position).
+        let positions: Vec<Vec2> = scene.positions().map(|(_, p)| p).collect();
         for (i, a) in blocks.iter().enumerate() {
             assert!(
                 Rect::RESET.contains(a.position),
                 "seed {seed}: block {i} outside"
             );
             assert!(
-                a.position.distance(scene.effector()) > EFFECTOR_DISTANCE,
+                positions[i].distance(scene.effector()) > EFFECTOR_DISTANCE,
                 "seed {seed}"
             );
             assert_eq!((a.linvel, a.angvel), (Vec2::ZERO, 0.0));
-            for b in &blocks[i + 1..] {
-                assert!(
-                    a.position.distance(b.position) > BLOCK_DISTANCE,
-                    "seed {seed}"
-                );
+            for b in &positions[i + 1..] {
+                assert!(positions[i].distance(*b) > BLOCK_DISTANCE, "seed {seed}");
             }
         }
-        assert!(!e.success(), "seed {seed}: {family} starts solved");
+        // Language Table's separate reset keeps starts that are already solved.
+        if family != Family::Separate {
+            assert!(!e.success(), "seed {seed}: {family} starts solved");
+        }
         assert_eq!(e.task().family(), family);
         assert!(!e.instruction().is_empty());
     }
+}
+
+#[test]
+fn some_separate_resets_start_solved_as_in_language_table() {
+    let mut e = env();
+    let solved = (0..400).find(|seed| {
+        e.reset(*seed, TaskSpec::Family(Family::Separate)).unwrap();
+        e.success()
+    });
+    assert!(solved.is_some(), "no separate reset in 400 starts solved");
 }
 
 #[test]

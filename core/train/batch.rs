@@ -5,8 +5,10 @@ use anyhow::ensure;
 use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 use crate::data::dataset::{Dataset, Episode};
+use crate::env::tabletop::mirror::{mirror_action, mirror_frame, mirror_instruction};
 use crate::model::backbone::patchify;
 use crate::model::{AXES, Bins, ModelConfig, Objective, WordPieces};
 use crate::seed::derive;
@@ -19,6 +21,8 @@ pub struct Corpus {
     episodes: Vec<Episode>,
     /// Word-piece ids of each episode's instruction.
     tokens: Vec<Vec<u32>>,
+    /// Word-piece ids of each instruction's left-right mirror (left and right swapped).
+    mirrored_tokens: Vec<Vec<u32>>,
     labeled: Vec<usize>,
     unlabeled: Vec<usize>,
 }
@@ -32,6 +36,8 @@ pub struct Segment {
     pub start: usize,
     /// Steps (actions) in the segment; the rest of the row is padding.
     pub len: usize,
+    /// Whether the segment is trained as its exact left-right mirror.
+    pub mirror: bool,
 }
 
 /// One batch, labeled segments first.
@@ -40,8 +46,12 @@ pub struct Batch {
     pub segments: Vec<Segment>,
     /// How many leading segments train through their label (L_lab).
     pub labeled: usize,
-    /// `[batch * time, patches, patch_dim]`.
+    /// `[batch * (time + posterior_frames), patches, patch_dim]`: every segment's `time`
+    /// frames, then every segment's posterior frames.
     pub patches: Tensor<3>,
+    /// Frames per segment the posterior sees (`ModelConfig::posterior_frames`), spread over
+    /// the whole episode; 0 when it sees the segment itself.
+    pub posterior_frames: usize,
     /// `[batch, time]`: false on padding.
     pub valid: Tensor<2, Bool>,
     /// `[batch, time]`: 1 where the step counts in BC.
@@ -90,6 +100,7 @@ impl Corpus {
         let mut corpus = Self {
             episodes: Vec::new(),
             tokens: Vec::new(),
+            mirrored_tokens: Vec::new(),
             labeled: Vec::new(),
             unlabeled: Vec::new(),
         };
@@ -100,9 +111,13 @@ impl Corpus {
                 "{}: episode {i} has no steps",
                 dataset.dir().display()
             );
+            let sentence = &episode.record.instruction;
             corpus
                 .tokens
-                .push(tokenizer.encode(&episode.record.instruction, model.text_max_len)?);
+                .push(tokenizer.encode(sentence, model.text_max_len)?);
+            corpus.mirrored_tokens.push(
+                tokenizer.encode(&mirror_instruction(sentence), model.text_max_len)?,
+            );
             if episode.record.labeled {
                 corpus.labeled.push(k)
             } else {
@@ -170,6 +185,21 @@ impl Corpus {
         time: usize,
         z_dim: usize,
     ) -> anyhow::Result<(Vec<Segment>, usize, Vec<f32>)> {
+        self.sample_mirrored(seed, step, objective, batch, time, z_dim, false)
+    }
+
+    /// [`Corpus::sample`], each segment mirrored with probability 1/2 when `mirror` is on.
+    #[allow(clippy::too_many_arguments)]
+    pub fn sample_mirrored(
+        &self,
+        seed: u64,
+        step: usize,
+        objective: Objective,
+        batch: usize,
+        time: usize,
+        z_dim: usize,
+        mirror: bool,
+    ) -> anyhow::Result<(Vec<Segment>, usize, Vec<f32>)> {
         let labeled = self.labeled_per_batch(objective, batch)?;
         let mut rng = ChaCha8Rng::seed_from_u64(derive(seed, STREAM_BATCH, step as u64));
         let mut segments = Vec::with_capacity(batch);
@@ -187,9 +217,16 @@ impl Corpus {
                 episode,
                 start,
                 len: time.min(length - start),
+                mirror: false,
             });
         }
         let eps = (0..batch * z_dim).map(|_| normal(&mut rng)).collect();
+        if mirror {
+            // Drawn after everything else, so turning mirroring on changes nothing but it.
+            for s in &mut segments {
+                s.mirror = rng.random::<bool>();
+            }
+        }
         Ok((segments, labeled, eps))
     }
 
@@ -204,37 +241,42 @@ impl Corpus {
         device: &Device,
     ) -> Batch {
         let n = segments.len();
-        let frame_len = model.image_size * model.image_size * 3;
-        let blank = vec![0u8; frame_len];
         let bins = Bins::of(model);
-        let mut frames: Vec<&[u8]> = Vec::with_capacity(n * time);
         let (mut valid, mut mask, mut actions) = (Vec::new(), Vec::new(), Vec::new());
-        for s in &segments {
+        // (segment, observation index) of every frame, policy frames first.
+        let mut rows: Vec<(usize, Option<usize>)> = Vec::with_capacity(n * time);
+        for (k, s) in segments.iter().enumerate() {
             let e = &self.episodes[s.episode];
             for t in 0..time {
                 let inside = t < s.len;
-                frames.push(if inside {
-                    row_frame(e, s.start + t, frame_len)
-                } else {
-                    &blank
-                });
+                rows.push((k, inside.then_some(s.start + t)));
                 valid.push(inside);
                 mask.push(if inside { 1.0f32 } else { 0.0 });
-                let a = if inside {
-                    e.action(s.start + t)
-                } else {
-                    [0.0; AXES]
+                let a = match (inside, s.mirror) {
+                    (false, _) => [0.0; AXES],
+                    (true, false) => e.action(s.start + t),
+                    (true, true) => mirror_action(e.action(s.start + t)),
                 };
                 actions.extend(a.iter().map(|&v| bins.index(v) as i64));
             }
         }
+        let posterior_frames = model.posterior_frames;
+        if posterior_frames > 0 {
+            for (k, s) in segments.iter().enumerate() {
+                let frames = self.episodes[s.episode].length() + 1;
+                rows.extend(model.posterior_indices(frames).into_iter().map(|t| (k, Some(t))));
+            }
+        }
+        let frames = self.frames(&segments, &rows, model.image_size);
+        let frames: Vec<&[u8]> = frames.iter().map(Vec::as_slice).collect();
         let patches = patchify(&frames, model.image_size, model.patch_size);
         Batch {
             labeled,
             patches: Tensor::from_data(
-                TensorData::new(patches, [n * time, model.patches(), model.patch_dim()]),
+                TensorData::new(patches, [rows.len(), model.patches(), model.patch_dim()]),
                 device,
             ),
+            posterior_frames,
             valid: Tensor::from_data(TensorData::new(valid, [n, time]), device),
             step_mask: Tensor::from_data(TensorData::new(mask, [n, time]), device),
             actions: Tensor::from_data(TensorData::new(actions, [n, time, AXES]), device),
@@ -242,6 +284,28 @@ impl Corpus {
             eps: Tensor::from_data(TensorData::new(eps.to_vec(), [n, model.z_dim]), device),
             segments,
         }
+    }
+
+    /// The RGB bytes of each (segment, observation) row: stored or rendered, mirrored where
+    /// the segment is (the image mirror of the recorded frame, exact by construction; the
+    /// physics is not mirror-exact under rapier, so mirrored episodes are never re-simulated),
+    /// blank for padding. Rendered in parallel.
+    fn frames(
+        &self,
+        segments: &[Segment],
+        rows: &[(usize, Option<usize>)],
+        size: usize,
+    ) -> Vec<Vec<u8>> {
+        rows.par_iter()
+            .map(|&(k, t)| match t {
+                None => vec![0u8; size * size * 3],
+                Some(t) => {
+                    let s = &segments[k];
+                    let frame = self.episodes[s.episode].frame(t);
+                    if s.mirror { mirror_frame(&frame).rgb } else { frame.rgb }
+                }
+            })
+            .collect()
     }
 
     fn text(
@@ -252,14 +316,17 @@ impl Corpus {
         if segments.is_empty() {
             return None;
         }
-        let len = segments
-            .iter()
-            .map(|s| self.tokens[s.episode].len())
-            .max()
-            .unwrap_or(1);
+        let tokens = |s: &Segment| {
+            if s.mirror {
+                &self.mirrored_tokens[s.episode]
+            } else {
+                &self.tokens[s.episode]
+            }
+        };
+        let len = segments.iter().map(|s| tokens(s).len()).max().unwrap_or(1);
         let (mut ids, mut valid) = (Vec::new(), Vec::new());
         for s in segments {
-            let t = &self.tokens[s.episode];
+            let t = tokens(s);
             for i in 0..len {
                 ids.push(t.get(i).map_or(0, |&v| v as i64));
                 valid.push(i < t.len());
@@ -278,10 +345,6 @@ fn uses_all(objective: Objective) -> bool {
         objective,
         Objective::NoLLab | Objective::SelfSupervised | Objective::Unconditioned
     )
-}
-
-fn row_frame(e: &Episode, t: usize, n: usize) -> &[u8] {
-    &e.rows.frames[t * n..(t + 1) * n]
 }
 
 /// A standard-normal draw (Box-Muller).

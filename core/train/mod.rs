@@ -5,7 +5,9 @@ pub mod batch;
 pub mod objective;
 pub mod optim;
 pub mod run;
+pub mod validate;
 
 pub use batch::{Batch, Corpus, Segment};
 pub use objective::{Terms, r_ratio, terms};
 pub use run::{StepMetrics, TrainOptions, train};
+pub use validate::{HeldOut, ValidationLine, read_validation};

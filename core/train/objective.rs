@@ -7,7 +7,7 @@
 //! The batch loss is the mean over its segments, so each objective is weighted by its share
 //! of the batch, which is the dataset's ratio (paper figure 3).
 
-use burn::tensor::Tensor;
+use burn::tensor::{Bool, Tensor};
 
 use super::batch::Batch;
 use crate::model::{Groot, Memory, Objective, TrainConfig};
@@ -48,12 +48,11 @@ pub struct Terms {
 /// Computes the objective on a batch.
 pub fn terms(model: &Groot, batch: &Batch, objective: Objective, train: &TrainConfig) -> Terms {
     let [n, _] = batch.valid.dims();
-    let tokens = model.observe(batch.patches.clone()); // [n * time, patches, d_model]
-    let video = Groot::video_tokens(tokens.clone(), n); // [n, time, d_model]
+    let (tokens, video, video_valid) = observe(model, batch);
     let (z, kl, align_nll) = if objective == Objective::Unconditioned {
         (batch.eps.zeros_like(), None, None)
     } else {
-        latents(model, batch, video, objective)
+        latents(model, batch, video, video_valid, objective)
     };
     let (log_probs, _) = model.policy(z, tokens, &Memory::default()); // [n, time, axes, bins]
     let bc = behaviour_cloning(log_probs, batch);
@@ -73,17 +72,35 @@ pub fn terms(model: &Groot, batch: &Batch, objective: Objective, train: &TrainCo
     }
 }
 
+/// One backbone pass over every frame of the batch: the policy's patch tokens
+/// `[n * time, patches, d_model]`, and the posterior's video tokens `[n, frames, d_model]`
+/// with their validity (the segment itself, or the frames spread over its episode).
+pub fn observe(model: &Groot, batch: &Batch) -> (Tensor<3>, Tensor<3>, Tensor<2, Bool>) {
+    let [n, time] = batch.valid.dims();
+    let tokens = model.observe(batch.patches.clone());
+    if batch.posterior_frames == 0 {
+        let video = Groot::video_tokens(tokens.clone(), n); // [n, time, d_model]
+        return (tokens, video, batch.valid.clone());
+    }
+    let [frames, patches, d] = tokens.dims();
+    let policy = tokens.clone().slice([0..n * time, 0..patches, 0..d]);
+    let video = Groot::video_tokens(tokens.slice([n * time..frames, 0..patches, 0..d]), n);
+    let valid = Tensor::<2, Bool>::full([n, batch.posterior_frames], true, &video.device());
+    (policy, video, valid)
+}
+
 /// z for every segment (label latents first), the KL of the unlabeled ones and the
 /// alignment NLL of the labeled ones.
 fn latents(
     model: &Groot,
     batch: &Batch,
     video: Tensor<3>,
+    video_valid: Tensor<2, Bool>,
     objective: Objective,
 ) -> (Tensor<2>, Option<Tensor<1>>, Option<Tensor<1>>) {
     let [n, time, d] = video.dims();
     let labeled = batch.labeled;
-    let posterior = model.posterior(video.clone(), batch.valid.clone());
+    let posterior = model.posterior(video.clone(), video_valid);
     let mut z = Vec::new();
     let mut align_nll = None;
     if let Some((ids, valid)) = &batch.text {
@@ -110,11 +127,15 @@ fn latents(
 
 /// Summed -log pi(a_t | o_<=t, z) over the valid steps and both axes: `[batch]`.
 pub fn behaviour_cloning(log_probs: Tensor<4>, batch: &Batch) -> Tensor<1> {
-    let picked = log_probs.gather(3, batch.actions.clone().unsqueeze_dim(3)); // [n, time, axes, 1]
-    let per_step = picked.sum_dims_squeeze::<2, usize>(&[2, 3]).neg(); // [n, time]
-    (per_step * batch.step_mask.clone())
+    (step_nll(log_probs, batch) * batch.step_mask.clone())
         .sum_dim(1)
         .squeeze_dim(1)
+}
+
+/// -log pi(a_t | o_<=t, z) of every step, both axes summed (padding included): `[batch, time]`.
+pub fn step_nll(log_probs: Tensor<4>, batch: &Batch) -> Tensor<2> {
+    let picked = log_probs.gather(3, batch.actions.clone().unsqueeze_dim(3)); // [n, time, axes, 1]
+    picked.sum_dims_squeeze::<2, usize>(&[2, 3]).neg()
 }
 
 /// R = BC / (BC + KL) of one segment: 0 is mechanical imitation, 1 posterior collapse.

@@ -12,6 +12,7 @@ use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
 use super::batch::Corpus;
+use super::validate::{HeldOut, VALIDATION_LOG, Validation};
 use super::objective::{Terms, r_ratio, terms};
 use super::optim::{adamw, clip_global_norm, learning_rate};
 use crate::data::dataset::Dataset;
@@ -77,8 +78,11 @@ pub fn train(
     if let Some(f) = config.train.label_fraction {
         dataset = dataset.with_label_fraction(f)?;
     }
-    let corpus = Corpus::load(&dataset, &run.tokenizer, &config.model)?;
+    let split = HeldOut::draw(&dataset, config.train.val_episodes);
+    split.write(&run.dir, &opts.data)?;
+    let corpus = Corpus::load_episodes(&dataset, &run.tokenizer, &config.model, &split.training)?;
     corpus.labeled_per_batch(config.train.objective, config.train.batch)?;
+    let validation = Validation::load(&dataset, &run, &split)?;
     let device = opts.device.clone().autodiff();
     device.seed(config.train.seed);
     let mut model = Groot::init(&config.model, run.tokenizer.vocab_size(), &device);
@@ -89,17 +93,19 @@ pub fn train(
         optimizer = load_optimizer(optimizer, &ckpt)?;
         state = read_state(&ckpt)?;
     }
-    let mut metrics = MetricsLog::open(&run.dir, state.step)?;
+    let mut metrics = MetricsLog::open(&run.dir, METRICS_FILE, state.step)?;
+    let mut val_log = MetricsLog::open(&run.dir, VALIDATION_LOG, state.step)?;
     let train = &config.train;
     while state.step < opts.steps {
         let started = Instant::now();
-        let (segments, labeled, eps) = corpus.sample(
+        let (segments, labeled, eps) = corpus.sample_mirrored(
             train.seed,
             state.step,
             train.objective,
             train.batch,
             train.segment,
             config.model.z_dim,
+            train.mirror,
         )?;
         let batch = corpus.batch(
             segments,
@@ -129,6 +135,11 @@ pub fn train(
         state.step += 1;
         state.samples += train.batch as u64;
         state.seconds += seconds;
+        if state.step % train.val_every == 0 || state.step == opts.steps {
+            for line in validation.score(&model, &corpus, config, state.step - 1, &opts.device) {
+                val_log.append(&line)?;
+            }
+        }
         if state.step % train.checkpoint_every == 0 || state.step == opts.steps {
             write_checkpoint(&run.dir, &model, Some(&optimizer), &state)?;
         }
@@ -225,14 +236,15 @@ fn prepare_run(opts: &TrainOptions) -> anyhow::Result<Run> {
     Run::open(out)
 }
 
-/// metrics.jsonl, cut back to the checkpoint's step on resume.
+/// A JSON-lines log of the run (metrics.jsonl, validation.jsonl), cut back to the
+/// checkpoint's step on resume.
 struct MetricsLog {
     file: std::fs::File,
 }
 
 impl MetricsLog {
-    fn open(run: &Path, step: usize) -> anyhow::Result<Self> {
-        let path = run.join(METRICS_FILE);
+    fn open(run: &Path, name: &str, step: usize) -> anyhow::Result<Self> {
+        let path = run.join(name);
         let old = std::fs::read_to_string(&path).unwrap_or_default();
         write_atomic(&path, metrics_before(&old, step).as_bytes())?;
         let file = std::fs::OpenOptions::new()
@@ -242,9 +254,8 @@ impl MetricsLog {
         Ok(Self { file })
     }
 
-    fn append(&mut self, line: &StepMetrics) -> anyhow::Result<()> {
-        writeln!(self.file, "{}", serde_json::to_string(line)?)
-            .context("metrics.jsonl: cannot write")
+    fn append(&mut self, line: &impl Serialize) -> anyhow::Result<()> {
+        writeln!(self.file, "{}", serde_json::to_string(line)?).context("run log: cannot write")
     }
 }
 

@@ -3,6 +3,9 @@
 //! Every shape is a polygon in the block's local frame, centred on its bounding box and
 //! scaled to Language Table's footprint. Non-convex shapes (moon, star) also come as a list
 //! of convex pieces, which is what the physics world collides with.
+//!
+//! Language Table's success tests read a block's translation, its mesh's origin; that is the
+//! bounding-box centre for every shape but the pentagon ([`Shape::origin`]).
 
 use rapier2d::glamx::Vec2;
 use serde::{Deserialize, Serialize};
@@ -139,6 +142,18 @@ impl Shape {
         fit_to_footprint(&unit, self.footprint())
     }
 
+    /// Language Table's mesh origin in the block's frame: the point its block translation
+    /// names, which every success test measures from. The bounding-box centre, except for
+    /// the pentagon, whose `pentagon.obj` spans z in [-0.023607, 0.017708] (apex to flat
+    /// side) with the origin at 0: 2.95 mm from the box's centre towards the flat side, which
+    /// our outline has at local -y (its apex points up).
+    pub fn origin(self) -> Vec2 {
+        match self {
+            Shape::Pentagon => Vec2::new(0.0, -PENTAGON_ORIGIN_OFFSET),
+            Shape::Cube | Shape::Moon | Shape::Star => Vec2::ZERO,
+        }
+    }
+
     /// Convex pieces whose union is the outline, each counter-clockwise.
     pub fn convex_pieces(self) -> Vec<Vec<Vec2>> {
         let outline = self.outline();
@@ -193,6 +208,9 @@ impl Block {
         self.shape().footprint().length() * 0.5
     }
 }
+
+/// How far the pentagon's mesh origin lies from its bounding-box centre, metres.
+const PENTAGON_ORIGIN_OFFSET: f32 = 0.002_95;
 
 /// `n` vertices on the unit circle, counter-clockwise, the first at angle `start`.
 fn regular_polygon(n: usize, radius: f32, start: f32) -> Vec<Vec2> {
@@ -367,6 +385,22 @@ mod tests {
         assert!(!is_convex_ccw(&Shape::Star.outline()));
         assert!(is_convex_ccw(&Shape::Cube.outline()));
         assert!(is_convex_ccw(&Shape::Pentagon.outline()));
+    }
+
+    #[test]
+    fn the_pentagon_origin_lies_towards_its_flat_side_and_other_origins_at_the_centre() {
+        for shape in [Shape::Moon, Shape::Cube, Shape::Star] {
+            assert_eq!(shape.origin(), Vec2::ZERO, "{shape:?}");
+        }
+        let outline = Shape::Pentagon.outline();
+        // The flat side is the edge whose two ends share the lowest y; the apex is opposite.
+        let lowest = outline.iter().map(|p| p.y).fold(f32::INFINITY, f32::min);
+        let flat: Vec<_> = outline.iter().filter(|p| p.y - lowest < 1e-6).collect();
+        assert_eq!(flat.len(), 2, "{outline:?}");
+        let origin = Shape::Pentagon.origin();
+        assert!((origin.length() - 0.00295).abs() < 1e-7, "{origin}");
+        let towards_flat = (*flat[0] + *flat[1]) * 0.5;
+        assert!(origin.normalize().dot(towards_flat.normalize()) > 0.999_999);
     }
 
     #[test]

@@ -7,6 +7,7 @@
 pub mod blocks;
 pub mod board;
 pub mod language;
+pub mod mirror;
 pub mod oracle;
 
 pub mod physics;

@@ -3,6 +3,7 @@
 use super::blocks::Block;
 use super::board::Rect;
 use super::physics::{BlockState, Physics, SimState};
+use super::scene::reference_position;
 use rand::Rng;
 use rapier2d::glamx::Vec2;
 use std::f32::consts::TAU;
@@ -26,7 +27,8 @@ fn uniform_in<R: Rng + ?Sized>(rect: Rect, rng: &mut R) -> Vec2 {
 }
 
 /// Draws the effector and then every block uniformly in the reset area with uniform yaw,
-/// keeping centres apart, blocks clear of the effector and of each other.
+/// keeping centres apart, blocks clear of the effector and of each other. The distances
+/// are Language Table's, between block translations ([`reference_position`]).
 pub fn sample_layout<R: Rng + ?Sized>(
     blocks: &[Block],
     physics: &Physics,
@@ -51,10 +53,12 @@ fn place_blocks<R: Rng + ?Sized>(
 ) -> Option<Vec<BlockState>> {
     let mut placed: Vec<BlockState> = Vec::with_capacity(blocks.len());
     for index in 0..blocks.len() {
+        let at = |i: usize, state: &BlockState| reference_position(blocks[i], state);
         let fits = |candidate: &BlockState| {
-            candidate.position.distance(effector) > EFFECTOR_DISTANCE
+            let origin = at(index, candidate);
+            origin.distance(effector) > EFFECTOR_DISTANCE
                 && placed.iter().enumerate().all(|(other, p)| {
-                    p.position.distance(candidate.position) > BLOCK_DISTANCE
+                    at(other, p).distance(origin) > BLOCK_DISTANCE
                         && physics.clearance(index, candidate, other, p) > BLOCK_CLEARANCE
                 })
         };

@@ -106,6 +106,28 @@ mod tests {
     }
 
     #[test]
+    fn a_pentagon_is_measured_from_its_mesh_origin_not_its_box_centre() {
+        // At yaw 0 the pentagon's mesh origin lies 2.95 mm below (-y) its box centre.
+        let task = BlockToBlock {
+            block: Block::RedPentagon,
+            target: Block::BlueCube,
+        };
+        let cube = Vec2::new(0.3, 0.0);
+        for (centre_y, expected) in [(0.0510, true), (-0.0490, false)] {
+            let (blocks, state) = layout(&[
+                (Block::RedPentagon, cube + Vec2::new(0.0, centre_y)),
+                (Block::BlueCube, cube),
+            ]);
+            let scene = Scene::new(&blocks, &state);
+            assert_eq!(
+                task.success(&scene, &scene),
+                expected,
+                "centre at {centre_y}"
+            );
+        }
+    }
+
+    #[test]
     fn resets_need_six_centimetres() {
         for (gap, expected) in [(0.0599, false), (0.0601, true)] {
             let (blocks, state) = scene_at(gap);

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 pub const CARDINAL_OFFSET: f32 = 0.08;
 /// Offset along each axis for a diagonal direction, metres.
 pub const DIAGONAL_OFFSET: f32 = 0.04;
-/// The moved block must come this close to the target segment, metres.
+/// The moved block must come this close to one of the target points, metres.
 pub const TARGET_DISTANCE: f32 = 0.04;
 /// The reference block may move at most this far from where it started, metres.
 pub const DRAGGED_THRESHOLD: f32 = 0.05;
@@ -20,6 +20,8 @@ pub const DRAGGED_THRESHOLD: f32 = 0.05;
 pub const SEGMENT_START: f32 = 0.5;
 /// ...to this one.
 pub const SEGMENT_END: f32 = 1.1;
+/// Evenly spaced points along the segment, ends included, that the test measures to.
+pub const TARGET_POINTS: usize = 10;
 /// (pair, direction) draws per layout (Language Table: 100).
 const TRIES: usize = 100;
 
@@ -59,7 +61,20 @@ impl BlockToBlockRelativeLocation {
         self.direction.grid() * magnitude
     }
 
-    /// The target segment for the table as it is now.
+    /// The target points for the table as it is now: [`TARGET_POINTS`] evenly spaced from
+    /// [`SEGMENT_START`] to [`SEGMENT_END`] times the offset from the reference block, as
+    /// Language Table's `np.linspace(minpoint, maxpoint, 10)`.
+    pub fn target_points(&self, now: &Scene) -> [Vec2; TARGET_POINTS] {
+        let anchor = now.position(self.target);
+        let offset = self.offset();
+        let last = (TARGET_POINTS - 1) as f32;
+        std::array::from_fn(|k| {
+            let fraction = SEGMENT_START + (SEGMENT_END - SEGMENT_START) * k as f32 / last;
+            anchor + offset * fraction
+        })
+    }
+
+    /// The segment the target points lie on, for the table as it is now.
     pub fn segment(&self, now: &Scene) -> (Vec2, Vec2) {
         let anchor = now.position(self.target);
         let offset = self.offset();
@@ -113,13 +128,6 @@ impl BlockToBlockRelativeLocation {
     }
 }
 
-/// Distance from `p` to the segment `a`-`b`.
-pub fn distance_to_segment(p: Vec2, (a, b): (Vec2, Vec2)) -> f32 {
-    let ab = b - a;
-    let t = ((p - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
-    p.distance(a + ab * t)
-}
-
 impl Objective for BlockToBlockRelativeLocation {
     fn moved_block(&self) -> Block {
         self.block
@@ -133,12 +141,19 @@ impl Objective for BlockToBlockRelativeLocation {
         now.position(self.target) + self.offset()
     }
 
+    /// Language Table's test: within [`TARGET_DISTANCE`] of one of the target points (not
+    /// of the segment between them), and the reference block moved at most
+    /// [`DRAGGED_THRESHOLD`] since reset.
     fn success(&self, now: &Scene, start: &Scene) -> bool {
-        let near = distance_to_segment(now.position(self.block), self.segment(now));
+        let block = now.position(self.block);
+        let near = self
+            .target_points(now)
+            .iter()
+            .any(|p| p.distance(block) < TARGET_DISTANCE);
         let dragged = now
             .position(self.target)
             .distance(start.position(self.target));
-        near < TARGET_DISTANCE && dragged <= DRAGGED_THRESHOLD
+        near && dragged <= DRAGGED_THRESHOLD
     }
 
     fn valid_start(&self, scene: &Scene) -> bool {
@@ -155,6 +170,8 @@ impl Objective for BlockToBlockRelativeLocation {
         format!("{verb} {block} {side} {target}")
     }
 
+    /// The capsule round the segment: a hair wider than the union of the discs round the
+    /// target points, which is what the test measures, but close enough to draw.
     fn region(&self, now: &Scene, _start: &Scene) -> Region {
         let (from, to) = self.segment(now);
         Region::Capsule {
@@ -198,17 +215,43 @@ mod tests {
     }
 
     #[test]
-    fn succeeds_within_four_centimetres_of_the_segment() {
-        // Left of the moon: the segment runs from y = -0.04 to y = -0.088.
+    fn target_points_run_evenly_from_half_to_one_point_one_times_the_offset() {
+        let (blocks, state) = layout(&[
+            (Block::GreenStar, Vec2::new(0.5, 0.2)),
+            (Block::RedMoon, ANCHOR),
+        ]);
+        let points = task(Direction::Left).target_points(&Scene::new(&blocks, &state));
+        for (k, p) in points.iter().enumerate() {
+            let y = -0.04 - 0.048 * k as f32 / 9.0;
+            assert!(p.distance(ANCHOR + Vec2::new(0.0, y)) < 1e-6, "{k}: {p}");
+        }
+    }
+
+    #[test]
+    fn succeeds_within_four_centimetres_of_a_target_point() {
+        // Left of the moon: the points run from y = -0.04 to y = -0.088, every 5.33 mm;
+        // the fourth is at y = -0.056.
         let d = Direction::Left;
         assert!(success(d, ANCHOR + Vec2::new(0.0, -0.06), ANCHOR));
-        assert!(success(d, ANCHOR + Vec2::new(0.0399, -0.06), ANCHOR));
-        assert!(!success(d, ANCHOR + Vec2::new(0.0401, -0.06), ANCHOR));
+        assert!(success(d, ANCHOR + Vec2::new(0.0399, -0.056), ANCHOR));
+        assert!(!success(d, ANCHOR + Vec2::new(0.0401, -0.056), ANCHOR));
         // Past the far end (1.1 x 0.08 = 0.088) by just under and just over 4 cm.
         assert!(success(d, ANCHOR + Vec2::new(0.0, -0.1279), ANCHOR));
         assert!(!success(d, ANCHOR + Vec2::new(0.0, -0.1281), ANCHOR));
         // The wrong side.
         assert!(!success(d, ANCHOR + Vec2::new(0.0, 0.06), ANCHOR));
+    }
+
+    #[test]
+    fn block_to_block_relative_measures_to_ten_points_of_the_segment() {
+        // 3.995 cm beside the segment: within 4 cm of a point opposite one, but not midway
+        // between two (2.67 mm along from each, so 4.004 cm from both).
+        let d = Direction::Left;
+        let beside = 0.03995;
+        assert!(success(d, ANCHOR + Vec2::new(beside, -0.056), ANCHOR));
+        let between = -0.056 - 0.048 / 18.0;
+        assert!(!success(d, ANCHOR + Vec2::new(beside, between), ANCHOR));
+        assert!(!success(d, ANCHOR + Vec2::new(-beside, between), ANCHOR));
     }
 
     #[test]
@@ -222,7 +265,7 @@ mod tests {
 
     #[test]
     fn the_segment_follows_the_reference_block() {
-        // Below the moon, 16.5 cm down: 3.15 cm past the far end once the moon has moved
+        // Below the moon, 16.5 cm down: 3.2 cm past the far end once the moon has moved
         // 4.5 cm down, 7.7 cm past it where the moon started.
         let star = ANCHOR + Vec2::new(0.165, 0.0);
         assert!(success(

@@ -110,8 +110,8 @@ pub trait Objective {
     fn valid_start(&self, scene: &Scene) -> bool;
     /// One instruction drawn from the family's templates and synonyms.
     fn instruction(&self, on_table: &[Block], rng: &mut dyn rand::RngCore) -> String;
-    /// Where the moved block's centre must be for success (for drawing; the success test
-    /// is the authority).
+    /// Where the moved block's [`Scene::position`] must be for success (for drawing; the
+    /// success test is the authority).
     fn region(&self, now: &Scene, start: &Scene) -> Region;
 }
 

@@ -86,11 +86,12 @@ impl Objective for Separate {
         now.position(self.block).distance(self.goal(now, start)) < TARGET_DISTANCE
     }
 
+    /// Language Table's separate reset asks only for a target on the board: a start that
+    /// already solves the task is kept (unlike the other families').
     fn valid_start(&self, scene: &Scene) -> bool {
         !self.from.is_empty()
             && !self.from.contains(&self.block)
             && inside_reset_bounds(self.goal(scene, scene))
-            && !self.success(scene, scene)
     }
 
     fn instruction(&self, on_table: &[Block], rng: &mut dyn rand::RngCore) -> String {
@@ -132,10 +133,17 @@ mod tests {
         }
     }
 
+    /// Where to put the pentagon's bounding-box centre (at yaw 0) for its mesh origin, the
+    /// point the test measures from, to be at `origin`.
+    fn pentagon_centre(origin: Vec2) -> Vec2 {
+        origin - crate::env::tabletop::blocks::Shape::Pentagon.origin()
+    }
+
     fn success_at(distance: f32) -> bool {
         let moon = Vec2::new(0.35, 0.0);
+        let origin = moon + Vec2::new(0.8, 0.6) * distance;
         let (blocks, state) = layout(&[
-            (Block::YellowPentagon, moon + Vec2::new(0.8, 0.6) * distance),
+            (Block::YellowPentagon, pentagon_centre(origin)),
             (Block::BlueMoon, moon),
         ]);
         let scene = Scene::new(&blocks, &state);
@@ -149,6 +157,24 @@ mod tests {
         assert!(success_at(0.1));
         assert!(success_at(0.1249));
         assert!(!success_at(0.1251));
+    }
+
+    #[test]
+    fn a_start_that_is_already_solved_is_kept() {
+        use crate::env::tabletop::tasks::{Family, Task};
+        // The pentagon sits 7.6 cm from the moon, inside 2.5 cm of the target 10 cm out.
+        let moon = Vec2::new(0.35, 0.0);
+        let (blocks, state) = layout(&[
+            (
+                Block::YellowPentagon,
+                pentagon_centre(moon + Vec2::new(0.0, 0.076)),
+            ),
+            (Block::BlueMoon, moon),
+        ]);
+        let scene = Scene::new(&blocks, &state);
+        let task = Task::sample(Family::Separate, &scene, &mut rng()).expect("a valid start");
+        assert_eq!(task, Task::Separate(pair_task()));
+        assert!(task.success(&scene, &scene));
     }
 
     #[test]

@@ -1,0 +1,160 @@
+//! Held-out validation (DESIGN §6): every run holds out episodes of its dataset (disjoint
+//! layouts), and every `val_every` steps scores them and a same-sized probe of its training
+//! episodes with the spectrum's measures: BC under the posterior, the prior, the sentence and
+//! a shuffled z, BC at t = 0, KL(posterior || prior) and KL(text || posterior).
+
+use std::path::Path;
+
+use anyhow::Context;
+use burn::module::Module;
+use burn::tensor::Device;
+use serde::{Deserialize, Serialize};
+
+use super::batch::Corpus;
+use crate::data::dataset::Dataset;
+use crate::data::split::validation_split;
+use crate::data::write::write_atomic;
+use crate::latent::spectrum::{SegmentPoint, SpectrumSummary, spectrum};
+use crate::model::checkpoint::Run;
+use crate::model::{Config, Groot};
+
+/// The file in a run directory that lists its held-out episodes.
+pub const HELD_OUT_FILE: &str = "validation.json";
+/// The run's validation log, one line per split and validation pass.
+pub const VALIDATION_LOG: &str = "validation.jsonl";
+/// Training episodes scored beside the held-out ones (at most).
+const TRAINING_PROBE: usize = 200;
+/// Segments per forward pass while scoring.
+const SCORE_BATCH: usize = 32;
+
+/// Which of a dataset's episodes a run trains on and which it holds out.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HeldOut {
+    /// The dataset directory, as given to `groot train`.
+    pub dataset: String,
+    /// Indices the run trains on.
+    #[serde(skip)]
+    pub training: Vec<usize>,
+    /// Indices it never trains on.
+    pub validation: Vec<usize>,
+}
+
+impl HeldOut {
+    /// The seeded split of `dataset` (see `data::split::validation_split`).
+    pub fn draw(dataset: &Dataset, count: usize) -> Self {
+        let (training, validation) =
+            validation_split(dataset.len(), count, dataset.manifest().seed);
+        Self {
+            dataset: dataset.dir().display().to_string(),
+            training,
+            validation,
+        }
+    }
+
+    /// Writes `validation.json` into the run directory.
+    pub fn write(&self, run: &Path, data: &Path) -> anyhow::Result<()> {
+        let me = Self {
+            dataset: data.display().to_string(),
+            ..self.clone()
+        };
+        write_atomic(&run.join(HELD_OUT_FILE), &serde_json::to_vec_pretty(&me)?)
+    }
+
+    /// The held-out episodes of a run, or None for a run trained before validation existed.
+    pub fn read(run: &Path) -> anyhow::Result<Option<Self>> {
+        let path = run.join(HELD_OUT_FILE);
+        if !path.exists() {
+            return Ok(None);
+        }
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("{}: cannot read", path.display()))?;
+        let held: Self = serde_json::from_str(&text)
+            .with_context(|| format!("{}: malformed", path.display()))?;
+        Ok(Some(held))
+    }
+}
+
+/// One line of validation.jsonl.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ValidationLine {
+    /// The 0-based index of the last training step taken (as in metrics.jsonl).
+    pub step: usize,
+    /// `validation` (held-out episodes) or `training` (a probe of the training episodes).
+    pub split: String,
+    /// Every scored segment.
+    pub all: SpectrumSummary,
+    /// Segments of episodes whose label is visible.
+    pub labeled: SpectrumSummary,
+    /// Segments of the others.
+    pub unlabeled: SpectrumSummary,
+}
+
+impl ValidationLine {
+    /// Summarises scored points.
+    pub fn of(step: usize, split: &str, points: &[SegmentPoint]) -> Self {
+        Self {
+            step,
+            split: split.into(),
+            all: SpectrumSummary::of(points),
+            labeled: SpectrumSummary::of(points.iter().filter(|p| p.labeled)),
+            unlabeled: SpectrumSummary::of(points.iter().filter(|p| !p.labeled)),
+        }
+    }
+}
+
+/// The held-out episodes in memory.
+pub struct Validation {
+    held_out: Option<Corpus>,
+}
+
+impl Validation {
+    /// Loads the held-out episodes (none when the split holds none out).
+    pub fn load(dataset: &Dataset, run: &Run, split: &HeldOut) -> anyhow::Result<Self> {
+        let held_out = if split.validation.is_empty() {
+            None
+        } else {
+            Some(Corpus::load_episodes(
+                dataset,
+                &run.tokenizer,
+                &run.config.model,
+                &split.validation,
+            )?)
+        };
+        Ok(Self { held_out })
+    }
+
+    /// Scores the held-out episodes and a probe of the training ones, on `device` (without
+    /// autodiff): their first segment each, as evaluation starts from a reset.
+    pub fn score(
+        &self,
+        model: &Groot,
+        training: &Corpus,
+        config: &Config,
+        step: usize,
+        device: &Device,
+    ) -> Vec<ValidationLine> {
+        let model = model.valid();
+        let len = config.train.segment;
+        let score = |corpus: &Corpus, episodes: &[usize]| {
+            spectrum(&model, &config.model, corpus, episodes, len, SCORE_BATCH, device)
+        };
+        let mut lines = Vec::new();
+        if let Some(held) = &self.held_out {
+            let all: Vec<usize> = (0..held.len()).collect();
+            lines.push(ValidationLine::of(step, "validation", &score(held, &all)));
+        }
+        let stride = training.len().div_ceil(TRAINING_PROBE).max(1);
+        let probe: Vec<usize> = (0..training.len()).step_by(stride).collect();
+        lines.push(ValidationLine::of(step, "training", &score(training, &probe)));
+        lines
+    }
+}
+
+/// Reads a run's validation.jsonl (lines that do not parse are skipped; none for old runs).
+pub fn read_validation(run: &Path) -> Vec<ValidationLine> {
+    std::fs::read_to_string(run.join(VALIDATION_LOG))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
