@@ -28,6 +28,10 @@ pub struct SliceArgs {
     /// How many leading episodes to copy.
     #[arg(long)]
     episodes: usize,
+    /// Copy the leading episodes that this run held out of training (its validation.json)
+    /// instead of the dataset's leading episodes.
+    #[arg(long, value_name = "RUN")]
+    held_out_of: Option<PathBuf>,
     /// Output directory (must not exist, unless --force).
     #[arg(long)]
     out: PathBuf,
@@ -89,7 +93,22 @@ fn slice(args: SliceArgs) -> anyhow::Result<()> {
         dataset.len(),
         args.episodes
     );
-    let indices: Vec<usize> = (0..args.episodes).collect();
+    let indices: Vec<usize> = match &args.held_out_of {
+        None => (0..args.episodes).collect(),
+        Some(run) => {
+            let held = groot_core::train::HeldOut::read(run)?.ok_or_else(|| {
+                anyhow::anyhow!("--held-out-of: {} has no validation.json", run.display())
+            })?;
+            anyhow::ensure!(
+                held.validation.len() >= args.episodes,
+                "--held-out-of: {} held out {} episodes, fewer than --episodes {}",
+                run.display(),
+                held.validation.len(),
+                args.episodes
+            );
+            held.validation[..args.episodes].to_vec()
+        }
+    };
     let manifest = groot_core::data::slice::slice(&dataset, &indices, &args.out, args.force)?;
     let labeled = manifest.episodes.iter().filter(|e| e.labeled).count();
     println!(
@@ -117,6 +136,8 @@ struct Summary {
     image_width: u32,
     image_height: u32,
     block_set: String,
+    /// Whether shards hold the frames (otherwise they are rendered from the states).
+    frames_stored: bool,
     control_hz: f32,
     label_fraction: f64,
     episodes: usize,
@@ -150,6 +171,7 @@ fn summarise(dataset: &Dataset) -> Summary {
         image_width: m.image.width,
         image_height: m.image.height,
         block_set: format!("{:?}", m.block_set).to_lowercase(),
+        frames_stored: m.frames == groot_core::data::manifest::FrameStorage::Stored,
         control_hz: m.control_hz,
         label_fraction: m.label_fraction,
         episodes: m.episodes.len(),
@@ -170,12 +192,13 @@ fn info(args: InfoArgs) -> anyhow::Result<()> {
     }
     println!("{}", s.dir);
     println!(
-        "  {} episodes, {} steps, {} frames of {}x{} RGB in {} shards; {} blocks, {} Hz",
+        "  {} episodes, {} steps, {} frames of {}x{} RGB ({}) in {} shards; {} blocks, {} Hz",
         s.episodes,
         s.steps,
         s.frames,
         s.image_width,
         s.image_height,
+        if s.frames_stored { "stored" } else { "rendered from states" },
         s.shards,
         s.block_set,
         s.control_hz

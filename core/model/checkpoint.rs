@@ -18,6 +18,7 @@ use super::Groot;
 use super::config::{Config, one_line};
 use super::text::{TOKENIZER_FILE, WordPieces};
 use crate::data::write::PendingDir;
+use crate::train::validate::{HELD_OUT_FILE, VALIDATION_LOG};
 
 /// The run's config.
 pub const CONFIG_FILE: &str = "config.toml";
@@ -276,8 +277,8 @@ fn first_mismatch(message: &str) -> Option<String> {
 }
 
 /// Copies a run's latest checkpoint into a new run directory for sharing: config,
-/// tokenizer, metrics and weights (in f16 when `half`), without the optimiser state, so it
-/// loads and steps but does not resume.
+/// tokenizer, metrics and validation logs, the held-out list, and weights (in f16 when
+/// `half`), without the optimiser state, so it loads and steps but does not resume.
 pub fn export(run: &Run, out: &Path, half: bool) -> anyhow::Result<TrainState> {
     let ckpt = run.require_checkpoint()?;
     let state = read_state(&ckpt)?;
@@ -291,6 +292,19 @@ pub fn export(run: &Run, out: &Path, half: bool) -> anyhow::Result<TrainState> {
             bytes = metrics_before(&String::from_utf8_lossy(&bytes), state.step).into_bytes();
         }
         pending.write_file(name, &bytes)?;
+    }
+    // Runs trained before held-out validation have neither file.
+    for name in [HELD_OUT_FILE, VALIDATION_LOG] {
+        let from = run.dir.join(name);
+        if let Ok(bytes) = std::fs::read(&from) {
+            let text = String::from_utf8_lossy(&bytes);
+            let kept = if name == VALIDATION_LOG {
+                metrics_before(&text, state.step)
+            } else {
+                text.into_owned()
+            };
+            pending.write_file(name, kept.as_bytes())?;
+        }
     }
     let inner = pending.path().join(CHECKPOINT_DIR);
     std::fs::create_dir(&inner).with_context(|| format!("{}: cannot create", inner.display()))?;

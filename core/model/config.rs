@@ -56,6 +56,12 @@ pub struct ModelConfig {
     /// both it had not after 1,200. Which of the two mattered was not measured.
     #[serde(default)]
     pub spatial_readout: bool,
+    /// Outputs of a linear head that predicts, from each frame's patch grid, the board
+    /// positions of the effector and of every block (2 + 2 x blocks: 18 for eight blocks);
+    /// 0 for none. An auxiliary loss, not in the paper: it gives the backbone a dense signal
+    /// about where things are, which behaviour cloning alone gives it slowly.
+    #[serde(default)]
+    pub state_targets: usize,
     /// Transformer-XL memory: each step attends to itself and this many previous steps (0:
     /// to itself only, a policy without history).
     pub memory: usize,
@@ -123,6 +129,10 @@ pub struct TrainConfig {
     /// Steps between validation passes (and after the last step).
     #[serde(default = "default_val_every")]
     pub val_every: usize,
+    /// Weight of the auxiliary state loss (summed squared error of the normalised positions
+    /// over a segment's steps) when the model has a state head.
+    #[serde(default = "default_state_weight")]
+    pub state_weight: f32,
     /// Train on the exact left-right mirror of each sampled segment with probability 1/2
     /// (frames, states, actions and the words left/right swapped).
     #[serde(default)]
@@ -131,6 +141,10 @@ pub struct TrainConfig {
 
 fn default_val_episodes() -> usize {
     200
+}
+
+fn default_state_weight() -> f32 {
+    1.0
 }
 
 fn default_val_every() -> usize {

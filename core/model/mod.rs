@@ -43,6 +43,7 @@ pub struct Groot {
     pre_fusion: PreFusion,
     decoder: Decoder,
     action_head: ActionHead,
+    state_head: Option<burn::nn::Linear>,
 }
 
 impl Groot {
@@ -57,7 +58,22 @@ impl Groot {
             pre_fusion: PreFusion::new(config, device),
             decoder: Decoder::new(config, device),
             action_head: ActionHead::new(config, device),
+            state_head: (config.state_targets > 0).then(|| {
+                burn::nn::LinearConfig::new(config.patches() * d, config.state_targets)
+                    .init(device)
+            }),
         }
+    }
+
+    /// The auxiliary state head's prediction of each frame's normalised positions (see
+    /// `ModelConfig::state_targets`), when the model has one.
+    ///
+    /// # Shapes
+    /// - patch_tokens: `[frames, patches, d_model]` -> `[frames, state_targets]`
+    pub fn predict_state(&self, patch_tokens: Tensor<3>) -> Option<Tensor<2>> {
+        let head = self.state_head.as_ref()?;
+        let [frames, patches, d] = patch_tokens.dims();
+        Some(head.forward(patch_tokens.reshape([frames, patches * d])))
     }
 
     /// Patch tokens x^o of each frame.

@@ -530,3 +530,65 @@ fn without_memory_each_step_sees_only_its_own_frame() {
         .fold(0.0f32, f32::max);
     assert!(worst < 1e-4, "stepping differs from the full forward by {worst}");
 }
+
+#[test]
+fn state_targets_are_normalised_board_positions_that_mirror_with_the_segment() {
+    let mut config = tiny();
+    config.model.state_targets = 18;
+    let device = Device::flex();
+    let corpus = corpus(&config);
+    let segment = |mirror| Segment {
+        episode: 0,
+        start: 1,
+        len: 2,
+        mirror,
+    };
+    let eps = vec![0.0; 2 * config.model.z_dim];
+    let segments = vec![segment(false), segment(true)];
+    let batch = corpus.batch(segments, 0, &eps, 2, &config.model, &device);
+    let t = values(batch.state_targets.unwrap()); // [2 segments * 2 steps, 18]
+    assert_eq!(t.len(), 4 * 18);
+    let s = corpus.episode(0).state(1).unwrap();
+    assert!((t[0] - (s.effector.x - 0.375) / 0.225).abs() < 1e-6);
+    assert!((t[1] - s.effector.y / 0.3048).abs() < 1e-6);
+    let b = s.blocks[7].position;
+    assert!((t[16] - (b.x - 0.375) / 0.225).abs() < 1e-6);
+    assert!((t[17] - b.y / 0.3048).abs() < 1e-6);
+    // The mirrored segment's first step: x kept, y negated.
+    let m = &t[2 * 18..3 * 18];
+    assert!(m.iter().zip(&t[..18]).enumerate().all(|(k, (a, b))| if k % 2 == 0 {
+        a == b
+    } else {
+        *a == -b
+    }));
+    // A head sized for another table is refused when the corpus loads.
+    config.model.state_targets = 10;
+    let data = Dataset::open(dataset()).unwrap();
+    let err = match Corpus::load(&data, &tokenizer(), &config.model) {
+        Ok(_) => panic!("a 10-output state head loaded on an eight-block dataset"),
+        Err(e) => e.to_string(),
+    };
+    assert!(err.contains("state_targets is 10") && err.contains("18"), "{err}");
+}
+
+#[test]
+fn the_state_loss_trains_the_backbone_and_its_head() {
+    let mut config = tiny();
+    config.model.state_targets = 18;
+    let device = Device::flex().autodiff();
+    let model = model(&config, &device);
+    let corpus = corpus(&config);
+    let batch = batch(&config, &corpus, 2, &device);
+    let out = terms(&model, &batch, Objective::Full, &config.train);
+    let grads = out.state.unwrap().sum().backward();
+    let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
+    let total = |prefix: &str| {
+        norms
+            .iter()
+            .filter(|(p, _)| p.starts_with(prefix))
+            .map(|(_, n)| n)
+            .sum::<f32>()
+    };
+    assert!(total("backbone") > 0.0 && total("state_head") > 0.0, "{norms:?}");
+    assert_eq!(total("decoder"), 0.0, "the state head reads frames, not the policy");
+}

@@ -8,10 +8,16 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use crate::data::dataset::{Dataset, Episode};
+use crate::env::tabletop::board::{X_MAX, X_MIN, Y_MAX};
+use crate::env::tabletop::physics::BLOCK_STATE_LEN;
 use crate::env::tabletop::mirror::{mirror_action, mirror_frame, mirror_instruction};
 use crate::model::backbone::patchify;
 use crate::model::{AXES, Bins, ModelConfig, Objective, WordPieces};
 use crate::seed::derive;
+
+/// The board's middle and half-height along x, for the state targets.
+const BOARD_X_MID: f32 = (X_MIN + X_MAX) / 2.0;
+const BOARD_X_HALF: f32 = (X_MAX - X_MIN) / 2.0;
 
 /// Seed stream of batch sampling.
 const STREAM_BATCH: u64 = 0xba7c;
@@ -62,6 +68,9 @@ pub struct Batch {
     pub text: Option<(Tensor<2, Int>, Tensor<2, Bool>)>,
     /// `[batch, z_dim]` standard-normal noise for the reparameterised samples.
     pub eps: Tensor<2>,
+    /// `[batch * time, state_targets]`: the normalised board positions of each policy
+    /// frame's effector and blocks, when the model has a state head.
+    pub state_targets: Option<Tensor<2>>,
 }
 
 impl Corpus {
@@ -96,6 +105,13 @@ impl Corpus {
             !indices.is_empty(),
             "{}: no episodes to load",
             dataset.dir().display()
+        );
+        let positions = 2 * (1 + (shape.state_dim - 2) / BLOCK_STATE_LEN);
+        ensure!(
+            model.state_targets == 0 || model.state_targets == positions,
+            "{}: the config's state_targets is {}, this dataset's effector and blocks make {positions}",
+            dataset.dir().display(),
+            model.state_targets
         );
         let mut corpus = Self {
             episodes: Vec::new(),
@@ -267,6 +283,8 @@ impl Corpus {
                 rows.extend(model.posterior_indices(frames).into_iter().map(|t| (k, Some(t))));
             }
         }
+        let state_targets = (model.state_targets > 0)
+            .then(|| self.state_targets(&segments, time, model.state_targets, device));
         let frames = self.frames(&segments, &rows, model.image_size);
         let frames: Vec<&[u8]> = frames.iter().map(Vec::as_slice).collect();
         let patches = patchify(&frames, model.image_size, model.patch_size);
@@ -282,8 +300,39 @@ impl Corpus {
             actions: Tensor::from_data(TensorData::new(actions, [n, time, AXES]), device),
             text: self.text(&segments[..labeled], device),
             eps: Tensor::from_data(TensorData::new(eps.to_vec(), [n, model.z_dim]), device),
+            state_targets,
             segments,
         }
+    }
+
+    /// Effector then blocks, (x, y) each, scaled to [-1, 1] over the board; y negated for
+    /// mirrored segments; zeros on padding (masked out of the loss).
+    fn state_targets(
+        &self,
+        segments: &[Segment],
+        time: usize,
+        count: usize,
+        device: &Device,
+    ) -> Tensor<2> {
+        let mut out = Vec::with_capacity(segments.len() * time * count);
+        for s in segments {
+            let e = &self.episodes[s.episode];
+            for t in 0..time {
+                let state = (t < s.len).then(|| e.state(s.start + t).ok()).flatten();
+                let mut row = vec![0.0f32; count];
+                if let Some(state) = state {
+                    let points = std::iter::once(state.effector)
+                        .chain(state.blocks.iter().map(|b| b.position));
+                    for (k, p) in points.take(count / 2).enumerate() {
+                        let y = if s.mirror { -p.y } else { p.y };
+                        row[2 * k] = (p.x - BOARD_X_MID) / BOARD_X_HALF;
+                        row[2 * k + 1] = y / Y_MAX;
+                    }
+                }
+                out.extend(row);
+            }
+        }
+        Tensor::from_data(TensorData::new(out, [segments.len() * time, count]), device)
     }
 
     /// The RGB bytes of each (segment, observation) row: stored or rendered, mirrored where

@@ -43,6 +43,8 @@ pub struct Terms {
     pub kl: Option<Tensor<1>>,
     /// Alignment NLL of each labeled segment (segments `..labeled`).
     pub align_nll: Option<Tensor<1>>,
+    /// Summed squared error of the state head over each segment's steps, when it has one.
+    pub state: Option<Tensor<1>>,
 }
 
 /// Computes the objective on a batch.
@@ -54,6 +56,7 @@ pub fn terms(model: &Groot, batch: &Batch, objective: Objective, train: &TrainCo
     } else {
         latents(model, batch, video, video_valid, objective)
     };
+    let state = state_error(model, &tokens, batch);
     let (log_probs, _) = model.policy(z, tokens, &Memory::default()); // [n, time, axes, bins]
     let bc = behaviour_cloning(log_probs, batch);
     // The mean over segments of each segment's L_dem or L_lab.
@@ -64,12 +67,26 @@ pub fn terms(model: &Groot, batch: &Batch, objective: Objective, train: &TrainCo
     if let Some(kl) = &kl {
         total = total + kl.clone().sum().mul_scalar(train.beta1);
     }
+    if let Some(state) = &state {
+        total = total + state.clone().sum().mul_scalar(train.state_weight);
+    }
     Terms {
         loss: total.div_scalar(n as f32),
         bc,
         kl,
         align_nll,
+        state,
     }
+}
+
+/// The auxiliary state loss (not in the paper): per segment, the squared error of the
+/// predicted normalised positions summed over its valid steps, `[batch]`.
+fn state_error(model: &Groot, tokens: &Tensor<3>, batch: &Batch) -> Option<Tensor<1>> {
+    let targets = batch.state_targets.clone()?;
+    let predicted = model.predict_state(tokens.clone())?; // [n * time, targets]
+    let [n, time] = batch.valid.dims();
+    let per_frame = (predicted - targets).square().sum_dim(1).reshape([n, time]);
+    Some((per_frame * batch.step_mask.clone()).sum_dim(1).squeeze_dim(1))
 }
 
 /// One backbone pass over every frame of the batch: the policy's patch tokens

@@ -57,6 +57,9 @@ pub struct StepMetrics {
     pub r: Option<f32>,
     /// Mean alignment NLL of the labeled segments.
     pub align_nll: Option<f32>,
+    /// Mean squared error of the state head per step (sum over its outputs), when it has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_mse: Option<f32>,
     /// Learning rate used for this step.
     pub lr: f64,
     /// Global gradient norm before clipping.
@@ -187,6 +190,10 @@ fn summarise(
         kl: kl.as_deref().map(mean),
         r,
         align_nll: terms.align_nll.as_ref().map(|a| mean(&values(a))),
+        state_mse: terms
+            .state
+            .as_ref()
+            .map(|s| values(s).iter().sum::<f32>() / steps.max(1) as f32),
         lr,
         grad_norm,
         samples_per_s: samples_per_s as f32,
