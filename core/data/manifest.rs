@@ -20,6 +20,26 @@ pub const VERSION: u32 = 1;
 pub const GENERATOR_VERSION: &str =
     concat!("groot-tabletop-oracle/", env!("CARGO_PKG_VERSION"), "+lt2");
 
+/// The largest frame side a manifest may declare (the paper's 224 with room to spare).
+pub const MAX_IMAGE_SIDE: u32 = 4096;
+/// The most steps an episode may claim (evaluation stops at 200).
+pub const MAX_EPISODE_STEPS: usize = 100_000;
+
+/// A shard's file name must name a file inside the dataset directory: one plain path
+/// component, no `..`, no absolute path, no separators.
+pub fn check_shard_name(name: &str) -> anyhow::Result<()> {
+    let plain = !name.is_empty()
+        && name != "."
+        && name != ".."
+        && !name.contains(['/', '\\', '\0'])
+        && !name.starts_with('.');
+    ensure!(
+        plain,
+        "shard file '{name}' is not a plain file name inside the dataset directory"
+    );
+    Ok(())
+}
+
 /// Frame size.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -233,6 +253,15 @@ impl Manifest {
             self.image.width > 0 && self.image.height > 0,
             "image size is zero"
         );
+        ensure!(
+            self.image.width <= MAX_IMAGE_SIDE && self.image.height <= MAX_IMAGE_SIDE,
+            "image size {}x{} is over the {MAX_IMAGE_SIDE}-pixel limit",
+            self.image.width,
+            self.image.height
+        );
+        for shard in &self.shards {
+            check_shard_name(&shard.file)?;
+        }
         let (action, state) = Self::specs(&self.tabletop_config());
         ensure!(
             self.action.dim == action.dim,
@@ -256,6 +285,11 @@ impl Manifest {
     fn validate_episode(&self, i: usize, e: &EpisodeRecord) -> anyhow::Result<()> {
         ensure!(e.index == i, "episode {i} says its index is {}", e.index);
         ensure!(
+            e.length <= MAX_EPISODE_STEPS,
+            "episode {i} claims {} steps, more than the {MAX_EPISODE_STEPS} any episode may have",
+            e.length
+        );
+        ensure!(
             e.family == e.task.family(),
             "episode {i}: family {} but a {} task",
             e.family,
@@ -268,11 +302,12 @@ impl Manifest {
                 self.shards.len()
             )
         })?;
+        let end = e.offset.checked_add(e.rows());
         ensure!(
-            e.offset + e.rows() <= shard.rows,
+            end.is_some_and(|end| end <= shard.rows),
             "episode {i} needs rows {}..{} but {} has {}",
             e.offset,
-            e.offset + e.rows(),
+            end.map_or("overflow".into(), |end| end.to_string()),
             shard.file,
             shard.rows
         );

@@ -106,18 +106,17 @@ impl Rows {
         count: usize,
     ) -> anyhow::Result<Rows> {
         ensure!(
-            start + count <= rows,
-            "{}: rows {start}..{} asked of {rows}",
-            path.display(),
-            start + count
+            start.checked_add(count).is_some_and(|end| end <= rows),
+            "{}: rows {start}..+{count} asked of {rows}",
+            path.display()
         );
-        let mut file = std::fs::File::open(path)
-            .with_context(|| format!("{}: missing shard", path.display()))?;
+        let mut file = open_regular(path)?;
         let header = Header::read(&mut file, path)?;
         let dims = shape.dims(rows);
         let mut read = |name: &str, row_bytes: usize| -> anyhow::Result<Vec<u8>> {
             let (dtype, at) = (dims[name].0, header.locate(name, path)?);
             header.check(name, dtype, &dims[name].1, path)?;
+            // Within the tensor, which Header::check put inside the file: no overflow.
             let mut bytes = vec![0u8; count * row_bytes];
             file.seek(SeekFrom::Start(
                 header.data_start + at + (start * row_bytes) as u64,
@@ -146,8 +145,7 @@ impl Rows {
 /// Checks a shard's header against `rows` and `shape`, and its length against the header,
 /// without reading the tensors.
 pub fn check(path: &Path, rows: usize, shape: RowShape) -> anyhow::Result<()> {
-    let mut file =
-        std::fs::File::open(path).with_context(|| format!("{}: missing shard", path.display()))?;
+    let mut file = open_regular(path)?;
     let header = Header::read(&mut file, path)?;
     for (name, (dtype, dims)) in shape.dims(rows) {
         header.locate(name, path)?;
@@ -174,6 +172,19 @@ impl RowShape {
         }
         dims
     }
+}
+
+/// Opens a shard only if it is a regular file (not a FIFO, device or link, which could block
+/// or reach outside the dataset).
+fn open_regular(path: &Path) -> anyhow::Result<std::fs::File> {
+    let meta = std::fs::symlink_metadata(path)
+        .with_context(|| format!("{}: missing shard", path.display()))?;
+    ensure!(
+        meta.file_type().is_file(),
+        "{}: not a regular file",
+        path.display()
+    );
+    std::fs::File::open(path).with_context(|| format!("{}: cannot open shard", path.display()))
 }
 
 /// A safetensors header, read without the tensors.
@@ -220,6 +231,21 @@ impl Header {
                 ))
             })
             .collect::<anyhow::Result<_>>()?;
+        let data = len - 8 - n;
+        for (name, t) in &tensors {
+            let (begin, end) = t.data_offsets;
+            ensure!(
+                begin <= end,
+                "{}: not a valid safetensors file (tensor '{name}' lies outside the data)",
+                path.display()
+            );
+            ensure!(
+                end <= data,
+                "{}: not a valid safetensors file (truncated shard: {len} bytes, tensor '{name}' needs {})",
+                path.display(),
+                (8 + n).saturating_add(end)
+            );
+        }
         let end = tensors
             .values()
             .map(|t| t.data_offsets.1)
@@ -256,9 +282,11 @@ impl Header {
                 dims
             );
         }
-        let bytes = dims.iter().product::<usize>() * dtype.bitsize() / 8;
+        let bytes = dims
+            .iter()
+            .try_fold(dtype.bitsize() / 8, |acc, &d| acc.checked_mul(d));
         ensure!(
-            t.data_offsets.1 - t.data_offsets.0 == bytes as u64,
+            bytes.is_some_and(|b| t.data_offsets.1 - t.data_offsets.0 == b as u64),
             "{}: tensor '{name}' has the wrong byte count",
             path.display()
         );
@@ -362,6 +390,48 @@ mod tests {
         assert_eq!(back.actions, rows(4).actions);
         let err = Rows::read(&path, 4, SHAPE).unwrap_err().to_string();
         assert!(err.contains("no tensor 'frames'"), "{err}");
+    }
+
+    /// A safetensors file with `header` (JSON) and `data` bytes.
+    fn crafted(path: &Path, header: &str, data: usize) {
+        let mut bytes = (header.len() as u64).to_le_bytes().to_vec();
+        bytes.extend(header.as_bytes());
+        bytes.extend(vec![0u8; data]);
+        std::fs::write(path, bytes).unwrap();
+    }
+
+    #[test]
+    fn a_shape_whose_byte_count_wraps_or_a_tensor_outside_the_data_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.safetensors");
+        let shape = RowShape {
+            width: 2147483648,
+            height: 2147483648,
+            action_dim: 2,
+            state_dim: 3,
+            frames: true,
+        };
+        let h = r#"{"frames":{"dtype":"U8","shape":[4,2147483648,2147483648,3],"data_offsets":[0,0]},"actions":{"dtype":"F32","shape":[4,2],"data_offsets":[0,32]},"rewards":{"dtype":"F32","shape":[4],"data_offsets":[32,48]},"states":{"dtype":"F32","shape":[4,3],"data_offsets":[48,96]}}"#;
+        crafted(&path, h, 96);
+        let err = Rows::read(&path, 4, shape).unwrap_err().to_string();
+        assert!(err.contains("wrong byte count"), "{err}");
+        let backwards = h.replace("[32,48]", "[48,32]");
+        crafted(&path, &backwards, 96);
+        let err = check(&path, 4, SHAPE).unwrap_err().to_string();
+        assert!(err.contains("outside the data"), "{err}");
+    }
+
+    #[test]
+    fn a_shard_that_is_not_a_regular_file_is_refused_without_blocking() {
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("fifo.safetensors");
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+        if made.map(|s| s.success()).unwrap_or(false) {
+            let err = check(&fifo, 1, SHAPE).unwrap_err().to_string();
+            assert!(err.contains("not a regular file"), "{err}");
+        }
+        let err = check(Path::new("/dev/zero"), 1, SHAPE).unwrap_err().to_string();
+        assert!(err.contains("not a regular file"), "{err}");
     }
 
     #[test]

@@ -238,6 +238,26 @@ fn a_manifest_that_disagrees_with_its_shards_is_an_error() {
 }
 
 #[test]
+fn a_hostile_manifest_is_refused_before_anything_is_allocated_or_opened() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("ds");
+    let manifest = generated(&dir, &small(4, 6));
+    let refused = |edit: &dyn Fn(&mut Manifest), says: &str| {
+        let mut m = manifest.clone();
+        edit(&mut m);
+        std::fs::write(dir.join(MANIFEST), serde_json::to_vec(&m).unwrap()).unwrap();
+        let err = error(Dataset::open(&dir));
+        assert!(err.contains(says), "expected '{says}': {err}");
+    };
+    refused(&|m| m.episodes[1].length = usize::MAX, "more than the 100000");
+    refused(&|m| m.episodes[1].offset = usize::MAX, "overflow");
+    refused(&|m| m.image.width = 65536, "over the 4096-pixel limit");
+    for name in ["../../etc/passwd", "/etc/passwd", "..", "sub/episodes.safetensors", ".hidden"] {
+        refused(&|m| m.shards[0].file = name.into(), "not a plain file name");
+    }
+}
+
+#[test]
 fn a_truncated_or_missing_shard_is_an_error_naming_it() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("ds");
