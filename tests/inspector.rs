@@ -182,7 +182,7 @@ fn every_open_checkpoint_gets_a_spectrum_side_by_side() {
     // The copy holds the same weights, so the same numbers.
     assert_eq!(scores[0].points, scores[1].points);
     assert!(
-        h.query_all_by_label("copy @ 4000").count() >= 2,
+        h.query_all_by_label("copy @ 1500").count() >= 2,
         "a column and a curve for the copy"
     );
 }
@@ -255,11 +255,18 @@ fn hovering_a_marker_and_using_its_clip_instructs_the_rollout() {
 
 #[test]
 fn a_dataset_segment_becomes_the_rollout_instruction() {
+    let data = groot_core::data::Dataset::open(&demo_paths()[1]).unwrap();
+    let record = &data.manifest().episodes[2];
+    let segment = groot_core::model::checkpoint::Run::open(&demo_paths()[0])
+        .unwrap()
+        .config
+        .train
+        .segment;
+    let expected = format!("video: episode 2 [0, {})", record.length.min(segment));
     let mut h = harness(&demo_paths());
     h.state_mut().tab = Tab::Browser;
     h.step();
-    h.get_by_label_contains("slide the blue cube to the right somewhat")
-        .click();
+    h.get_by_label_contains(&record.instruction).click();
     h.step();
     headless::settle(&mut h).unwrap();
     assert_eq!(h.state().browser.selected, Some(2));
@@ -272,7 +279,7 @@ fn a_dataset_segment_becomes_the_rollout_instruction() {
         record
             .header
             .instruction
-            .starts_with("video: episode 2 [0, 10)"),
+            .starts_with(&expected),
         "{}",
         record.header.instruction
     );

@@ -396,11 +396,12 @@ fn a_resumed_run_continues_the_same_loss_curve() {
 
 #[test]
 fn a_saved_and_loaded_checkpoint_gives_identical_outputs() {
-    let turn = seeding();
+    // Held to the end: loading a run initialises a model first, which draws from burn's
+    // global generator and would race a seeded run in another test.
+    let _turn = seeding();
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("run");
     train(&train_options(&run, 3, false), |_| {}).unwrap();
-    drop(turn);
     let corpus = corpus(&tiny());
     let video = frames(&tiny(), &corpus, 0, 6);
     let mut a = Agent::load(&run).unwrap();
