@@ -398,7 +398,7 @@ fn a_resumed_run_continues_the_same_loss_curve() {
 fn a_saved_and_loaded_checkpoint_gives_identical_outputs() {
     // Held to the end: loading a run initialises a model first, which draws from burn's
     // global generator and would race a seeded run in another test.
-    let _turn = seeding();
+    let turn = seeding();
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("run");
     train(&train_options(&run, 3, false), |_| {}).unwrap();
@@ -413,6 +413,7 @@ fn a_saved_and_loaded_checkpoint_gives_identical_outputs() {
     for f in &video {
         assert_eq!(a.step(f).unwrap(), b.step(f).unwrap());
     }
+    drop(turn); // model() takes its own turn
     // And the loaded weights are the trained ones, not a fresh initialisation.
     let fresh = agent(&tiny(), model(&tiny(), &Device::flex()));
     assert_ne!(fresh.encode_video(&video).unwrap(), z);
