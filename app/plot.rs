@@ -114,7 +114,10 @@ pub fn curves(runs: &[RunLogs]) -> RgbImage {
     labels.extend(panel(&mut pixmap, origin(5), title, baselines(runs)));
     let mut image = to_rgb(&pixmap);
     legend(&mut image, runs);
-    let (x, y) = (PANEL_W as f32 + MARGIN_L + 8.0, (TITLE_H + 2 * PANEL_H) as f32 + MARGIN_T + 4.0);
+    let (x, y) = (
+        PANEL_W as f32 + MARGIN_L + 8.0,
+        (TITLE_H + 2 * PANEL_H) as f32 + MARGIN_T + 4.0,
+    );
     for (k, (name, colour, _)) in BASELINES.iter().enumerate() {
         text::draw(&mut image, name, x + 110.0 * k as f32, y, 14.0, *colour);
     }
@@ -181,7 +184,12 @@ fn baselines(runs: &[RunLogs]) -> Vec<Line> {
 
 type Label = (String, f32, f32, f32);
 
-fn panel(pixmap: &mut Pixmap, (ox, oy): (u32, u32), title: &str, mut lines: Vec<Line>) -> Vec<Label> {
+fn panel(
+    pixmap: &mut Pixmap,
+    (ox, oy): (u32, u32),
+    title: &str,
+    mut lines: Vec<Line>,
+) -> Vec<Label> {
     let (ox, oy) = (ox as f32, oy as f32);
     let (x0, x1) = (ox + MARGIN_L, ox + PANEL_W as f32 - MARGIN_R);
     let (y0, y1) = (oy + MARGIN_T, oy + PANEL_H as f32 - MARGIN_B);
@@ -227,8 +235,10 @@ fn panel(pixmap: &mut Pixmap, (ox, oy): (u32, u32), title: &str, mut lines: Vec<
         let raw: Vec<(f32, f32)> = line.points.iter().map(|&p| to_px(p)).collect();
         if line.smooth {
             stroke(pixmap, &raw, line.colour, 1.0, 60);
-            let smooth: Vec<(f32, f32)> =
-                moving_average(&line.points).into_iter().map(to_px).collect();
+            let smooth: Vec<(f32, f32)> = moving_average(&line.points)
+                .into_iter()
+                .map(to_px)
+                .collect();
             stroke(pixmap, &smooth, line.colour, line.width, 255);
         } else {
             stroke(pixmap, &raw, line.colour, line.width, 255);

@@ -276,10 +276,7 @@ fn a_dataset_segment_becomes_the_rollout_instruction() {
     headless::settle(&mut h).unwrap();
     let record = h.state().rollout.record().unwrap();
     assert!(
-        record
-            .header
-            .instruction
-            .starts_with(&expected),
+        record.header.instruction.starts_with(&expected),
         "{}",
         record.header.instruction
     );

@@ -297,9 +297,13 @@ fn a_run_holds_out_episodes_and_logs_validation_that_resumes_exactly() {
     let tmp = tempfile::tempdir().unwrap();
     let (data, run) = (tmp.path().join("data"), tmp.path().join("run"));
     let generate = ["gen", "tabletop", "--episodes", "15", "--image-size", "16"];
-    ok(groot(&[&generate[..], &["--seed", "6", "--out", p(&data)]].concat()));
+    ok(groot(
+        &[&generate[..], &["--seed", "6", "--out", p(&data)]].concat(),
+    ));
     let train = ["train", "--data", p(&data), "--out", p(&run)];
-    ok(groot(&[&train[..], &["--config", "tiny", "--steps", "4"]].concat()));
+    ok(groot(
+        &[&train[..], &["--config", "tiny", "--steps", "4"]].concat(),
+    ));
     ok(groot(&[&train[..], &["--steps", "6", "--resume"]].concat()));
     let held: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("validation.json")).unwrap())
@@ -323,7 +327,15 @@ fn a_run_holds_out_episodes_and_logs_validation_that_resumes_exactly() {
     assert!(at.iter().step_by(2).all(|a| a.1 == "validation"));
     for l in &lines {
         let all = &l["all"];
-        for key in ["bc", "bc_prior", "bc_shuffled", "bc_text", "bc_first", "kl", "kl_text"] {
+        for key in [
+            "bc",
+            "bc_prior",
+            "bc_shuffled",
+            "bc_text",
+            "bc_first",
+            "kl",
+            "kl_text",
+        ] {
             let v = all[key].as_f64().unwrap();
             assert!(v.is_finite() && v >= 0.0, "{key} = {v}");
         }
@@ -339,7 +351,11 @@ fn a_run_holds_out_episodes_and_logs_validation_that_resumes_exactly() {
     let json = ok(groot(&["spectrum", "--ckpt", p(&run), "--json"]));
     let scored: Vec<u64> = json
         .lines()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["episode"].as_u64().unwrap())
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["episode"]
+                .as_u64()
+                .unwrap()
+        })
         .collect();
     assert_eq!(scored, held);
     ok(groot(&["plot", p(&run)]));

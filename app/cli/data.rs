@@ -198,7 +198,11 @@ fn info(args: InfoArgs) -> anyhow::Result<()> {
         s.frames,
         s.image_width,
         s.image_height,
-        if s.frames_stored { "stored" } else { "rendered from states" },
+        if s.frames_stored {
+            "stored"
+        } else {
+            "rendered from states"
+        },
         s.shards,
         s.block_set,
         s.control_hz

@@ -42,7 +42,11 @@ pub fn run(args: EmbedArgs) -> anyhow::Result<()> {
     let (data, held) = scored_dataset(&args.ckpt, args.data.as_deref())?;
     let dataset = Dataset::open(&data).map_err(|e| anyhow::anyhow!("--data: {e:#}"))?;
     let (mut indices, what) = choose_episodes(held.as_ref(), &data, args.split, dataset.len());
-    anyhow::ensure!(!indices.is_empty(), "{}: no {what} to embed", data.display());
+    anyhow::ensure!(
+        !indices.is_empty(),
+        "{}: no {what} to embed",
+        data.display()
+    );
     indices.truncate(args.episodes);
     let corpus = Corpus::load_episodes(&dataset, &run.tokenizer, &run.config.model, &indices)?;
     let episodes: Vec<usize> = (0..corpus.len()).collect();

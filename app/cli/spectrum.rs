@@ -40,7 +40,10 @@ pub enum Split {
 }
 
 /// The dataset a run is scored on: `--data`, or the one its validation.json names.
-pub fn scored_dataset(run: &Path, data: Option<&Path>) -> anyhow::Result<(PathBuf, Option<HeldOut>)> {
+pub fn scored_dataset(
+    run: &Path,
+    data: Option<&Path>,
+) -> anyhow::Result<(PathBuf, Option<HeldOut>)> {
     let held = HeldOut::read(run)?;
     let dir = match (data, &held) {
         (Some(d), _) => d.to_path_buf(),
@@ -62,15 +65,23 @@ pub fn choose_episodes(
 ) -> (Vec<usize>, &'static str) {
     let all = (0..len).collect();
     let Some(held) = held else {
-        return (all, "episodes (the run records no held-out ones: they may include training episodes)");
+        return (
+            all,
+            "episodes (the run records no held-out ones: they may include training episodes)",
+        );
     };
     if !same_dir(Path::new(&held.dataset), dir) {
         return (all, "episodes of another dataset than the run's");
     }
     match split {
-        Split::HeldOut => (held.validation.clone(), "held-out episodes (never trained on)"),
+        Split::HeldOut => (
+            held.validation.clone(),
+            "held-out episodes (never trained on)",
+        ),
         Split::Training => (
-            (0..len).filter(|i| held.validation.binary_search(i).is_err()).collect(),
+            (0..len)
+                .filter(|i| held.validation.binary_search(i).is_err())
+                .collect(),
             "training episodes",
         ),
         Split::All => (all, "episodes, held-out and training"),
@@ -95,7 +106,11 @@ pub fn run(args: SpectrumArgs) -> anyhow::Result<()> {
         None => dataset,
     };
     let (mut indices, what) = choose_episodes(held.as_ref(), &data, args.split, dataset.len());
-    anyhow::ensure!(!indices.is_empty(), "{}: no {what} to score", data.display());
+    anyhow::ensure!(
+        !indices.is_empty(),
+        "{}: no {what} to score",
+        data.display()
+    );
     indices.truncate(args.episodes);
     let corpus = Corpus::load_episodes(&dataset, &run.tokenizer, &run.config.model, &indices)?;
     let all: Vec<usize> = (0..corpus.len()).collect();
@@ -123,11 +138,22 @@ pub fn run(args: SpectrumArgs) -> anyhow::Result<()> {
 
 /// The labeled / unlabeled / all table.
 pub fn print_summary(points: &[SegmentPoint]) {
-    println!("BC in nats per action under z = the posterior's mean, the prior's mean (no instruction),");
+    println!(
+        "BC in nats per action under z = the posterior's mean, the prior's mean (no instruction),"
+    );
     println!("another episode's posterior mean (shuffled), and the episode's own sentence's mean.");
     println!(
         "{:<10} {:>6} {:>9} {:>7} {:>9} {:>9} {:>8} {:>8} {:>9} {:>7}",
-        "segments", "count", "posterior", "prior", "shuffled", "sentence", "BC t=0", "KL", "KL(w||o)", "R"
+        "segments",
+        "count",
+        "posterior",
+        "prior",
+        "shuffled",
+        "sentence",
+        "BC t=0",
+        "KL",
+        "KL(w||o)",
+        "R"
     );
     let rows: [(&str, Box<dyn Fn(&SegmentPoint) -> bool>); 3] = [
         ("labeled", Box::new(|p| p.labeled)),
@@ -141,7 +167,15 @@ pub fn print_summary(points: &[SegmentPoint]) {
         }
         println!(
             "{name:<10} {:>6} {:>9.3} {:>7.3} {:>9.3} {:>9.3} {:>8.3} {:>8.2} {:>9.2} {:>7.4}",
-            s.segments, s.bc, s.bc_prior, s.bc_shuffled, s.bc_text, s.bc_first, s.kl, s.kl_text, s.r
+            s.segments,
+            s.bc,
+            s.bc_prior,
+            s.bc_shuffled,
+            s.bc_text,
+            s.bc_first,
+            s.kl,
+            s.kl_text,
+            s.r
         );
     }
     let s = SpectrumSummary::of(points);

@@ -132,7 +132,9 @@ impl Episode {
             let rgb = self.rows.frames[t * n..(t + 1) * n].to_vec();
             return Frame::new(width, height, rgb).expect("rows hold whole frames");
         };
-        let state = self.state(t).expect("states were checked against the manifest");
+        let state = self
+            .state(t)
+            .expect("states were checked against the manifest");
         render_cached(blocks, width, height, &state)
     }
 

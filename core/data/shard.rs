@@ -430,7 +430,9 @@ mod tests {
             let err = check(&fifo, 1, SHAPE).unwrap_err().to_string();
             assert!(err.contains("not a regular file"), "{err}");
         }
-        let err = check(Path::new("/dev/zero"), 1, SHAPE).unwrap_err().to_string();
+        let err = check(Path::new("/dev/zero"), 1, SHAPE)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("not a regular file"), "{err}");
     }
 

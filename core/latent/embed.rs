@@ -96,7 +96,12 @@ pub fn retrieval(points: &[LatentPoint]) -> Retrieval {
             family += usize::from(t.family == v.family);
             top1 += usize::from(t.instruction == v.instruction);
         }
-        top5 += usize::from(ranked.iter().take(5).any(|t| t.instruction == v.instruction));
+        top5 += usize::from(
+            ranked
+                .iter()
+                .take(5)
+                .any(|t| t.instruction == v.instruction),
+        );
     }
     let n = videos.len().max(1) as f64;
     let family_chance = Family::ALL

@@ -122,7 +122,10 @@ fn rolled(z: Tensor<2>, n: usize) -> Tensor<2> {
         return z;
     }
     let [_, d] = z.dims();
-    Tensor::cat(vec![z.clone().slice([1..n, 0..d]), z.slice([0..1, 0..d])], 0)
+    Tensor::cat(
+        vec![z.clone().slice([1..n, 0..d]), z.slice([0..1, 0..d])],
+        0,
+    )
 }
 
 fn values(t: Tensor<1>) -> Vec<f32> {
@@ -158,7 +161,8 @@ impl SpectrumSummary {
         let points: Vec<&SegmentPoint> = points.into_iter().collect();
         let steps = points.iter().map(|p| p.len).sum::<usize>().max(1) as f32;
         let n = points.len().max(1) as f32;
-        let per_action = |f: fn(&SegmentPoint) -> f32| points.iter().map(|p| f(p)).sum::<f32>() / steps;
+        let per_action =
+            |f: fn(&SegmentPoint) -> f32| points.iter().map(|p| f(p)).sum::<f32>() / steps;
         let mean = |f: fn(&SegmentPoint) -> f32| points.iter().map(|p| f(p)).sum::<f32>() / n;
         let firsts: Vec<f32> = points.iter().filter_map(|p| p.bc_first).collect();
         Self {

@@ -223,7 +223,6 @@ impl Agent {
     }
 }
 
-
 fn to_latent(g: &Gaussian) -> Latent {
     Latent {
         mu: g.mu.try_to_vec_as::<f32>().expect("f32"),

@@ -59,8 +59,7 @@ impl Groot {
             decoder: Decoder::new(config, device),
             action_head: ActionHead::new(config, device),
             state_head: (config.state_targets > 0).then(|| {
-                burn::nn::LinearConfig::new(config.patches() * d, config.state_targets)
-                    .init(device)
+                burn::nn::LinearConfig::new(config.patches() * d, config.state_targets).init(device)
             }),
         }
     }

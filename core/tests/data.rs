@@ -249,10 +249,19 @@ fn a_hostile_manifest_is_refused_before_anything_is_allocated_or_opened() {
         let err = error(Dataset::open(&dir));
         assert!(err.contains(says), "expected '{says}': {err}");
     };
-    refused(&|m| m.episodes[1].length = usize::MAX, "more than the 100000");
+    refused(
+        &|m| m.episodes[1].length = usize::MAX,
+        "more than the 100000",
+    );
     refused(&|m| m.episodes[1].offset = usize::MAX, "overflow");
     refused(&|m| m.image.width = 65536, "over the 4096-pixel limit");
-    for name in ["../../etc/passwd", "/etc/passwd", "..", "sub/episodes.safetensors", ".hidden"] {
+    for name in [
+        "../../etc/passwd",
+        "/etc/passwd",
+        "..",
+        "sub/episodes.safetensors",
+        ".hidden",
+    ] {
         refused(&|m| m.shards[0].file = name.into(), "not a plain file name");
     }
 }
@@ -296,7 +305,10 @@ fn state_only_shards_render_the_same_frames_as_stored_ones() {
         ..config
     };
     let manifest = generated(&rendered, &state_only);
-    let (a, b) = (Dataset::open(&stored).unwrap(), Dataset::open(&rendered).unwrap());
+    let (a, b) = (
+        Dataset::open(&stored).unwrap(),
+        Dataset::open(&rendered).unwrap(),
+    );
     for k in 0..manifest.episodes.len() {
         let (x, y) = (a.episode(k).unwrap(), b.episode(k).unwrap());
         assert!(y.rows.frames.is_empty(), "episode {k} stored frames");

@@ -498,7 +498,10 @@ fn the_training_posterior_sees_what_encode_video_sees_of_the_whole_episode() {
         .zip(&evaluated)
         .map(|(a, b)| (a - b).abs())
         .fold(0.0f32, f32::max);
-    assert!(worst < 1e-5, "training and evaluation posteriors differ by {worst}");
+    assert!(
+        worst < 1e-5,
+        "training and evaluation posteriors differ by {worst}"
+    );
     // And it depends on the last frame, which no training window of round 1 showed it.
     let mut changed = whole.clone();
     *changed.last_mut().unwrap() = corpus.episode((episode + 1) % corpus.len()).frame(0);
@@ -518,8 +521,15 @@ fn without_memory_each_step_sees_only_its_own_frame() {
     b[3] = corpus.episode(2).frame(4);
     let (la, lb) = (full_forward(&agent, &z, &a), full_forward(&agent, &z, &b));
     let per_step = la.len() / 8;
-    assert_ne!(la[3 * per_step..4 * per_step], lb[3 * per_step..4 * per_step]);
-    assert_eq!(la[4 * per_step..], lb[4 * per_step..], "later steps do not see frame 3");
+    assert_ne!(
+        la[3 * per_step..4 * per_step],
+        lb[3 * per_step..4 * per_step]
+    );
+    assert_eq!(
+        la[4 * per_step..],
+        lb[4 * per_step..],
+        "later steps do not see frame 3"
+    );
     agent.reset(&z).unwrap();
     let mut stepped = Vec::new();
     for f in &a {
@@ -530,7 +540,10 @@ fn without_memory_each_step_sees_only_its_own_frame() {
         .zip(&stepped)
         .map(|(x, y)| (x - y).abs())
         .fold(0.0f32, f32::max);
-    assert!(worst < 1e-4, "stepping differs from the full forward by {worst}");
+    assert!(
+        worst < 1e-4,
+        "stepping differs from the full forward by {worst}"
+    );
 }
 
 #[test]
@@ -558,11 +571,12 @@ fn state_targets_are_normalised_board_positions_that_mirror_with_the_segment() {
     assert!((t[17] - b.y / 0.3048).abs() < 1e-6);
     // The mirrored segment's first step: x kept, y negated.
     let m = &t[2 * 18..3 * 18];
-    assert!(m.iter().zip(&t[..18]).enumerate().all(|(k, (a, b))| if k % 2 == 0 {
-        a == b
-    } else {
-        *a == -b
-    }));
+    assert!(
+        m.iter()
+            .zip(&t[..18])
+            .enumerate()
+            .all(|(k, (a, b))| if k % 2 == 0 { a == b } else { *a == -b })
+    );
     // A head sized for another table is refused when the corpus loads.
     config.model.state_targets = 10;
     let data = Dataset::open(dataset()).unwrap();
@@ -570,7 +584,10 @@ fn state_targets_are_normalised_board_positions_that_mirror_with_the_segment() {
         Ok(_) => panic!("a 10-output state head loaded on an eight-block dataset"),
         Err(e) => e.to_string(),
     };
-    assert!(err.contains("state_targets is 10") && err.contains("18"), "{err}");
+    assert!(
+        err.contains("state_targets is 10") && err.contains("18"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -591,6 +608,13 @@ fn the_state_loss_trains_the_backbone_and_its_head() {
             .map(|(_, n)| n)
             .sum::<f32>()
     };
-    assert!(total("backbone") > 0.0 && total("state_head") > 0.0, "{norms:?}");
-    assert_eq!(total("decoder"), 0.0, "the state head reads frames, not the policy");
+    assert!(
+        total("backbone") > 0.0 && total("state_head") > 0.0,
+        "{norms:?}"
+    );
+    assert_eq!(
+        total("decoder"),
+        0.0,
+        "the state head reads frames, not the policy"
+    );
 }

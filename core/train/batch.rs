@@ -9,8 +9,8 @@ use rayon::prelude::*;
 
 use crate::data::dataset::{Dataset, Episode};
 use crate::env::tabletop::board::{X_MAX, X_MIN, Y_MAX};
-use crate::env::tabletop::physics::BLOCK_STATE_LEN;
 use crate::env::tabletop::mirror::{mirror_action, mirror_frame, mirror_instruction};
+use crate::env::tabletop::physics::BLOCK_STATE_LEN;
 use crate::model::backbone::patchify;
 use crate::model::{AXES, Bins, ModelConfig, Objective, WordPieces};
 use crate::seed::derive;
@@ -131,9 +131,9 @@ impl Corpus {
             corpus
                 .tokens
                 .push(tokenizer.encode(sentence, model.text_max_len)?);
-            corpus.mirrored_tokens.push(
-                tokenizer.encode(&mirror_instruction(sentence), model.text_max_len)?,
-            );
+            corpus
+                .mirrored_tokens
+                .push(tokenizer.encode(&mirror_instruction(sentence), model.text_max_len)?);
             if episode.record.labeled {
                 corpus.labeled.push(k)
             } else {
@@ -280,7 +280,12 @@ impl Corpus {
         if posterior_frames > 0 {
             for (k, s) in segments.iter().enumerate() {
                 let frames = self.episodes[s.episode].length() + 1;
-                rows.extend(model.posterior_indices(frames).into_iter().map(|t| (k, Some(t))));
+                rows.extend(
+                    model
+                        .posterior_indices(frames)
+                        .into_iter()
+                        .map(|t| (k, Some(t))),
+                );
             }
         }
         let state_targets = (model.state_targets > 0)
@@ -351,7 +356,11 @@ impl Corpus {
                 Some(t) => {
                     let s = &segments[k];
                     let frame = self.episodes[s.episode].frame(t);
-                    if s.mirror { mirror_frame(&frame).rgb } else { frame.rgb }
+                    if s.mirror {
+                        mirror_frame(&frame).rgb
+                    } else {
+                        frame.rgb
+                    }
                 }
             })
             .collect()

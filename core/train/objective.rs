@@ -86,7 +86,11 @@ fn state_error(model: &Groot, tokens: &Tensor<3>, batch: &Batch) -> Option<Tenso
     let predicted = model.predict_state(tokens.clone())?; // [n * time, targets]
     let [n, time] = batch.valid.dims();
     let per_frame = (predicted - targets).square().sum_dim(1).reshape([n, time]);
-    Some((per_frame * batch.step_mask.clone()).sum_dim(1).squeeze_dim(1))
+    Some(
+        (per_frame * batch.step_mask.clone())
+            .sum_dim(1)
+            .squeeze_dim(1),
+    )
 }
 
 /// One backbone pass over every frame of the batch: the policy's patch tokens

@@ -12,9 +12,9 @@ use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
 use super::batch::Corpus;
-use super::validate::{HeldOut, VALIDATION_LOG, Validation};
 use super::objective::{Terms, r_ratio, terms};
 use super::optim::{adamw, clip_global_norm, learning_rate};
+use super::validate::{HeldOut, VALIDATION_LOG, Validation};
 use crate::data::dataset::Dataset;
 use crate::data::write::write_atomic;
 use crate::model::checkpoint::{

@@ -136,7 +136,15 @@ impl Validation {
         let model = model.valid();
         let len = config.train.segment;
         let score = |corpus: &Corpus, episodes: &[usize]| {
-            spectrum(&model, &config.model, corpus, episodes, len, SCORE_BATCH, device)
+            spectrum(
+                &model,
+                &config.model,
+                corpus,
+                episodes,
+                len,
+                SCORE_BATCH,
+                device,
+            )
         };
         let mut lines = Vec::new();
         if let Some(held) = &self.held_out {
@@ -145,7 +153,11 @@ impl Validation {
         }
         let stride = training.len().div_ceil(TRAINING_PROBE).max(1);
         let probe: Vec<usize> = (0..training.len()).step_by(stride).collect();
-        lines.push(ValidationLine::of(step, "training", &score(training, &probe)));
+        lines.push(ValidationLine::of(
+            step,
+            "training",
+            &score(training, &probe),
+        ));
         lines
     }
 }
