@@ -155,10 +155,10 @@ pub fn print_summary(points: &[SegmentPoint]) {
         "KL(w||o)",
         "R"
     );
-    let rows: [(&str, Box<dyn Fn(&SegmentPoint) -> bool>); 3] = [
-        ("labeled", Box::new(|p| p.labeled)),
-        ("unlabeled", Box::new(|p| !p.labeled)),
-        ("all", Box::new(|_| true)),
+    let rows: [(&str, fn(&SegmentPoint) -> bool); 3] = [
+        ("labeled", |p| p.labeled),
+        ("unlabeled", |p| !p.labeled),
+        ("all", |_| true),
     ];
     for (name, keep) in rows {
         let s = SpectrumSummary::of(points.iter().filter(|p| keep(p)));

@@ -60,6 +60,7 @@ fn training(c: &mut Criterion) {
                     t.batch,
                     t.segment,
                     config.model.z_dim,
+                    false,
                 )
                 .unwrap();
             step += 1;

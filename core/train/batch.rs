@@ -27,7 +27,8 @@ pub struct Corpus {
     episodes: Vec<Episode>,
     /// Word-piece ids of each episode's instruction.
     tokens: Vec<Vec<u32>>,
-    /// Word-piece ids of each instruction's left-right mirror (left and right swapped).
+    /// Word-piece ids of each instruction's left-right mirror (left and right swapped);
+    /// empty unless [`Corpus::with_mirrored_sentences`] was called.
     mirrored_tokens: Vec<Vec<u32>>,
     labeled: Vec<usize>,
     unlabeled: Vec<usize>,
@@ -127,13 +128,9 @@ impl Corpus {
                 "{}: episode {i} has no steps",
                 dataset.dir().display()
             );
-            let sentence = &episode.record.instruction;
             corpus
                 .tokens
-                .push(tokenizer.encode(sentence, model.text_max_len)?);
-            corpus
-                .mirrored_tokens
-                .push(tokenizer.encode(&mirror_instruction(sentence), model.text_max_len)?);
+                .push(tokenizer.encode(&episode.record.instruction, model.text_max_len)?);
             if episode.record.labeled {
                 corpus.labeled.push(k)
             } else {
@@ -142,6 +139,23 @@ impl Corpus {
             corpus.episodes.push(episode);
         }
         Ok(corpus)
+    }
+
+    /// Tokenizes every instruction's left-right mirror, for mirrored segments.
+    pub fn with_mirrored_sentences(
+        mut self,
+        tokenizer: &WordPieces,
+        model: &ModelConfig,
+    ) -> anyhow::Result<Self> {
+        self.mirrored_tokens = self
+            .episodes
+            .iter()
+            .map(|e| {
+                let sentence = mirror_instruction(&e.record.instruction);
+                tokenizer.encode(&sentence, model.text_max_len)
+            })
+            .collect::<anyhow::Result<_>>()?;
+        Ok(self)
     }
 
     /// Episodes held.
@@ -191,22 +205,10 @@ impl Corpus {
 
     /// The segments of training step `step`, how many lead labeled, and `batch * z_dim`
     /// noise draws: deterministic in (seed, step), so a resumed run
-    /// sees the same batches as an uninterrupted one.
-    pub fn sample(
-        &self,
-        seed: u64,
-        step: usize,
-        objective: Objective,
-        batch: usize,
-        time: usize,
-        z_dim: usize,
-    ) -> anyhow::Result<(Vec<Segment>, usize, Vec<f32>)> {
-        self.sample_mirrored(seed, step, objective, batch, time, z_dim, false)
-    }
-
-    /// [`Corpus::sample`], each segment mirrored with probability 1/2 when `mirror` is on.
+    /// sees the same batches as an uninterrupted one. With `mirror`, each segment is
+    /// mirrored with probability 1/2 (needs [`Corpus::with_mirrored_sentences`]).
     #[allow(clippy::too_many_arguments)]
-    pub fn sample_mirrored(
+    pub fn sample(
         &self,
         seed: u64,
         step: usize,
@@ -217,6 +219,10 @@ impl Corpus {
         mirror: bool,
     ) -> anyhow::Result<(Vec<Segment>, usize, Vec<f32>)> {
         let labeled = self.labeled_per_batch(objective, batch)?;
+        ensure!(
+            !mirror || self.mirrored_tokens.len() == self.episodes.len(),
+            "mirrored segments need the corpus's mirrored sentences"
+        );
         let mut rng = ChaCha8Rng::seed_from_u64(derive(seed, STREAM_BATCH, step as u64));
         let mut segments = Vec::with_capacity(batch);
         for b in 0..batch {

@@ -82,8 +82,12 @@ pub fn train(
         dataset = dataset.with_label_fraction(f)?;
     }
     let split = HeldOut::draw(&dataset, config.train.val_episodes);
-    split.write(&run.dir, &opts.data)?;
-    let corpus = Corpus::load_episodes(&dataset, &run.tokenizer, &config.model, &split.training)?;
+    split.write(&run.dir)?;
+    let mut corpus =
+        Corpus::load_episodes(&dataset, &run.tokenizer, &config.model, &split.training)?;
+    if config.train.mirror {
+        corpus = corpus.with_mirrored_sentences(&run.tokenizer, &config.model)?;
+    }
     corpus.labeled_per_batch(config.train.objective, config.train.batch)?;
     let validation = Validation::load(&dataset, &run, &split)?;
     let device = opts.device.clone().autodiff();
@@ -101,7 +105,7 @@ pub fn train(
     let train = &config.train;
     while state.step < opts.steps {
         let started = Instant::now();
-        let (segments, labeled, eps) = corpus.sample_mirrored(
+        let (segments, labeled, eps) = corpus.sample(
             train.seed,
             state.step,
             train.objective,

@@ -32,7 +32,7 @@ const SCORE_BATCH: usize = 32;
 pub struct HeldOut {
     /// The dataset directory, as given to `groot train`.
     pub dataset: String,
-    /// Indices the run trains on.
+    /// Indices the run trains on (not written: empty when read back).
     #[serde(skip)]
     pub training: Vec<usize>,
     /// Indices it never trains on.
@@ -52,12 +52,8 @@ impl HeldOut {
     }
 
     /// Writes `validation.json` into the run directory.
-    pub fn write(&self, run: &Path, data: &Path) -> anyhow::Result<()> {
-        let me = Self {
-            dataset: data.display().to_string(),
-            ..self.clone()
-        };
-        write_atomic(&run.join(HELD_OUT_FILE), &serde_json::to_vec_pretty(&me)?)
+    pub fn write(&self, run: &Path) -> anyhow::Result<()> {
+        write_atomic(&run.join(HELD_OUT_FILE), &serde_json::to_vec_pretty(self)?)
     }
 
     /// The held-out episodes of a run, or None for a run trained before validation existed.
