@@ -136,6 +136,9 @@ pub fn shard_name(k: usize) -> String {
     format!("episodes-{k:05}.safetensors")
 }
 
+/// The most episodes one dataset may hold (100,000 take 7 minutes and 805 MB).
+pub const MAX_EPISODES: usize = 10_000_000;
+
 /// Generates the dataset into `out`, calling `progress` after each episode.
 pub fn generate(
     config: &GenConfig,
@@ -144,13 +147,18 @@ pub fn generate(
     progress: &(dyn Fn() + Sync),
 ) -> anyhow::Result<Manifest> {
     check_fraction(config.label_fraction)?;
-    ensure!(config.episodes > 0, "a dataset needs at least one episode");
+    ensure!(
+        (1..=MAX_EPISODES).contains(&config.episodes),
+        "--episodes {} is outside 1..={MAX_EPISODES}",
+        config.episodes
+    );
     ensure!(!config.families.is_empty(), "no task families to generate");
     ensure!(
         config.episodes_per_shard > 0,
         "episodes per shard must be positive"
     );
     Tabletop::new(config.tabletop.clone()).context("the environment configuration")?;
+    crate::data::write::check_replaceable(out, crate::data::manifest::MANIFEST, "dataset")?;
     let pending = PendingDir::create(out, force)?;
     let (action, state) = Manifest::specs(&config.tabletop);
     let shape = RowShape {

@@ -15,6 +15,43 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot rename", path.display()))
 }
 
+/// Refuses to let a forced write replace `out` unless it is what the writer makes: a
+/// directory holding `marker` (a dataset's manifest, a run's config). A user's folder
+/// passed by mistake is never emptied.
+pub fn check_replaceable(out: &Path, marker: &str, what: &str) -> anyhow::Result<()> {
+    if out.exists() && !out.join(marker).is_file() {
+        bail!(
+            "{}: exists and is not a {what} (no {marker}); refusing to replace it",
+            out.display()
+        );
+    }
+    Ok(())
+}
+
+/// Where [`PendingDir::commit`] moves the directory it replaces: `.<name>.old` beside it.
+pub fn aside(out: &Path) -> PathBuf {
+    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    out.with_file_name(format!(".{name}.old"))
+}
+
+/// Removes `.<name>.partial-<pid>` directories left by processes that no longer run.
+fn remove_stale_partials(parent: &Path, name: &str) {
+    let prefix = format!(".{name}.partial-");
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let file = entry.file_name().to_string_lossy().into_owned();
+        let Some(pid) = file.strip_prefix(&prefix).and_then(|p| p.parse::<u32>().ok()) else {
+            continue;
+        };
+        let running = Path::new("/proc").join(pid.to_string()).exists();
+        if !running && entry.path().is_dir() {
+            let _ = std::fs::remove_dir_all(entry.path());
+        }
+    }
+}
+
 /// A dataset directory being written.
 pub struct PendingDir {
     out: PathBuf,
@@ -43,11 +80,9 @@ impl PendingDir {
         if !parent.is_dir() {
             bail!("{}: parent directory does not exist", out.display());
         }
-        let tmp = parent.join(format!(
-            ".{}.partial-{}",
-            name.to_string_lossy(),
-            std::process::id()
-        ));
+        let name = name.to_string_lossy();
+        remove_stale_partials(parent, &name);
+        let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
         if tmp.exists() {
             std::fs::remove_dir_all(&tmp)
                 .with_context(|| format!("{}: cannot clear", tmp.display()))?;
@@ -76,8 +111,17 @@ impl PendingDir {
             .with_context(|| format!("{}: cannot rename", path.display()))
     }
 
-    /// Moves the finished directory into place, replacing an old one when forced.
+    /// Moves the finished directory into place, replacing an old one when forced: the old
+    /// one is renamed to [`aside`] first, so that a crash between the two renames leaves a
+    /// complete directory under one of the two names (readers look there, see
+    /// `Run::checkpoint`), and a crash while removing it leaves a stale copy that the next
+    /// commit clears.
     pub fn commit(mut self) -> anyhow::Result<()> {
+        let old = aside(&self.out);
+        if old.exists() && self.out.exists() {
+            std::fs::remove_dir_all(&old)
+                .with_context(|| format!("{}: cannot remove a stale copy", old.display()))?;
+        }
         if self.out.exists() {
             if !self.force {
                 bail!(
@@ -85,7 +129,6 @@ impl PendingDir {
                     self.out.display()
                 );
             }
-            let old = self.tmp.with_extension("old");
             std::fs::rename(&self.out, &old).with_context(|| {
                 format!("{}: cannot move the old dataset aside", self.out.display())
             })?;
@@ -98,6 +141,10 @@ impl PendingDir {
             std::fs::rename(&self.tmp, &self.out).with_context(|| {
                 format!("{}: cannot move the new dataset in", self.out.display())
             })?;
+            if old.exists() {
+                std::fs::remove_dir_all(&old)
+                    .with_context(|| format!("{}: cannot remove", old.display()))?;
+            }
         }
         self.committed = true;
         Ok(())
@@ -109,5 +156,79 @@ impl Drop for PendingDir {
         if !self.committed {
             let _ = std::fs::remove_dir_all(&self.tmp);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn commit(out: &Path, marker: &str) -> anyhow::Result<()> {
+        let pending = PendingDir::create(out, true)?;
+        pending.write_file("marker", marker.as_bytes())?;
+        pending.commit()
+    }
+
+    fn marker(dir: &Path) -> String {
+        std::fs::read_to_string(dir.join("marker")).unwrap()
+    }
+
+    #[test]
+    fn a_folder_that_is_not_what_the_writer_makes_is_never_replaced() {
+        let root = tempfile::tempdir().unwrap();
+        let folder = root.path().join("photos");
+        std::fs::create_dir(&folder).unwrap();
+        std::fs::write(folder.join("cat.png"), b"x").unwrap();
+        let err = check_replaceable(&folder, "manifest.json", "dataset").unwrap_err();
+        assert!(err.to_string().contains("not a dataset"), "{err}");
+        let file = root.path().join("notes.txt");
+        std::fs::write(&file, b"x").unwrap();
+        assert!(check_replaceable(&file, "manifest.json", "dataset").is_err());
+        std::fs::write(folder.join("manifest.json"), b"{}").unwrap();
+        check_replaceable(&folder, "manifest.json", "dataset").unwrap();
+        check_replaceable(&root.path().join("new"), "manifest.json", "dataset").unwrap();
+    }
+
+    #[test]
+    fn a_copy_left_aside_by_a_crash_is_found_and_then_cleared() {
+        let root = tempfile::tempdir().unwrap();
+        let out = root.path().join("checkpoint");
+        commit(&out, "1").unwrap();
+        // Killed between the two renames: only the aside copy exists.
+        std::fs::rename(&out, aside(&out)).unwrap();
+        assert_eq!(aside(&out), root.path().join(".checkpoint.old"));
+        assert_eq!(marker(&aside(&out)), "1");
+        commit(&out, "2").unwrap();
+        assert_eq!(marker(&out), "2");
+        assert!(!aside(&out).exists());
+    }
+
+    #[test]
+    fn a_stale_copy_left_by_a_crash_while_removing_it_does_not_wedge_later_commits() {
+        let root = tempfile::tempdir().unwrap();
+        let out = root.path().join("checkpoint");
+        commit(&out, "1").unwrap();
+        std::fs::create_dir(aside(&out)).unwrap();
+        std::fs::write(aside(&out).join("half-removed"), b"x").unwrap();
+        commit(&out, "2").unwrap();
+        assert_eq!(marker(&out), "2");
+        assert!(!aside(&out).exists());
+    }
+
+    #[test]
+    fn partial_directories_of_dead_processes_are_removed_and_live_ones_kept() {
+        let root = tempfile::tempdir().unwrap();
+        let dead = root.path().join(".data.partial-4000000000");
+        let live = root.path().join(".data.partial-1"); // pid 1 always runs
+        let other = root.path().join(".other.partial-4000000000");
+        for d in [&dead, &live, &other] {
+            std::fs::create_dir(d).unwrap();
+        }
+        let pending = PendingDir::create(&root.path().join("data"), false).unwrap();
+        let own = root.path().join(format!(".data.partial-{}", std::process::id()));
+        assert_eq!(pending.path(), own);
+        assert!(!dead.exists(), "a dead writer's partial directory is cleared");
+        assert!(live.exists(), "a running writer's partial directory is kept");
+        assert!(other.exists(), "another name's partial directory is left alone");
     }
 }

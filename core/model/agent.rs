@@ -127,7 +127,7 @@ impl Agent {
         let picked = self.config.posterior_indices(frames.len());
         let chosen: Vec<&Frame> = picked.iter().map(|&i| &frames[i]).collect();
         let tokens = self.model.observe(self.patches(&chosen)?);
-        let video = Groot::video_tokens(tokens, 1);
+        let video = self.model.video_tokens(tokens, 1);
         let valid = Tensor::<2, Bool>::full([1, chosen.len()], true, &self.device);
         Ok(to_latent(&self.model.posterior(video, valid)))
     }
@@ -135,7 +135,7 @@ impl Agent {
     /// e(z | o_1), the prior given a first frame.
     pub fn encode_prior(&self, frame: &Frame) -> anyhow::Result<Latent> {
         let tokens = self.model.observe(self.patches(&[frame])?);
-        Ok(to_latent(&self.model.prior(Groot::video_tokens(tokens, 1))))
+        Ok(to_latent(&self.model.prior(self.model.video_tokens(tokens, 1))))
     }
 
     /// e(z | w) of a sentence.
@@ -214,8 +214,9 @@ impl Agent {
             );
         }
         let rgb: Vec<&[u8]> = frames.iter().map(|f| f.rgb.as_slice()).collect();
-        let data = patchify(&rgb, size, self.config.patch_size);
-        let shape = [frames.len(), self.config.patches(), self.config.patch_dim()];
+        let data = patchify(&rgb, size, self.config.input_patch());
+        let [patches, dim] = self.config.input_shape();
+        let shape = [frames.len(), patches, dim];
         Ok(Tensor::from_data(
             TensorData::new(data, shape),
             &self.device,

@@ -76,18 +76,8 @@ impl Run {
         if current.join(STATE_FILE).is_file() {
             return Some(current);
         }
-        let prefix = format!(".{CHECKPOINT_DIR}.partial-");
-        std::fs::read_dir(&self.dir)
-            .ok()?
-            .flatten()
-            .map(|e| e.path())
-            .find(|p| {
-                let name = p
-                    .file_name()
-                    .map(|n| n.to_string_lossy().into_owned())
-                    .unwrap_or_default();
-                name.starts_with(&prefix) && name.ends_with(".old") && p.join(STATE_FILE).is_file()
-            })
+        let old = crate::data::write::aside(&current);
+        old.join(STATE_FILE).is_file().then_some(old)
     }
 
     /// The checkpoint directory, or an error saying there is none.
@@ -283,6 +273,13 @@ pub fn export(run: &Run, out: &Path, half: bool) -> anyhow::Result<TrainState> {
     let ckpt = run.require_checkpoint()?;
     let state = read_state(&ckpt)?;
     let (model, _) = run.load_model(&Device::flex())?;
+    let same = |a: &Path, b: &Path| a.canonicalize().ok().zip(b.canonicalize().ok()).is_some_and(|(a, b)| a == b);
+    anyhow::ensure!(
+        !same(out, &run.dir),
+        "{}: is the run being exported; export to another directory",
+        out.display()
+    );
+    crate::data::write::check_replaceable(out, CONFIG_FILE, "run directory")?;
     let pending = PendingDir::create(out, true)?;
     for name in [CONFIG_FILE, TOKENIZER_FILE, METRICS_FILE] {
         let from = run.dir.join(name);

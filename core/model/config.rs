@@ -22,8 +22,14 @@ pub struct Config {
 pub struct ModelConfig {
     /// Frame side in pixels (frames are square).
     pub image_size: usize,
-    /// ViT patch side in pixels; must divide `image_size`.
+    /// ViT patch side in pixels; must divide `image_size` (8 for the conv stem).
     pub patch_size: usize,
+    /// How a patch becomes a token (see [`Stem`]).
+    #[serde(default)]
+    pub stem: Stem,
+    /// Width of the conv stem's first layer (unused by the linear stem).
+    #[serde(default = "default_stem_width")]
+    pub stem_width: usize,
     /// Width of every token.
     pub d_model: usize,
     /// Attention heads in every transformer; must divide `d_model`.
@@ -56,6 +62,11 @@ pub struct ModelConfig {
     /// both it had not after 1,200. Which of the two mattered was not measured.
     #[serde(default)]
     pub spatial_readout: bool,
+    /// Add a linear readout of the whole patch grid to each video token x^v (not in the
+    /// paper, whose x^v is the spatial mean): without a ViT layer after the conv stem, the
+    /// mean of its local features says what is on the board but not where.
+    #[serde(default)]
+    pub spatial_video: bool,
     /// Outputs of a linear head that predicts, from each frame's patch grid, the board
     /// positions of the effector and of every block (2 + 2 x blocks: 18 for eight blocks);
     /// 0 for none. An auxiliary loss, not in the paper: it gives the backbone a dense signal
@@ -70,6 +81,27 @@ pub struct ModelConfig {
     /// Actions are clipped to [-action_range, action_range] per axis before binning.
     pub action_range: f32,
 }
+
+/// How the backbone turns pixels into patch tokens.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stem {
+    /// ViT's linear patch embedding.
+    #[default]
+    Linear,
+    /// Three strided convolutions with ReLUs (5x5 / 2, 3x3 / 2, 3x3 / 2; widths `stem_width`,
+    /// `2 stem_width`, `d_model`): an `image_size / 8` grid of tokens, so `patch_size` must be
+    /// 8. Not in the paper (CLIP's ViT/32): overlapping, weight-shared filters localise small
+    /// blocks from few episodes, where a linear embedding from scratch memorises layouts.
+    Conv,
+}
+
+fn default_stem_width() -> usize {
+    32
+}
+
+/// The conv stem's total stride: three stride-2 layers.
+pub const CONV_STRIDE: usize = 8;
 
 /// Which terms of the objective are on (DESIGN §5 ablations).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -172,13 +204,19 @@ impl Config {
         toml::to_string(self).expect("configs are plain data")
     }
 
-    /// Rejects sizes the modules cannot be built with.
+    /// Rejects sizes the modules cannot be built with, before anything is allocated.
     pub fn check(&self) -> anyhow::Result<()> {
         let m = &self.model;
+        self.check_bounds()?;
         ensure!(
             m.patch_size > 0 && m.image_size.is_multiple_of(m.patch_size),
             "image_size {} is not a multiple of patch_size {}",
             m.image_size,
+            m.patch_size
+        );
+        ensure!(
+            m.stem == Stem::Linear || (m.patch_size == CONV_STRIDE && m.stem_width > 0),
+            "the conv stem needs patch_size {CONV_STRIDE} (got {}) and a positive stem_width",
             m.patch_size
         );
         ensure!(
@@ -221,6 +259,45 @@ impl Config {
     }
 }
 
+impl Config {
+    /// Every size within a bound a 2-core CPU or one GPU could hold, named in the error.
+    fn check_bounds(&self) -> anyhow::Result<()> {
+        let (m, t) = (&self.model, &self.train);
+        let sizes: [(&str, usize, usize, usize); 19] = [
+            ("image_size", m.image_size, 1, 1024),
+            ("patch_size", m.patch_size, 1, 1024),
+            ("stem_width", m.stem_width, 0, 1024),
+            ("d_model", m.d_model, 1, 4096),
+            ("heads", m.heads, 1, 64),
+            ("mlp_ratio", m.mlp_ratio, 1, 16),
+            ("vit_layers", m.vit_layers, 0, 64),
+            ("text_layers", m.text_layers, 0, 64),
+            ("encoder_layers", m.encoder_layers, 0, 64),
+            ("decoder_layers", m.decoder_layers, 0, 64),
+            ("z_dim", m.z_dim, 1, 4096),
+            ("text_max_len", m.text_max_len, 3, 4096),
+            ("video_max_len", m.video_max_len, 1, 4096),
+            ("posterior_frames", m.posterior_frames, 0, m.video_max_len),
+            ("state_targets", m.state_targets, 0, 1024),
+            ("memory", m.memory, 0, 4096),
+            ("action_bins", m.action_bins, 2, 1024),
+            ("batch", t.batch, 1, 65_536),
+            ("val_episodes", t.val_episodes, 0, 1_000_000),
+        ];
+        for (name, value, low, high) in sizes {
+            ensure!(
+                (low..=high).contains(&value),
+                "{name} = {value} is outside {low}..={high}"
+            );
+        }
+        ensure!(
+            m.action_range.is_finite() && t.lr.is_finite() && t.beta1.is_finite() && t.beta2.is_finite(),
+            "action_range, lr, beta1 and beta2 must be finite"
+        );
+        Ok(())
+    }
+}
+
 impl ModelConfig {
     /// Patches per frame.
     pub fn patches(&self) -> usize {
@@ -230,6 +307,21 @@ impl ModelConfig {
     /// Floats per patch (RGB).
     pub fn patch_dim(&self) -> usize {
         self.patch_size * self.patch_size * 3
+    }
+
+    /// The side of the pixel squares [`patchify`](super::backbone::patchify) cuts for the
+    /// backbone: a patch for the linear stem, the whole frame for the conv stem.
+    pub fn input_patch(&self) -> usize {
+        match self.stem {
+            Stem::Linear => self.patch_size,
+            Stem::Conv => self.image_size,
+        }
+    }
+
+    /// The shape `[patches, floats]` of one frame's backbone input.
+    pub fn input_shape(&self) -> [usize; 2] {
+        let side = self.input_patch();
+        [(self.image_size / side).pow(2), side * side * 3]
     }
 
     /// Which of a video's `len` frames the posterior sees (see `posterior_frames`).
@@ -279,5 +371,27 @@ mod tests {
         assert_eq!(spread(9, 1), vec![0]);
         assert_eq!(subsample(5, 8), vec![0, 1, 2, 3, 4]);
         assert_eq!(subsample(9, 3), vec![0, 4, 8]);
+    }
+
+    const TINY: &str = include_str!("../../assets/configs/tiny.toml");
+
+    #[test]
+    fn sizes_out_of_bounds_are_refused_by_name_before_anything_is_built() {
+        for (line, bad) in [
+            ("d_model = 32", "d_model = 0"),
+            ("image_size = 16", "image_size = 65536"),
+            ("vit_layers = 1", "vit_layers = 100000"),
+            ("text_max_len = 24", "text_max_len = 100000000"),
+            ("action_bins = 11", "action_bins = 1000000000"),
+            ("memory = 6", "memory = 1000000000000000"),
+            ("posterior_frames = 4", "posterior_frames = 17"),
+        ] {
+            let name = bad.split(' ').next().unwrap();
+            let err = Config::parse(&TINY.replace(line, bad)).unwrap_err().to_string();
+            assert!(err.starts_with(name) && err.contains("outside"), "{bad}: {err}");
+        }
+        for text in [TINY, include_str!("../../assets/configs/cpu.toml"), include_str!("../../assets/configs/paper.toml")] {
+            Config::parse(text).unwrap();
+        }
     }
 }

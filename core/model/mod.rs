@@ -20,7 +20,7 @@ use burn::tensor::{Bool, Device, Int, Tensor};
 
 pub use action::{AXES, ActionHead, Bins};
 pub use agent::Agent;
-pub use config::{Config, ModelConfig, Objective, TrainConfig};
+pub use config::{Config, ModelConfig, Objective, Stem, TrainConfig};
 pub use decoder::Memory;
 pub use encoder::Modality;
 pub use gaussian::Gaussian;
@@ -44,6 +44,7 @@ pub struct Groot {
     decoder: Decoder,
     action_head: ActionHead,
     state_head: Option<burn::nn::Linear>,
+    video_readout: Option<burn::nn::Linear>,
 }
 
 impl Groot {
@@ -60,6 +61,9 @@ impl Groot {
             action_head: ActionHead::new(config, device),
             state_head: (config.state_targets > 0).then(|| {
                 burn::nn::LinearConfig::new(config.patches() * d, config.state_targets).init(device)
+            }),
+            video_readout: config.spatial_video.then(|| {
+                burn::nn::LinearConfig::new(config.patches() * d, d).init(device)
             }),
         }
     }
@@ -83,13 +87,18 @@ impl Groot {
         self.backbone.forward(patches)
     }
 
-    /// Video tokens x^v: the spatial mean of each frame's patch tokens.
+    /// Video tokens x^v: the spatial mean of each frame's patch tokens, plus a linear
+    /// readout of the whole grid when the config asks for it (`spatial_video`).
     ///
     /// # Shapes
     /// - patch_tokens: `[batch * time, patches, d_model]` -> `[batch, time, d_model]`
-    pub fn video_tokens(patch_tokens: Tensor<3>, batch: usize) -> Tensor<3> {
-        let [frames, _, d] = patch_tokens.dims();
-        patch_tokens.mean_dim(1).reshape([batch, frames / batch, d])
+    pub fn video_tokens(&self, patch_tokens: Tensor<3>, batch: usize) -> Tensor<3> {
+        let [frames, patches, d] = patch_tokens.dims();
+        let mut x = patch_tokens.clone().mean_dim(1); // [frames, 1, d]
+        if let Some(readout) = &self.video_readout {
+            x = x + readout.forward(patch_tokens.reshape([frames, 1, patches * d]));
+        }
+        x.reshape([batch, frames / batch, d])
     }
 
     /// The posterior e(z | o_1:N) over a video.

@@ -298,11 +298,12 @@ impl Corpus {
             .then(|| self.state_targets(&segments, time, model.state_targets, device));
         let frames = self.frames(&segments, &rows, model.image_size);
         let frames: Vec<&[u8]> = frames.iter().map(Vec::as_slice).collect();
-        let patches = patchify(&frames, model.image_size, model.patch_size);
+        let patches = patchify(&frames, model.image_size, model.input_patch());
+        let [patches_per_frame, patch_dim] = model.input_shape();
         Batch {
             labeled,
             patches: Tensor::from_data(
-                TensorData::new(patches, [rows.len(), model.patches(), model.patch_dim()]),
+                TensorData::new(patches, [rows.len(), patches_per_frame, patch_dim]),
                 device,
             ),
             posterior_frames,

@@ -100,12 +100,12 @@ pub fn observe(model: &Groot, batch: &Batch) -> (Tensor<3>, Tensor<3>, Tensor<2,
     let [n, time] = batch.valid.dims();
     let tokens = model.observe(batch.patches.clone());
     if batch.posterior_frames == 0 {
-        let video = Groot::video_tokens(tokens.clone(), n); // [n, time, d_model]
+        let video = model.video_tokens(tokens.clone(), n); // [n, time, d_model]
         return (tokens, video, batch.valid.clone());
     }
     let [frames, patches, d] = tokens.dims();
     let policy = tokens.clone().slice([0..n * time, 0..patches, 0..d]);
-    let video = Groot::video_tokens(tokens.slice([n * time..frames, 0..patches, 0..d]), n);
+    let video = model.video_tokens(tokens.slice([n * time..frames, 0..patches, 0..d]), n);
     let valid = Tensor::<2, Bool>::full([n, batch.posterior_frames], true, &video.device());
     (policy, video, valid)
 }
