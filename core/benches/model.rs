@@ -65,7 +65,7 @@ fn training(c: &mut Criterion) {
                 .unwrap();
             step += 1;
             let batch = corpus.batch(segments, labeled, &eps, t.segment, &config.model, &device);
-            let out = terms(&model, &batch, t.objective, t);
+            let out = terms(&model, &batch, t.objective, t, usize::MAX);
             let mut grads = GradientsParams::from_grads(out.loss.backward(), &model);
             clip_global_norm(&model, &mut grads, t.clip_norm);
             model = optimizer.step(t.lr, model.clone(), grads);

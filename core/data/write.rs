@@ -15,11 +15,12 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot rename", path.display()))
 }
 
-/// Refuses to let a forced write replace `out` unless it is what the writer makes: a
-/// directory holding `marker` (a dataset's manifest, a run's config). A user's folder
-/// passed by mistake is never emptied.
+/// Refuses to let a forced write replace `out` unless it is what the writer makes (a
+/// directory holding `marker`: a dataset's manifest, a run's config) or an empty directory.
+/// A user's folder passed by mistake is never emptied.
 pub fn check_replaceable(out: &Path, marker: &str, what: &str) -> anyhow::Result<()> {
-    if out.exists() && !out.join(marker).is_file() {
+    let empty = std::fs::read_dir(out).is_ok_and(|mut d| d.next().is_none());
+    if out.exists() && !empty && !out.join(marker).is_file() {
         bail!(
             "{}: exists and is not a {what} (no {marker}); refusing to replace it",
             out.display()
@@ -30,7 +31,10 @@ pub fn check_replaceable(out: &Path, marker: &str, what: &str) -> anyhow::Result
 
 /// Where [`PendingDir::commit`] moves the directory it replaces: `.<name>.old` beside it.
 pub fn aside(out: &Path) -> PathBuf {
-    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     out.with_file_name(format!(".{name}.old"))
 }
 
@@ -42,7 +46,10 @@ fn remove_stale_partials(parent: &Path, name: &str) {
     };
     for entry in entries.flatten() {
         let file = entry.file_name().to_string_lossy().into_owned();
-        let Some(pid) = file.strip_prefix(&prefix).and_then(|p| p.parse::<u32>().ok()) else {
+        let Some(pid) = file
+            .strip_prefix(&prefix)
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
             continue;
         };
         let running = Path::new("/proc").join(pid.to_string()).exists();
@@ -187,6 +194,8 @@ mod tests {
         std::fs::write(folder.join("manifest.json"), b"{}").unwrap();
         check_replaceable(&folder, "manifest.json", "dataset").unwrap();
         check_replaceable(&root.path().join("new"), "manifest.json", "dataset").unwrap();
+        std::fs::create_dir(root.path().join("empty")).unwrap();
+        check_replaceable(&root.path().join("empty"), "manifest.json", "dataset").unwrap();
     }
 
     #[test]
@@ -225,10 +234,21 @@ mod tests {
             std::fs::create_dir(d).unwrap();
         }
         let pending = PendingDir::create(&root.path().join("data"), false).unwrap();
-        let own = root.path().join(format!(".data.partial-{}", std::process::id()));
+        let own = root
+            .path()
+            .join(format!(".data.partial-{}", std::process::id()));
         assert_eq!(pending.path(), own);
-        assert!(!dead.exists(), "a dead writer's partial directory is cleared");
-        assert!(live.exists(), "a running writer's partial directory is kept");
-        assert!(other.exists(), "another name's partial directory is left alone");
+        assert!(
+            !dead.exists(),
+            "a dead writer's partial directory is cleared"
+        );
+        assert!(
+            live.exists(),
+            "a running writer's partial directory is kept"
+        );
+        assert!(
+            other.exists(),
+            "another name's partial directory is left alone"
+        );
     }
 }

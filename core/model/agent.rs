@@ -135,7 +135,9 @@ impl Agent {
     /// e(z | o_1), the prior given a first frame.
     pub fn encode_prior(&self, frame: &Frame) -> anyhow::Result<Latent> {
         let tokens = self.model.observe(self.patches(&[frame])?);
-        Ok(to_latent(&self.model.prior(self.model.video_tokens(tokens, 1))))
+        Ok(to_latent(
+            &self.model.prior(self.model.video_tokens(tokens, 1)),
+        ))
     }
 
     /// e(z | w) of a sentence.

@@ -57,7 +57,9 @@ impl Backbone {
         }
         let [frames, _, _] = patches.dims();
         let size = self.image_size;
-        let mut x = patches.reshape([frames, size, size, 3]).permute([0, 3, 1, 2]);
+        let mut x = patches
+            .reshape([frames, size, size, 3])
+            .permute([0, 3, 1, 2]);
         for conv in &self.conv {
             x = relu(conv.forward(x));
         }
@@ -132,8 +134,10 @@ mod tests {
     use burn::tensor::TensorData;
 
     fn conv_config() -> ModelConfig {
-        let text = include_str!("../../assets/configs/tiny.toml")
-            .replace("image_size = 16", "image_size = 64\nstem = \"conv\"\nstem_width = 4");
+        let text = include_str!("../../assets/configs/tiny.toml").replace(
+            "image_size = 16",
+            "image_size = 64\nstem = \"conv\"\nstem_width = 4",
+        );
         Config::parse(&text).unwrap().model
     }
 
@@ -162,17 +166,28 @@ mod tests {
                 }
             }
         }
-        let (before, after) = (tokens(&backbone, &frame, &device), tokens(&backbone, &moved, &device));
+        let (before, after) = (
+            tokens(&backbone, &frame, &device),
+            tokens(&backbone, &moved, &device),
+        );
         assert_eq!(before.len(), 64);
         // Token (r, k) sees pixels 8k-8..=8k+8 of each axis: those away from the border and
         // from the refilled columns move by exactly one grid column.
         for r in 1..=6 {
             for k in 1..=5 {
                 let (a, b) = (&before[r * 8 + k], &after[r * 8 + k + 1]);
-                let worst = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+                let worst = a
+                    .iter()
+                    .zip(b)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0.0, f32::max);
                 assert!(worst < 1e-4, "token ({r}, {k}) differs by {worst}");
             }
         }
-        assert_ne!(before[8 + 1], after[8 + 1], "a grid cell that saw new pixels");
+        assert_ne!(
+            before[8 + 1],
+            after[8 + 1],
+            "a grid cell that saw new pixels"
+        );
     }
 }

@@ -273,7 +273,12 @@ pub fn export(run: &Run, out: &Path, half: bool) -> anyhow::Result<TrainState> {
     let ckpt = run.require_checkpoint()?;
     let state = read_state(&ckpt)?;
     let (model, _) = run.load_model(&Device::flex())?;
-    let same = |a: &Path, b: &Path| a.canonicalize().ok().zip(b.canonicalize().ok()).is_some_and(|(a, b)| a == b);
+    let same = |a: &Path, b: &Path| {
+        a.canonicalize()
+            .ok()
+            .zip(b.canonicalize().ok())
+            .is_some_and(|(a, b)| a == b)
+    };
     anyhow::ensure!(
         !same(out, &run.dir),
         "{}: is the run being exported; export to another directory",

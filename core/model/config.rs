@@ -73,6 +73,11 @@ pub struct ModelConfig {
     /// about where things are, which behaviour cloning alone gives it slowly.
     #[serde(default)]
     pub state_targets: usize,
+    /// Initial log-variance of every Gaussian the encoder outputs (the bias of its head; 0:
+    /// unit variance, burn's default). Negative starts z nearly deterministic, so that the
+    /// policy can learn to read z before sampling noise drowns it (not in the paper).
+    #[serde(default)]
+    pub log_var_init: f32,
     /// Transformer-XL memory: each step attends to itself and this many previous steps (0:
     /// to itself only, a policy without history).
     pub memory: usize,
@@ -145,6 +150,11 @@ pub struct TrainConfig {
     pub beta1: f32,
     /// Weight of the alignment NLL in L_lab (eq. 3).
     pub beta2: f32,
+    /// Steps over which beta1 and beta2 ramp linearly from 0 to their values (0: from the
+    /// first step). Not in the paper: at this scale both terms otherwise pin the posterior
+    /// to the prior before the policy has learnt to read z (see README).
+    #[serde(default)]
+    pub beta_warmup: usize,
     /// Global gradient-norm clip (over all parameters together, as PyTorch's).
     pub clip_norm: f32,
     /// Steps between checkpoints.
@@ -291,7 +301,10 @@ impl Config {
             );
         }
         ensure!(
-            m.action_range.is_finite() && t.lr.is_finite() && t.beta1.is_finite() && t.beta2.is_finite(),
+            m.action_range.is_finite()
+                && t.lr.is_finite()
+                && t.beta1.is_finite()
+                && t.beta2.is_finite(),
             "action_range, lr, beta1 and beta2 must be finite"
         );
         Ok(())
@@ -387,10 +400,19 @@ mod tests {
             ("posterior_frames = 4", "posterior_frames = 17"),
         ] {
             let name = bad.split(' ').next().unwrap();
-            let err = Config::parse(&TINY.replace(line, bad)).unwrap_err().to_string();
-            assert!(err.starts_with(name) && err.contains("outside"), "{bad}: {err}");
+            let err = Config::parse(&TINY.replace(line, bad))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.starts_with(name) && err.contains("outside"),
+                "{bad}: {err}"
+            );
         }
-        for text in [TINY, include_str!("../../assets/configs/cpu.toml"), include_str!("../../assets/configs/paper.toml")] {
+        for text in [
+            TINY,
+            include_str!("../../assets/configs/cpu.toml"),
+            include_str!("../../assets/configs/paper.toml"),
+        ] {
             Config::parse(text).unwrap();
         }
     }

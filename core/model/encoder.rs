@@ -4,7 +4,7 @@
 
 use burn::module::{Module, Param};
 use burn::nn::{Linear, LinearConfig};
-use burn::tensor::{Bool, Device, Tensor};
+use burn::tensor::{Bool, Device, Tensor, TensorData};
 
 use super::backbone::learned;
 use super::block::{Stack, padding_mask};
@@ -48,7 +48,7 @@ impl InstructionEncoder {
                 config.mlp_ratio,
                 device,
             ),
-            head: LinearConfig::new(d, 2 * config.z_dim).init(device),
+            head: gaussian_head(config, device),
         }
     }
 
@@ -91,6 +91,20 @@ impl InstructionEncoder {
             log_var: log_var.clamp(LOG_VAR_MIN, LOG_VAR_MAX),
         }
     }
+}
+
+/// The linear head to (mu, log-variance), its log-variance biases at `log_var_init`.
+fn gaussian_head(config: &ModelConfig, device: &Device) -> Linear {
+    let mut head = LinearConfig::new(config.d_model, 2 * config.z_dim).init(device);
+    if config.log_var_init != 0.0 {
+        let z = config.z_dim;
+        let bias = head.bias.take().expect("Linear has a bias by default");
+        let mut values = bias.val().try_into_vec_as::<f32>().expect("a float bias");
+        values[z..].fill(config.log_var_init);
+        let start = Tensor::from_data(TensorData::new(values, [2 * z]), device);
+        head.bias = Some(Param::from_tensor(start));
+    }
+    head
 }
 
 fn split_half(x: Tensor<2>) -> [Tensor<2>; 2] {

@@ -62,9 +62,9 @@ impl Groot {
             state_head: (config.state_targets > 0).then(|| {
                 burn::nn::LinearConfig::new(config.patches() * d, config.state_targets).init(device)
             }),
-            video_readout: config.spatial_video.then(|| {
-                burn::nn::LinearConfig::new(config.patches() * d, d).init(device)
-            }),
+            video_readout: config
+                .spatial_video
+                .then(|| burn::nn::LinearConfig::new(config.patches() * d, d).init(device)),
         }
     }
 

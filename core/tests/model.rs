@@ -167,7 +167,7 @@ fn alignment_gradients_reach_the_video_encoder_and_not_the_text_branch() {
     let model = model(&config, &device);
     let corpus = corpus(&config);
     let batch = batch(&config, &corpus, 2, &device);
-    let out = terms(&model, &batch, Objective::Full, &config.train);
+    let out = terms(&model, &batch, Objective::Full, &config.train, 0);
     let grads = out.align_nll.unwrap().sum().backward();
     let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
     let total = |prefix: &str| {
@@ -192,7 +192,7 @@ fn alignment_gradients_reach_the_video_encoder_and_not_the_text_branch() {
     );
 
     // The BC of the same labeled segments does train the text branch.
-    let out = terms(&model, &batch, Objective::Full, &config.train);
+    let out = terms(&model, &batch, Objective::Full, &config.train, 0);
     let grads = out.bc.sum().backward();
     let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
     assert!(norms.iter().any(|(p, n)| p.starts_with("text") && *n > 0.0));
@@ -306,12 +306,12 @@ fn a_tiny_model_overfits_a_handful_of_segments() {
     let steps: usize = batch.segments.iter().map(|s| s.len).sum();
     let mut optimizer = adamw(&config.train);
     let mut bc = f32::INFINITY;
-    let first = values(terms(&model, &batch, Objective::Full, &config.train).bc)
+    let first = values(terms(&model, &batch, Objective::Full, &config.train, 0).bc)
         .iter()
         .sum::<f32>()
         / steps as f32;
     for _ in 0..800 {
-        let out = terms(&model, &batch, Objective::Full, &config.train);
+        let out = terms(&model, &batch, Objective::Full, &config.train, 0);
         bc = values(out.bc.clone()).iter().sum::<f32>() / steps as f32;
         let grads = GradientsParams::from_grads(out.loss.backward(), &model);
         model = optimizer.step(1e-3, model, grads);
@@ -469,7 +469,19 @@ fn bad_checkpoints_give_a_clear_error() {
 
 #[test]
 fn the_training_posterior_sees_what_encode_video_sees_of_the_whole_episode() {
-    let config = tiny();
+    training_posterior_matches_encode_video(tiny());
+}
+
+#[test]
+fn with_the_conv_stem_and_spatial_video_tokens_training_and_evaluation_agree() {
+    let mut config = tiny();
+    config.model.stem = groot_core::model::Stem::Conv;
+    config.model.spatial_video = true;
+    config.check().unwrap();
+    training_posterior_matches_encode_video(config);
+}
+
+fn training_posterior_matches_encode_video(config: Config) {
     assert!(config.model.posterior_frames > 0);
     let device = Device::flex();
     let corpus = corpus(&config);
@@ -598,7 +610,7 @@ fn the_state_loss_trains_the_backbone_and_its_head() {
     let model = model(&config, &device);
     let corpus = corpus(&config);
     let batch = batch(&config, &corpus, 2, &device);
-    let out = terms(&model, &batch, Objective::Full, &config.train);
+    let out = terms(&model, &batch, Objective::Full, &config.train, 0);
     let grads = out.state.unwrap().sum().backward();
     let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
     let total = |prefix: &str| {
@@ -617,4 +629,46 @@ fn the_state_loss_trains_the_backbone_and_its_head() {
         0.0,
         "the state head reads frames, not the policy"
     );
+}
+
+#[test]
+fn beta1_and_beta2_ramp_in_over_the_warm_up() {
+    let mut config = tiny();
+    config.train.beta_warmup = 10;
+    let device = Device::flex();
+    let model = model(&config, &device);
+    let corpus = corpus(&config);
+    let batch = batch(&config, &corpus, 2, &device);
+    let n = config.train.batch as f32;
+    let sum = |t: Option<Tensor<1>>| values(t.unwrap()).iter().sum::<f32>();
+    for (step, share) in [(0, 0.0), (5, 0.5), (10, 1.0), (1000, 1.0)] {
+        let out = terms(&model, &batch, Objective::Full, &config.train, step);
+        let (bc, kl, align) = (sum(Some(out.bc)), sum(out.kl), sum(out.align_nll));
+        assert!(kl > 0.0 && align > 0.0);
+        let t = &config.train;
+        let expected = (bc + share * (t.beta1 * kl + t.beta2 * align)) / n;
+        let loss = values(out.loss)[0];
+        assert!(
+            (loss - expected).abs() < 1e-4 * expected.abs(),
+            "step {step}: loss {loss}, expected {expected}"
+        );
+    }
+}
+
+#[test]
+fn log_var_init_starts_every_gaussian_near_that_log_variance() {
+    let mut config = tiny();
+    let device = Device::flex();
+    let corpus = corpus(&config);
+    for init in [0.0f32, -6.0] {
+        config.model.log_var_init = init;
+        let agent = agent(&config, model(&config, &device));
+        let video = frames(&config, &corpus, 0, 5);
+        let log_var = agent.encode_video(&video).unwrap().log_var;
+        let mean = log_var.iter().sum::<f32>() / log_var.len() as f32;
+        assert!(
+            (mean - init).abs() < 0.5,
+            "init {init}: mean log-variance {mean}"
+        );
+    }
 }

@@ -47,8 +47,15 @@ pub struct Terms {
     pub state: Option<Tensor<1>>,
 }
 
-/// Computes the objective on a batch.
-pub fn terms(model: &Groot, batch: &Batch, objective: Objective, train: &TrainConfig) -> Terms {
+/// Computes the objective on a batch at optimiser step `step` (which sets the betas' warm-up).
+pub fn terms(
+    model: &Groot,
+    batch: &Batch,
+    objective: Objective,
+    train: &TrainConfig,
+    step: usize,
+) -> Terms {
+    let scale = super::optim::beta_scale(train, step);
     let [n, _] = batch.valid.dims();
     let (tokens, video, video_valid) = observe(model, batch);
     let (z, kl, align_nll) = if objective == Objective::Unconditioned {
@@ -62,10 +69,10 @@ pub fn terms(model: &Groot, batch: &Batch, objective: Objective, train: &TrainCo
     // The mean over segments of each segment's L_dem or L_lab.
     let mut total = bc.clone().sum();
     if let Some(align) = &align_nll {
-        total = total + align.clone().sum().mul_scalar(train.beta2);
+        total = total + align.clone().sum().mul_scalar(train.beta2 * scale);
     }
     if let Some(kl) = &kl {
-        total = total + kl.clone().sum().mul_scalar(train.beta1);
+        total = total + kl.clone().sum().mul_scalar(train.beta1 * scale);
     }
     if let Some(state) = &state {
         total = total + state.clone().sum().mul_scalar(train.state_weight);

@@ -19,6 +19,15 @@ pub fn adamw(train: &TrainConfig) -> ModuleOptimizer {
         .init()
 }
 
+/// The share of beta1 and beta2 in force at `step` (0-based): linear from 0 to 1 over
+/// `beta_warmup` steps.
+pub fn beta_scale(train: &TrainConfig, step: usize) -> f32 {
+    if train.beta_warmup == 0 {
+        return 1.0;
+    }
+    (step as f32 / train.beta_warmup as f32).min(1.0)
+}
+
 /// The learning rate at `step` (0-based): linear from lr/warmup up to lr, then constant.
 pub fn learning_rate(train: &TrainConfig, step: usize) -> f64 {
     train.lr * ((step + 1) as f64 / train.warmup as f64).min(1.0)

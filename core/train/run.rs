@@ -122,7 +122,7 @@ pub fn train(
             &config.model,
             &device,
         );
-        let terms = terms(&model, &batch, train.objective, train);
+        let terms = terms(&model, &batch, train.objective, train, state.step);
         let lr = learning_rate(train, state.step);
         let (next, grad_norm) = update(model, &mut optimizer, &terms, lr, train.clip_norm);
         model = next;
