@@ -65,6 +65,13 @@ pub fn stage(harness: &mut Harness<'_, Inspector>, tab: Tab) -> anyhow::Result<(
     settle(harness)?;
     if tab == Tab::Explorer {
         hover_marker(harness, 0)?;
+    } else {
+        // Off every widget: where the explorer's marker lies depends on the t-SNE map, so
+        // the other panels must not inherit that position (or its hover effects).
+        harness.hover_at(egui::pos2(SIZE[0] - 4.0, SIZE[1] - 4.0));
+        for _ in 0..4 {
+            harness.step();
+        }
     }
     let errors = harness.state().errors().to_vec();
     anyhow::ensure!(
