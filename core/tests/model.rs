@@ -672,3 +672,31 @@ fn log_var_init_starts_every_gaussian_near_that_log_variance() {
         );
     }
 }
+
+#[test]
+fn behaviour_cloning_of_unlabeled_segments_trains_the_posterior_through_z() {
+    let config = tiny();
+    let device = Device::flex().autodiff();
+    let model = model(&config, &device);
+    let corpus = corpus(&config);
+    let batch = batch(&config, &corpus, 0, &device);
+    let out = terms(&model, &batch, Objective::Full, &config.train, 0);
+    let grads = out.bc.sum().backward();
+    let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
+    let total = |prefix: &str| {
+        norms
+            .iter()
+            .filter(|(p, _)| p.starts_with(prefix))
+            .map(|(_, n)| n)
+            .sum::<f32>()
+    };
+    assert!(
+        total("encoder") > 0.0,
+        "BC reaches the encoder through z: {norms:?}"
+    );
+    assert!(
+        total("pre_fusion.query") > 0.0,
+        "z reaches the policy: {norms:?}"
+    );
+    assert_eq!(total("text"), 0.0, "no sentence is used without labels");
+}
