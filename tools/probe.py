@@ -7,7 +7,8 @@ tabletop frames on held-out layouts. The numbers in README's "What stops the age
   (--stem cnn|vit16|vit8|merge|merge1|state, --cond goal|none|early,
    --zpath linear|gauss|gauss_mu|gauss_ln, --seg 8 --batch 256 for the model's batch shape)
 
-BC is nats per action (two binned axes, 21 bins over +-0.035 m), on random single steps.
+BC is nats per action (two binned axes, 21 bins over +-0.035 m), on random single steps and on
+the first 8 steps of each held-out episode (what groot's validation scores).
 Needs: pip install torch numpy safetensors."""
 import argparse, json, math, os, time
 import numpy as np, torch, torch.nn as nn, torch.nn.functional as F
@@ -34,7 +35,7 @@ def load(d):
     for e in m["episodes"]:
         sh = shards[e["shard"]]; o, n = e["offset"], e["length"]
         F_.append(sh["frames"][o:o + n + 1]); A.append(sh["actions"][o:o + n]); S.append(sh["states"][o:o + n + 1])
-        for t in range(n): idx.append((base + t, base + n, base + t))
+        for t in range(n): idx.append((base + t, base + n, t))
         base += n + 1
     fr = torch.from_numpy(np.concatenate(F_)).permute(0, 3, 1, 2).contiguous()  # u8 [rows,3,64,64]
     st = np.concatenate(S)
@@ -125,8 +126,10 @@ def batch(D, ix):
     if a.stem == "state": return pos[r[:, 0]], pos[r[:, 1]], ab[r[:, 0]], pos[r[:, 0]]
     return norm(fr[r[:, 0]]), norm(fr[r[:, 1]]), ab[r[:, 0]], pos[r[:, 0]]
 
-def nll(D, n=2048):
-    model.eval(); rs = np.random.RandomState(1); ix = rs.choice(len(D[3]), min(n, len(D[3])), replace=False)
+def nll(D, n=2048, first=False):
+    model.eval(); rs = np.random.RandomState(1)
+    pool = np.flatnonzero(D[3][:, 2] < 8) if first else np.arange(len(D[3]))
+    ix = rs.choice(pool, min(n, len(pool)), replace=False)
     tot = 0.0; se = 0.0
     with torch.no_grad():
         for c in range(0, len(ix), 256):
@@ -148,5 +151,5 @@ for step in range(1, a.steps + 1):
     loss = F.cross_entropy(lp.reshape(-1, BINS), y.reshape(-1)) * 2 + a.state * ((sp - ps) ** 2).mean()
     opt.zero_grad(); loss.backward(); nn.utils.clip_grad_norm_(model.parameters(), 1.0); opt.step()
     if step % 250 == 0 or step == a.steps:
-        (tb, ts), (vb, vs) = nll(tr), nll(va)
-        print(f"step {step} {time.time()-t0:.0f}s train BC {tb:.3f} state {ts:.3f} | val BC {vb:.3f} state {vs:.3f}", flush=True)
+        (tb, ts), (vb, vs), (fb, _) = nll(tr), nll(va), nll(va, first=True)
+        print(f"step {step} {time.time()-t0:.0f}s train BC {tb:.3f} state {ts:.3f} | val BC {vb:.3f} state {vs:.3f} | val first 8 steps {fb:.3f}", flush=True)
