@@ -5,7 +5,7 @@ tabletop frames on held-out layouts. The numbers in README's "What stops the age
   groot gen tabletop --episodes 500 --seed 999 --frames stored --out p_val
   python tools/probe.py --train p_train --val p_val --stem cnn --cond goal --steps 1000
   (--stem cnn|vit16|vit8|merge|merge1|state, --cond goal|none|early,
-   --zpath linear|gauss|gauss_mu|gauss_ln, --seg 8 --batch 256 for the model's batch shape)
+   --zpath linear|gauss|gauss_mu|gauss_ln|enc, --seg 8 --batch 256 for the model's batch shape)
 
 BC is nats per action (two binned axes, 21 bins over +-0.035 m), on random single steps and on
 the first 8 steps of each held-out episode (what groot's validation scores).
@@ -95,20 +95,34 @@ class Policy(nn.Module):
         n = s.stem.out
         s.readout = nn.Linear(n * d, d)
         s.goal = nn.Linear(n * d, d) if a.cond == "goal" else None
-        if a.zpath != "linear":
+        if a.zpath == "enc":  # the model's posterior: first and last frame tokens, a summary token, one block
+            s.vread = nn.Linear(n * d, d); s.fpos = nn.Parameter(torch.randn(1, 3, d) * 0.02)
+            s.etf = nn.TransformerEncoder(nn.TransformerEncoderLayer(d, 4, 4 * d, 0.0, "relu", batch_first=True, norm_first=True), 1)
+            s.eln = nn.LayerNorm(d); s.ehead = nn.Linear(d, 2 * a.zdim)
+            s.q = nn.Linear(a.zdim, d); s.ln = nn.LayerNorm(d)
+        elif a.zpath != "linear":
             s.enc = nn.Sequential(nn.Linear(n * d, d), nn.LayerNorm(d), nn.Linear(d, 4 * d), nn.ReLU(), nn.Linear(4 * d, 2 * a.zdim))
             with torch.no_grad(): s.enc[-1].bias[a.zdim:] = a.logvar0
             s.q = nn.Linear(a.zdim, d); s.ln = nn.LayerNorm(d)
         s.head = nn.Sequential(nn.LayerNorm(d), nn.Linear(d, 4 * d), nn.ReLU(), nn.Linear(4 * d, 2 * BINS))
         s.state = nn.Linear(n * d, 18)
         s.feed = nn.Sequential(nn.Linear(18, 4 * d), nn.ReLU(), nn.Linear(4 * d, d))
-    def forward(s, x, g):
+    def video_token(s, f):
+        tok = s.stem(f); return tok.mean(1) + s.vread(tok.flatten(1))
+
+    def forward(s, x, g, f0=None):
         if a.stem == "state": return s.head(s.readout(torch.cat([x, g], 1))).view(-1, 2, BINS), x
         if a.cond == "early": x = torch.cat([x, g], 1)
         tok = s.stem(x); flat = tok.flatten(1)
         h = s.readout(flat); st = s.state(flat)
         if a.feed: h = h + s.feed(st)
-        if a.zpath != "linear":
+        if a.zpath == "enc":
+            b = x.shape[0]
+            seq = torch.stack([torch.zeros(b, a.d), s.video_token(f0), s.video_token(g)], 1) + s.fpos
+            mu, lv = s.ehead(s.eln(s.etf(seq))[:, 0]).chunk(2, 1)
+            z = mu if not s.training else mu + (0.5 * lv).exp() * torch.randn_like(mu)
+            h = s.ln(h + s.q(z))
+        elif a.zpath != "linear":
             mu, lv = s.enc(s.stem(g).flatten(1)).chunk(2, 1)
             z = mu if (a.zpath == "gauss_mu" or not s.training) else mu + (0.5 * lv).exp() * torch.randn_like(mu)
             h = s.ln(h + s.q(z)) if a.zpath == "gauss_ln" else h + s.q(z)
@@ -123,6 +137,7 @@ g = torch.Generator().manual_seed(0)
 
 def batch(D, ix):
     fr, ab, pos, idx = D; r = idx[ix]
+    if a.zpath == "enc": return norm(fr[r[:, 0]]), norm(fr[r[:, 1]]), ab[r[:, 0]], pos[r[:, 0]], norm(fr[r[:, 0] - r[:, 2]])
     if a.stem == "state": return pos[r[:, 0]], pos[r[:, 1]], ab[r[:, 0]], pos[r[:, 0]]
     return norm(fr[r[:, 0]]), norm(fr[r[:, 1]]), ab[r[:, 0]], pos[r[:, 0]]
 
@@ -133,7 +148,7 @@ def nll(D, n=2048, first=False):
     tot = 0.0; se = 0.0
     with torch.no_grad():
         for c in range(0, len(ix), 256):
-            x, gl, y, ps = batch(D, ix[c:c + 256]); lp, sp = model(x, gl)
+            x, gl, y, ps, *f0 = batch(D, ix[c:c + 256]); lp, sp = model(x, gl, *f0)
             tot += F.cross_entropy(lp.reshape(-1, BINS), y.reshape(-1), reduction="sum").item()
             se += ((sp - ps) ** 2).mean(1).sum().item()
     model.train(); return tot / len(ix), se / len(ix)
@@ -147,7 +162,7 @@ for step in range(1, a.steps + 1):
         ix = np.concatenate([ix + k for k in range(a.seg)])
         ix = np.minimum(ix, len(tr[3]) - 1)
         ix = np.where(tr[3][ix, 1] == np.tile(ends, a.seg), ix, np.tile(ix[: len(ends)], a.seg))
-    x, gl, y, ps = batch(tr, ix); lp, sp = model(x, gl)
+    x, gl, y, ps, *f0 = batch(tr, ix); lp, sp = model(x, gl, *f0)
     loss = F.cross_entropy(lp.reshape(-1, BINS), y.reshape(-1)) * 2 + a.state * ((sp - ps) ** 2).mean()
     opt.zero_grad(); loss.backward(); nn.utils.clip_grad_norm_(model.parameters(), 1.0); opt.step()
     if step % 250 == 0 or step == a.steps:
