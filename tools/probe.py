@@ -5,7 +5,7 @@ tabletop frames on held-out layouts. The numbers in README's "What stops the age
   groot gen tabletop --episodes 500 --seed 999 --frames stored --out p_val
   python tools/probe.py --train p_train --val p_val --stem cnn --cond goal --steps 1000
   (--stem cnn|vit16|vit8|merge|merge1|state, --cond goal|none|early,
-   --zpath linear|gauss|gauss_mu|gauss_ln|enc, --seg 8 --batch 256 for the model's batch shape)
+   --zpath linear|gauss|gauss_mu|gauss_ln|enc|enc1, --seg 8 --batch 256 for the model's batch shape)
 
 BC is nats per action (two binned axes, 21 bins over +-0.035 m), on random single steps and on
 the first 8 steps of each held-out episode (what groot's validation scores).
@@ -95,7 +95,7 @@ class Policy(nn.Module):
         n = s.stem.out
         s.readout = nn.Linear(n * d, d)
         s.goal = nn.Linear(n * d, d) if a.cond == "goal" else None
-        if a.zpath == "enc":  # the model's posterior: first and last frame tokens, a summary token, one block
+        if a.zpath in ("enc", "enc1"):  # the model's posterior (enc1: the last frame only): first and last frame tokens, a summary token, one block
             s.vread = nn.Linear(n * d, d); s.fpos = nn.Parameter(torch.randn(1, 3, d) * 0.02)
             s.etf = nn.TransformerEncoder(nn.TransformerEncoderLayer(d, 4, 4 * d, 0.0, "relu", batch_first=True, norm_first=True), 1)
             s.eln = nn.LayerNorm(d); s.ehead = nn.Linear(d, 2 * a.zdim)
@@ -116,9 +116,10 @@ class Policy(nn.Module):
         tok = s.stem(x); flat = tok.flatten(1)
         h = s.readout(flat); st = s.state(flat)
         if a.feed: h = h + s.feed(st)
-        if a.zpath == "enc":
+        if a.zpath in ("enc", "enc1"):
             b = x.shape[0]
-            seq = torch.stack([torch.zeros(b, a.d), s.video_token(f0), s.video_token(g)], 1) + s.fpos
+            frames = [s.video_token(g)] if a.zpath == "enc1" else [s.video_token(f0), s.video_token(g)]
+            seq = torch.stack([torch.zeros(b, a.d)] + frames, 1) + s.fpos[:, : 1 + len(frames)]
             mu, lv = s.ehead(s.eln(s.etf(seq))[:, 0]).chunk(2, 1)
             z = mu if not s.training else mu + (0.5 * lv).exp() * torch.randn_like(mu)
             h = s.ln(h + s.q(z))
@@ -137,7 +138,7 @@ g = torch.Generator().manual_seed(0)
 
 def batch(D, ix):
     fr, ab, pos, idx = D; r = idx[ix]
-    if a.zpath == "enc": return norm(fr[r[:, 0]]), norm(fr[r[:, 1]]), ab[r[:, 0]], pos[r[:, 0]], norm(fr[r[:, 0] - r[:, 2]])
+    if a.zpath in ("enc", "enc1"): return norm(fr[r[:, 0]]), norm(fr[r[:, 1]]), ab[r[:, 0]], pos[r[:, 0]], norm(fr[r[:, 0] - r[:, 2]])
     if a.stem == "state": return pos[r[:, 0]], pos[r[:, 1]], ab[r[:, 0]], pos[r[:, 0]]
     return norm(fr[r[:, 0]]), norm(fr[r[:, 1]]), ab[r[:, 0]], pos[r[:, 0]]
 
