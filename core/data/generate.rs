@@ -158,8 +158,7 @@ pub fn generate(
         "episodes per shard must be positive"
     );
     Tabletop::new(config.tabletop.clone()).context("the environment configuration")?;
-    crate::data::write::check_replaceable(out, crate::data::manifest::MANIFEST, "dataset")?;
-    let pending = PendingDir::create(out, force)?;
+    let pending = PendingDir::create(out, force, crate::data::manifest::MANIFEST, "dataset")?;
     let (action, state) = Manifest::specs(&config.tabletop);
     let shape = RowShape {
         width: config.tabletop.width as usize,

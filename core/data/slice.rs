@@ -20,8 +20,7 @@ pub fn slice(
     force: bool,
 ) -> anyhow::Result<Manifest> {
     ensure!(!indices.is_empty(), "a slice needs at least one episode");
-    crate::data::write::check_replaceable(out, crate::data::manifest::MANIFEST, "dataset")?;
-    let pending = PendingDir::create(out, force)?;
+    let pending = PendingDir::create(out, force, crate::data::manifest::MANIFEST, "dataset")?;
     let mut manifest = dataset.manifest().clone();
     let mut rows = Rows::default();
     let mut episodes = Vec::with_capacity(indices.len());

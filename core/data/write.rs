@@ -18,7 +18,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
 /// Refuses to let a forced write replace `out` unless it is what the writer makes (a
 /// directory holding `marker`: a dataset's manifest, a run's config) or an empty directory.
 /// A user's folder passed by mistake is never emptied.
-pub fn check_replaceable(out: &Path, marker: &str, what: &str) -> anyhow::Result<()> {
+fn check_replaceable(out: &Path, marker: &str, what: &str) -> anyhow::Result<()> {
     let empty = std::fs::read_dir(out).is_ok_and(|mut d| d.next().is_none());
     if out.exists() && !empty && !out.join(marker).is_file() {
         bail!(
@@ -68,9 +68,11 @@ pub struct PendingDir {
 }
 
 impl PendingDir {
-    /// Starts writing the dataset that will live at `out`. Fails if `out` exists, unless
-    /// `force`, in which case it is replaced only once the new one is complete.
-    pub fn create(out: &Path, force: bool) -> anyhow::Result<Self> {
+    /// Starts writing the directory that will live at `out` (a `what`, recognised by its
+    /// `marker` file). Fails if `out` exists, unless `force`, in which case it is replaced
+    /// only once the new one is complete, and only if it is a `what` or empty.
+    pub fn create(out: &Path, force: bool, marker: &str, what: &str) -> anyhow::Result<Self> {
+        check_replaceable(out, marker, what)?;
         if out.exists() && !force {
             bail!(
                 "{}: already exists (pass --force to replace it)",
@@ -125,10 +127,6 @@ impl PendingDir {
     /// commit clears.
     pub fn commit(mut self) -> anyhow::Result<()> {
         let old = aside(&self.out);
-        if old.exists() && self.out.exists() {
-            std::fs::remove_dir_all(&old)
-                .with_context(|| format!("{}: cannot remove a stale copy", old.display()))?;
-        }
         if self.out.exists() {
             if !self.force {
                 bail!(
@@ -136,22 +134,19 @@ impl PendingDir {
                     self.out.display()
                 );
             }
+            if old.exists() {
+                std::fs::remove_dir_all(&old)
+                    .with_context(|| format!("{}: cannot remove a stale copy", old.display()))?;
+            }
             std::fs::rename(&self.out, &old).with_context(|| {
                 format!("{}: cannot move the old dataset aside", self.out.display())
             })?;
-            std::fs::rename(&self.tmp, &self.out).with_context(|| {
-                format!("{}: cannot move the new dataset in", self.out.display())
-            })?;
+        }
+        std::fs::rename(&self.tmp, &self.out)
+            .with_context(|| format!("{}: cannot move the new dataset in", self.out.display()))?;
+        if old.exists() {
             std::fs::remove_dir_all(&old)
                 .with_context(|| format!("{}: cannot remove", old.display()))?;
-        } else {
-            std::fs::rename(&self.tmp, &self.out).with_context(|| {
-                format!("{}: cannot move the new dataset in", self.out.display())
-            })?;
-            if old.exists() {
-                std::fs::remove_dir_all(&old)
-                    .with_context(|| format!("{}: cannot remove", old.display()))?;
-            }
         }
         self.committed = true;
         Ok(())
@@ -171,7 +166,7 @@ mod tests {
     use super::*;
 
     fn commit(out: &Path, marker: &str) -> anyhow::Result<()> {
-        let pending = PendingDir::create(out, true)?;
+        let pending = PendingDir::create(out, true, "marker", "test directory")?;
         pending.write_file("marker", marker.as_bytes())?;
         pending.commit()
     }
@@ -233,7 +228,9 @@ mod tests {
         for d in [&dead, &live, &other] {
             std::fs::create_dir(d).unwrap();
         }
-        let pending = PendingDir::create(&root.path().join("data"), false).unwrap();
+        let pending =
+            PendingDir::create(&root.path().join("data"), false, "manifest.json", "dataset")
+                .unwrap();
         let own = root
             .path()
             .join(format!(".data.partial-{}", std::process::id()));

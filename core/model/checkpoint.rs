@@ -188,7 +188,7 @@ pub fn write_checkpoint(
     optimizer: Option<&ModuleOptimizer>,
     state: &TrainState,
 ) -> anyhow::Result<()> {
-    let pending = PendingDir::create(&run.join(CHECKPOINT_DIR), true)?;
+    let pending = PendingDir::create(&run.join(CHECKPOINT_DIR), true, STATE_FILE, "checkpoint")?;
     save_weights(model, &pending.path().join(WEIGHTS_FILE), false)?;
     if let Some(optimizer) = optimizer {
         let path = pending.path().join(OPTIMIZER_FILE);
@@ -284,8 +284,7 @@ pub fn export(run: &Run, out: &Path, half: bool) -> anyhow::Result<TrainState> {
         "{}: is the run being exported; export to another directory",
         out.display()
     );
-    crate::data::write::check_replaceable(out, CONFIG_FILE, "run directory")?;
-    let pending = PendingDir::create(out, true)?;
+    let pending = PendingDir::create(out, true, CONFIG_FILE, "run directory")?;
     for name in [CONFIG_FILE, TOKENIZER_FILE, METRICS_FILE] {
         let from = run.dir.join(name);
         let mut bytes =

@@ -267,9 +267,7 @@ impl Config {
         );
         Ok(())
     }
-}
 
-impl Config {
     /// Every size within a bound a 2-core CPU or one GPU could hold, named in the error.
     fn check_bounds(&self) -> anyhow::Result<()> {
         let (m, t) = (&self.model, &self.train);

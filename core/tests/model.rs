@@ -70,6 +70,15 @@ fn model(config: &Config, device: &Device) -> Groot {
     Groot::init(&config.model, tokenizer().vocab_size(), device)
 }
 
+/// The summed gradient norms of the parameters under `prefix`.
+fn summed(norms: &[(String, f32)], prefix: &str) -> f32 {
+    norms
+        .iter()
+        .filter(|(p, _)| p.starts_with(prefix))
+        .map(|(_, n)| n)
+        .sum()
+}
+
 fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.try_into_vec_as::<f32>().unwrap()
 }
@@ -170,13 +179,7 @@ fn alignment_gradients_reach_the_video_encoder_and_not_the_text_branch() {
     let out = terms(&model, &batch, Objective::Full, &config.train, 0);
     let grads = out.align_nll.unwrap().sum().backward();
     let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
-    let total = |prefix: &str| {
-        norms
-            .iter()
-            .filter(|(p, _)| p.starts_with(prefix))
-            .map(|(_, n)| n)
-            .sum::<f32>()
-    };
+    let total = |prefix: &str| summed(&norms, prefix);
     assert!(
         total("backbone") > 0.0,
         "the video path is trained: {norms:?}"
@@ -613,13 +616,7 @@ fn the_state_loss_trains_the_backbone_and_its_head() {
     let out = terms(&model, &batch, Objective::Full, &config.train, 0);
     let grads = out.state.unwrap().sum().backward();
     let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
-    let total = |prefix: &str| {
-        norms
-            .iter()
-            .filter(|(p, _)| p.starts_with(prefix))
-            .map(|(_, n)| n)
-            .sum::<f32>()
-    };
+    let total = |prefix: &str| summed(&norms, prefix);
     assert!(
         total("backbone") > 0.0 && total("state_head") > 0.0,
         "{norms:?}"
@@ -683,13 +680,7 @@ fn behaviour_cloning_of_unlabeled_segments_trains_the_posterior_through_z() {
     let out = terms(&model, &batch, Objective::Full, &config.train, 0);
     let grads = out.bc.sum().backward();
     let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
-    let total = |prefix: &str| {
-        norms
-            .iter()
-            .filter(|(p, _)| p.starts_with(prefix))
-            .map(|(_, n)| n)
-            .sum::<f32>()
-    };
+    let total = |prefix: &str| summed(&norms, prefix);
     assert!(
         total("encoder") > 0.0,
         "BC reaches the encoder through z: {norms:?}"
