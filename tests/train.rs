@@ -332,6 +332,7 @@ fn a_run_holds_out_episodes_and_logs_validation_that_resumes_exactly() {
             "bc_prior",
             "bc_shuffled",
             "bc_text",
+            "bc_text_shuffled",
             "bc_first",
             "kl",
             "kl_text",
@@ -339,24 +340,44 @@ fn a_run_holds_out_episodes_and_logs_validation_that_resumes_exactly() {
             let v = all[key].as_f64().unwrap();
             assert!(v.is_finite() && v >= 0.0, "{key} = {v}");
         }
-        let n = all["segments"].as_u64().unwrap();
-        if l["split"] == "validation" {
-            assert_eq!(n, 3);
-        }
+    }
+    // Validation covers every step of the held-out episodes, in 8-step segments (tiny.toml).
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(data.join("manifest.json")).unwrap())
+            .unwrap();
+    let length = |e: u64| manifest["episodes"][e as usize]["length"].as_u64().unwrap();
+    let segment = 8;
+    let expected: u64 = held.iter().map(|&e| length(e).div_ceil(segment)).sum();
+    for l in lines.iter().filter(|l| l["split"] == "validation") {
+        assert_eq!(l["all"]["segments"].as_u64().unwrap(), expected);
     }
     // `groot spectrum` scores the held-out episodes by default and says so.
     let out = ok(groot(&["spectrum", "--ckpt", p(&run)]));
     assert!(out.contains("3 held-out episodes"), "{out}");
     assert!(out.contains("prior") && out.contains("shuffled"), "{out}");
     let json = ok(groot(&["spectrum", "--ckpt", p(&run), "--json"]));
-    let scored: Vec<u64> = json
-        .lines()
-        .map(|l| {
-            serde_json::from_str::<serde_json::Value>(l).unwrap()["episode"]
-                .as_u64()
-                .unwrap()
-        })
-        .collect();
-    assert_eq!(scored, held);
+    let mut steps = std::collections::BTreeMap::<u64, Vec<(u64, u64)>>::new();
+    for line in json.lines() {
+        let point: serde_json::Value = serde_json::from_str(line).unwrap();
+        let field = |k: &str| point[k].as_u64().unwrap();
+        steps
+            .entry(field("episode"))
+            .or_default()
+            .push((field("start"), field("len")));
+    }
+    assert_eq!(steps.keys().copied().collect::<Vec<_>>(), held);
+    for (episode, mut segments) in steps {
+        segments.sort();
+        let mut next = 0;
+        for (start, len) in segments {
+            assert_eq!(start, next, "episode {episode}: segments tile it");
+            next = start + len;
+        }
+        assert_eq!(
+            next,
+            length(episode),
+            "episode {episode}: every step scored"
+        );
+    }
     ok(groot(&["plot", p(&run)]));
 }

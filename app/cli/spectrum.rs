@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
 use groot_core::data::Dataset;
-use groot_core::latent::{SegmentPoint, SpectrumSummary, spectrum};
+use groot_core::latent::{Coverage, SegmentPoint, SpectrumSummary, spectrum};
 use groot_core::model::checkpoint::Run;
 use groot_core::train::{Corpus, HeldOut};
 
@@ -24,7 +24,7 @@ pub struct SpectrumArgs {
     /// all. Another dataset than the run's is scored whole.
     #[arg(long, value_enum, default_value_t = Split::HeldOut)]
     split: Split,
-    /// Episodes to score at most (each contributes its first segment).
+    /// Episodes to score at most (each contributes every step, in training's segment length).
     #[arg(long, default_value_t = 200)]
     episodes: usize,
     /// Print every segment as JSON lines instead of a summary.
@@ -115,7 +115,16 @@ pub fn run(args: SpectrumArgs) -> anyhow::Result<()> {
     let corpus = Corpus::load_episodes(&dataset, &run.tokenizer, &run.config.model, &indices)?;
     let all: Vec<usize> = (0..corpus.len()).collect();
     let len = run.config.train.segment;
-    let mut points = spectrum(&model, &run.config.model, &corpus, &all, len, 32, &device);
+    let mut points = spectrum(
+        &model,
+        &run.config.model,
+        &corpus,
+        &all,
+        len,
+        Coverage::Whole,
+        32,
+        &device,
+    );
     for p in &mut points {
         p.episode = indices[p.episode]; // the dataset's index, not the corpus's
     }
@@ -126,10 +135,11 @@ pub fn run(args: SpectrumArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     println!(
-        "{} at step {}: first {len}-step segment of {} {what} of {}",
+        "{} at step {}: {} {len}-step segments covering {} {what} of {}",
         args.ckpt.display(),
         state.step,
         points.len(),
+        indices.len(),
         data.display()
     );
     print_summary(&points);
@@ -141,15 +151,17 @@ pub fn print_summary(points: &[SegmentPoint]) {
     println!(
         "BC in nats per action under z = the posterior's mean, the prior's mean (no instruction),"
     );
-    println!("another episode's posterior mean (shuffled), and the episode's own sentence's mean.");
+    println!("another episode's posterior mean (shuffled), the episode's own sentence's mean, and");
+    println!("another episode's sentence's mean.");
     println!(
-        "{:<10} {:>6} {:>9} {:>7} {:>9} {:>9} {:>8} {:>8} {:>9} {:>7}",
+        "{:<10} {:>6} {:>9} {:>7} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9} {:>7}",
         "segments",
         "count",
         "posterior",
         "prior",
         "shuffled",
         "sentence",
+        "shuf.sent",
         "BC t=0",
         "KL",
         "KL(w||o)",
@@ -166,12 +178,13 @@ pub fn print_summary(points: &[SegmentPoint]) {
             continue;
         }
         println!(
-            "{name:<10} {:>6} {:>9.3} {:>7.3} {:>9.3} {:>9.3} {:>8.3} {:>8.2} {:>9.2} {:>7.4}",
+            "{name:<10} {:>6} {:>9.3} {:>7.3} {:>9.3} {:>9.3} {:>9.3} {:>8.3} {:>8.2} {:>9.2} {:>7.4}",
             s.segments,
             s.bc,
             s.bc_prior,
             s.bc_shuffled,
             s.bc_text,
+            s.bc_text_shuffled,
             s.bc_first,
             s.kl,
             s.kl_text,
@@ -183,5 +196,10 @@ pub fn print_summary(points: &[SegmentPoint]) {
         "BC gain of the posterior: {:.3} nats per action over the prior, {:.3} over a shuffled z",
         s.bc_prior - s.bc,
         s.bc_shuffled - s.bc
+    );
+    println!(
+        "BC gain of the sentence: {:.3} nats per action over the prior, {:.3} over another sentence",
+        s.bc_prior - s.bc_text,
+        s.bc_text_shuffled - s.bc_text
     );
 }

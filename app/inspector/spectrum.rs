@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use egui_plot::{Bar, BarChart, Legend, Line, Plot, Points};
 use groot_core::data::Dataset;
-use groot_core::latent::spectrum::{SegmentPoint, spectrum};
+use groot_core::latent::spectrum::{Coverage, SegmentPoint, spectrum};
 use groot_core::train::batch::Corpus;
 use groot_core::train::run::StepMetrics;
 
@@ -280,6 +280,7 @@ fn score(c: &Checkpoint, data: &Dataset, n: usize, w: &Worker) -> anyhow::Result
             &corpus,
             chunk,
             segment,
+            Coverage::First,
             BATCH,
             &device,
         ));

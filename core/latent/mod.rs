@@ -6,5 +6,5 @@ pub mod spectrum;
 pub mod tsne;
 
 pub use embed::{LatentPoint, embed_dataset};
-pub use spectrum::{SegmentPoint, SpectrumSummary, spectrum};
+pub use spectrum::{Coverage, SegmentPoint, SpectrumSummary, spectrum};
 pub use tsne::{TsneOptions, tsne};

@@ -35,39 +35,73 @@ pub struct SegmentPoint {
     pub bc_shuffled: f32,
     /// BC with z the mean of e(z|w), the episode's own sentence (labeled or not).
     pub bc_text: f32,
+    /// BC with z the mean of another episode's sentence.
+    #[serde(default)]
+    pub bc_text_shuffled: f32,
     /// -log pi(a_0 | o_0, z) under the posterior's mean, when the segment starts the episode.
     pub bc_first: Option<f32>,
     /// KL(e(z|w) || e(z|o_1:N)): how far the video's latent is from its sentence's.
     pub kl_text: f32,
 }
 
-/// The spectrum over the first `len`-step segment of each episode in `episodes`, in batches
-/// of about `batch` (balanced, so that every batch has another episode to shuffle z with).
+/// Which segments of each episode the spectrum scores.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Coverage {
+    /// The first `len` steps: what a rollout from the reset faces first.
+    First,
+    /// Every step, as consecutive `len`-step segments: the first steps of an episode (the
+    /// effector far from every block) are not the steps it is mostly made of.
+    Whole,
+}
+
+/// The starts of the segments `coverage` takes from an episode of `length` steps.
+fn starts(length: usize, len: usize, coverage: Coverage) -> Vec<usize> {
+    match coverage {
+        Coverage::First => vec![0],
+        Coverage::Whole => (0..length.max(1)).step_by(len.max(1)).collect(),
+    }
+}
+
+/// The spectrum over the segments `coverage` takes from each episode in `episodes`, `len`
+/// steps each, in batches of about `batch` (balanced, and ordered so that a batch holds the
+/// k-th segments of many episodes: every segment has another episode to shuffle z with).
+#[allow(clippy::too_many_arguments)]
 pub fn spectrum(
     model: &Groot,
     config: &ModelConfig,
     corpus: &Corpus,
     episodes: &[usize],
     len: usize,
+    coverage: Coverage,
     batch: usize,
     device: &Device,
 ) -> Vec<SegmentPoint> {
-    let mut out = Vec::with_capacity(episodes.len());
-    let chunks = episodes.len().div_ceil(batch.max(1)).max(1);
-    let size = episodes.len().div_ceil(chunks).max(1);
-    for chunk in episodes.chunks(size) {
-        let segments: Vec<Segment> = chunk
-            .iter()
-            .map(|&episode| Segment {
-                episode,
-                start: 0,
-                len: corpus.episode(episode).length().min(len),
-                mirror: false,
-            })
-            .collect();
-        let eps = vec![0.0; segments.len() * config.z_dim];
-        let n = segments.len();
-        let batch = corpus.batch(segments, n, &eps, len, config, device);
+    let per_episode: Vec<Vec<usize>> = episodes
+        .iter()
+        .map(|&e| starts(corpus.episode(e).length(), len, coverage))
+        .collect();
+    let most = per_episode.iter().map(Vec::len).max().unwrap_or(0);
+    let mut segments = Vec::new();
+    for k in 0..most {
+        for (&episode, starts) in episodes.iter().zip(&per_episode) {
+            if let Some(&start) = starts.get(k) {
+                let length = corpus.episode(episode).length();
+                segments.push(Segment {
+                    episode,
+                    start,
+                    len: (length - start.min(length)).min(len),
+                    mirror: false,
+                });
+            }
+        }
+    }
+    let mut out = Vec::with_capacity(segments.len());
+    let chunks = segments.len().div_ceil(batch.max(1)).max(1);
+    let size = segments.len().div_ceil(chunks).max(1);
+    for chunk in segments.chunks(size) {
+        let eps = vec![0.0; chunk.len() * config.z_dim];
+        let n = chunk.len();
+        let batch = corpus.batch(chunk.to_vec(), n, &eps, len, config, device);
         out.extend(points(model, corpus, &batch));
     }
     out
@@ -75,7 +109,6 @@ pub fn spectrum(
 
 /// Scores a batch whose every segment carries its sentence (`batch.labeled` = all).
 fn points(model: &Groot, corpus: &Corpus, batch: &Batch) -> Vec<SegmentPoint> {
-    let n = batch.segments.len();
     let (tokens, video, valid) = observe(model, batch);
     let posterior = model.posterior(video.clone(), valid);
     let prior = model.prior(video);
@@ -94,7 +127,9 @@ fn points(model: &Groot, corpus: &Corpus, batch: &Batch) -> Vec<SegmentPoint> {
     let bc_with = |z: Tensor<2>| values(behaviour_cloning(log_probs(z), batch));
     let bc_prior = bc_with(prior.mu.clone());
     let bc_text = bc_with(text.mu.clone());
-    let bc_shuffled = bc_with(rolled(posterior.mu.clone(), n));
+    let partners = other_episodes(&batch.segments);
+    let bc_shuffled = bc_with(shuffled(posterior.mu.clone(), &partners));
+    let bc_text_shuffled = bc_with(shuffled(text.mu.clone(), &partners));
     batch
         .segments
         .iter()
@@ -110,22 +145,35 @@ fn points(model: &Groot, corpus: &Corpus, batch: &Batch) -> Vec<SegmentPoint> {
             bc_prior: bc_prior[i],
             bc_shuffled: bc_shuffled[i],
             bc_text: bc_text[i],
+            bc_text_shuffled: bc_text_shuffled[i],
             bc_first: (s.start == 0 && s.len > 0).then_some(first[i]),
             kl_text: kl_text[i],
         })
         .collect()
 }
 
-/// Row i gets row (i + 1) mod n: every segment another episode's latent.
-fn rolled(z: Tensor<2>, n: usize) -> Tensor<2> {
-    if n < 2 {
-        return z;
-    }
-    let [_, d] = z.dims();
-    Tensor::cat(
-        vec![z.clone().slice([1..n, 0..d]), z.slice([0..1, 0..d])],
-        0,
-    )
+/// For each segment, the next one in the batch (cyclically) from another episode; itself
+/// when the batch holds a single episode.
+fn other_episodes(segments: &[Segment]) -> Vec<usize> {
+    let n = segments.len();
+    (0..n)
+        .map(|i| {
+            (1..n)
+                .map(|k| (i + k) % n)
+                .find(|&j| segments[j].episode != segments[i].episode)
+                .unwrap_or(i)
+        })
+        .collect()
+}
+
+/// Row i gets row `partners[i]`.
+fn shuffled(z: Tensor<2>, partners: &[usize]) -> Tensor<2> {
+    let index: Vec<i64> = partners.iter().map(|&j| j as i64).collect();
+    let index = Tensor::from_data(
+        burn::tensor::TensorData::new(index, [partners.len()]),
+        &z.device(),
+    );
+    z.select(0, index)
 }
 
 fn values(t: Tensor<1>) -> Vec<f32> {
@@ -145,6 +193,9 @@ pub struct SpectrumSummary {
     pub bc_shuffled: f32,
     /// BC per action under the sentence's mean.
     pub bc_text: f32,
+    /// BC per action under another episode's sentence's mean.
+    #[serde(default)]
+    pub bc_text_shuffled: f32,
     /// Mean -log pi(a_0 | o_0, z) under the posterior's mean.
     pub bc_first: f32,
     /// Mean KL(posterior || prior), nats per segment.
@@ -171,10 +222,42 @@ impl SpectrumSummary {
             bc_prior: per_action(|p| p.bc_prior),
             bc_shuffled: per_action(|p| p.bc_shuffled),
             bc_text: per_action(|p| p.bc_text),
+            bc_text_shuffled: per_action(|p| p.bc_text_shuffled),
             bc_first: firsts.iter().sum::<f32>() / firsts.len().max(1) as f32,
             kl: mean(|p| p.kl),
             kl_text: mean(|p| p.kl_text),
             r: mean(|p| p.r),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn segment(episode: usize) -> Segment {
+        Segment {
+            episode,
+            start: 0,
+            len: 1,
+            mirror: false,
+        }
+    }
+
+    #[test]
+    fn whole_coverage_tiles_an_episode_and_first_takes_its_start() {
+        assert_eq!(starts(17, 8, Coverage::Whole), vec![0, 8, 16]);
+        assert_eq!(starts(16, 8, Coverage::Whole), vec![0, 8]);
+        assert_eq!(starts(3, 8, Coverage::Whole), vec![0]);
+        assert_eq!(starts(17, 8, Coverage::First), vec![0]);
+    }
+
+    #[test]
+    fn a_shuffled_latent_always_comes_from_another_episode() {
+        // Two segments of episode 4 side by side: each skips its twin.
+        let segments: Vec<Segment> = [4, 4, 7, 9, 9].into_iter().map(segment).collect();
+        assert_eq!(other_episodes(&segments), vec![2, 2, 3, 0, 0]);
+        // A batch of one episode has no other to borrow from.
+        assert_eq!(other_episodes(&[segment(1), segment(1)]), vec![0, 1]);
     }
 }

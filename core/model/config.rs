@@ -73,6 +73,31 @@ pub struct ModelConfig {
     /// about where things are, which behaviour cloning alone gives it slowly.
     #[serde(default)]
     pub state_targets: usize,
+    /// Lead a video's instruction tokens with x^v_N - x^v_1, the change between its last and
+    /// first frame (not in the paper). After the encoder's LayerNorm the change, small beside
+    /// what every frame of an episode shares, is as loud as a frame: what a video asks for is
+    /// what changed. A one-frame video (the prior's) has a zero change. Needs
+    /// `posterior_frames > 0`.
+    #[serde(default)]
+    pub change_token: bool,
+    /// Give sentences an encoder of their own (same shape) instead of sharing the video's
+    /// (the paper shares one). With one encoder the alignment term, although the label's
+    /// Gaussian is stop-gradiented, moves the weights the sentences go through too, and the
+    /// cheapest way to align is every latent alike: within 250 steps the sentences' latents
+    /// collapsed onto one point with the videos' (KL(text || video) 0.2, see README).
+    #[serde(default)]
+    pub separate_text_encoder: bool,
+    /// Modulate the patch tokens by z before pre-fusion pools them (FiLM, as RT-1 conditions
+    /// its image tokens on the instruction; not in the paper): channels scaled by 1 + gamma(z)
+    /// and shifted by beta(z), so the spatial readout can see where what z names is.
+    #[serde(default)]
+    pub film: bool,
+    /// Add fixed 2D sine-cosine positions (MAE's table, unit amplitude) to the backbone's
+    /// learned ones, which start at N(0, 0.02): without them a patch token says what is in
+    /// its cell far more loudly than where the cell is, so a token that pre-fusion pools by
+    /// attention from z (the block a sentence names) barely says where that block is.
+    #[serde(default)]
+    pub sincos_positions: bool,
     /// Initial log-variance of every Gaussian the encoder outputs (the bias of its head; 0:
     /// unit variance, burn's default). Negative starts z nearly deterministic, so that the
     /// policy can learn to read z before sampling noise drowns it (not in the paper).
@@ -155,6 +180,12 @@ pub struct TrainConfig {
     /// to the prior before the policy has learnt to read z (see README).
     #[serde(default)]
     pub beta_warmup: usize,
+    /// Free bits (Kingma et al. 2016): nats of KL(posterior || prior) per unlabeled segment
+    /// that cost nothing, i.e. the KL term is beta1 * max(KL, free_bits) (0: the paper's
+    /// beta1 * KL). Not in the paper: below it the posterior may carry the task for free
+    /// while the policy learns to read it.
+    #[serde(default)]
+    pub free_bits: f32,
     /// Global gradient-norm clip (over all parameters together, as PyTorch's).
     pub clip_norm: f32,
     /// Steps between checkpoints.
@@ -304,6 +335,15 @@ impl Config {
                 && t.beta1.is_finite()
                 && t.beta2.is_finite(),
             "action_range, lr, beta1 and beta2 must be finite"
+        );
+        ensure!(
+            !m.change_token || m.posterior_frames > 0,
+            "change_token needs posterior_frames > 0 (a video whose every frame is valid)"
+        );
+        ensure!(
+            t.free_bits.is_finite() && t.free_bits >= 0.0,
+            "free_bits = {} must be a finite number of nats >= 0",
+            t.free_bits
         );
         Ok(())
     }

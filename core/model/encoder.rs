@@ -36,7 +36,8 @@ impl InstructionEncoder {
     /// An encoder sized by `config`.
     pub fn new(config: &ModelConfig, device: &Device) -> Self {
         let d = config.d_model;
-        let max_len = config.video_max_len.max(config.text_max_len);
+        let max_len =
+            config.video_max_len.max(config.text_max_len) + usize::from(config.change_token);
         Self {
             markers: learned([3, d], device),
             position: learned([max_len, d], device),

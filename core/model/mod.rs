@@ -40,11 +40,15 @@ pub struct Groot {
     text: TextEncoder,
     returns: Mlp,
     encoder: InstructionEncoder,
+    /// The sentences' own encoder, when the config separates them (`separate_text_encoder`).
+    text_encoder: Option<InstructionEncoder>,
     pre_fusion: PreFusion,
     decoder: Decoder,
     action_head: ActionHead,
     state_head: Option<burn::nn::Linear>,
     video_readout: Option<burn::nn::Linear>,
+    /// Whether a video's instruction tokens lead with its change token (`change_token`).
+    change_token: bool,
 }
 
 impl Groot {
@@ -56,6 +60,9 @@ impl Groot {
             text: TextEncoder::new(config, vocab, device),
             returns: Mlp::new(1, d * config.mlp_ratio, d, device),
             encoder: InstructionEncoder::new(config, device),
+            text_encoder: config
+                .separate_text_encoder
+                .then(|| InstructionEncoder::new(config, device)),
             pre_fusion: PreFusion::new(config, device),
             decoder: Decoder::new(config, device),
             action_head: ActionHead::new(config, device),
@@ -65,6 +72,7 @@ impl Groot {
             video_readout: config
                 .spatial_video
                 .then(|| burn::nn::LinearConfig::new(config.patches() * d, d).init(device)),
+            change_token: config.change_token,
         }
     }
 
@@ -94,10 +102,10 @@ impl Groot {
     /// - patch_tokens: `[batch * time, patches, d_model]` -> `[batch, time, d_model]`
     pub fn video_tokens(&self, patch_tokens: Tensor<3>, batch: usize) -> Tensor<3> {
         let [frames, patches, d] = patch_tokens.dims();
-        let mut x = patch_tokens.clone().mean_dim(1); // [frames, 1, d]
-        if let Some(readout) = &self.video_readout {
-            x = x + readout.forward(patch_tokens.reshape([frames, 1, patches * d]));
-        }
+        let x = match &self.video_readout {
+            Some(readout) => readout.forward(patch_tokens.reshape([frames, 1, patches * d])),
+            None => patch_tokens.mean_dim(1), // [frames, 1, d]
+        };
         x.reshape([batch, frames / batch, d])
     }
 
@@ -106,15 +114,37 @@ impl Groot {
     /// # Shapes
     /// - video: `[batch, time, d_model]`; valid: `[batch, time]`
     pub fn posterior(&self, video: Tensor<3>, valid: Tensor<2, Bool>) -> Gaussian {
+        let (video, valid) = self.with_change(video, valid);
         self.encoder.forward(video, valid, Modality::Video)
     }
 
-    /// The prior e(z | o_1): the same encoder on the first frame only.
+    /// The prior e(z | o_1): the same encoder on the first frame only (whose change token,
+    /// when the config has one, is zero: a one-frame video shows no change).
     pub fn prior(&self, video: Tensor<3>) -> Gaussian {
         let [batch, _, d] = video.dims();
         let first = video.slice([0..batch, 0..1, 0..d]);
         let valid = Tensor::<2, Bool>::full([batch, 1], true, &first.device());
-        self.encoder.forward(first, valid, Modality::Video)
+        self.posterior(first, valid)
+    }
+
+    /// The video's tokens led by x^v_N - x^v_1 when the config asks for a change token
+    /// (every frame valid: `posterior_frames > 0`).
+    fn with_change(
+        &self,
+        video: Tensor<3>,
+        valid: Tensor<2, Bool>,
+    ) -> (Tensor<3>, Tensor<2, Bool>) {
+        if !self.change_token {
+            return (video, valid);
+        }
+        let [batch, time, d] = video.dims();
+        let first = video.clone().slice([0..batch, 0..1, 0..d]);
+        let last = video.clone().slice([0..batch, time - 1..time, 0..d]);
+        let lead = Tensor::<2, Bool>::full([batch, 1], true, &video.device());
+        (
+            Tensor::cat(vec![last - first, video], 1),
+            Tensor::cat(vec![lead, valid], 1),
+        )
     }
 
     /// e(z | w_1:M) for tokenized sentences.
@@ -123,7 +153,8 @@ impl Groot {
     /// - ids, valid: `[batch, len]`
     pub fn encode_text(&self, ids: Tensor<2, Int>, valid: Tensor<2, Bool>) -> Gaussian {
         let words = self.text.forward(ids, valid.clone());
-        self.encoder.forward(words, valid, Modality::Text)
+        let encoder = self.text_encoder.as_ref().unwrap_or(&self.encoder);
+        encoder.forward(words, valid, Modality::Text)
     }
 
     /// e(z | r) for desired returns.
@@ -152,5 +183,37 @@ impl Groot {
         let fused = self.pre_fusion.forward(z, patch_tokens); // [batch, chunk, d_model]
         let (hidden, memory) = self.decoder.forward(fused, memory);
         (self.action_head.forward(hidden), memory)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::TensorData;
+
+    #[test]
+    fn the_change_token_leads_with_the_last_frame_minus_the_first() {
+        let text = include_str!("../../assets/configs/tiny.toml");
+        let mut config = Config::parse(text).unwrap().model;
+        config.change_token = true;
+        let device = Device::flex();
+        let model = Groot::new(&config, 8, &device);
+        let d = config.d_model;
+        let values: Vec<f32> = (0..2 * 3 * d)
+            .map(|i| (i % 17) as f32 - 0.5 * (i / d) as f32)
+            .collect();
+        let video = Tensor::<3>::from_data(TensorData::new(values.clone(), [2, 3, d]), &device);
+        let valid = Tensor::<2, Bool>::full([2, 3], true, &device);
+        let (tokens, valid) = model.with_change(video, valid);
+        assert_eq!(tokens.dims(), [2, 4, d]);
+        assert!(valid.all().into_scalar::<bool>());
+        let out = tokens.try_into_vec_as::<f32>().unwrap();
+        for b in 0..2 {
+            for c in 0..d {
+                let frame = |t: usize| values[(b * 3 + t) * d + c];
+                assert_eq!(out[b * 4 * d + c], frame(2) - frame(0));
+                assert_eq!(out[(b * 4 + 1) * d + c], frame(0), "the frames follow");
+            }
+        }
     }
 }

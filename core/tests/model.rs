@@ -691,3 +691,102 @@ fn behaviour_cloning_of_unlabeled_segments_trains_the_posterior_through_z() {
     );
     assert_eq!(total("text"), 0.0, "no sentence is used without labels");
 }
+
+#[test]
+fn free_bits_charge_only_the_kl_above_them() {
+    let mut config = tiny();
+    let device = Device::flex();
+    let model = model(&config, &device);
+    let corpus = corpus(&config);
+    let batch = batch(&config, &corpus, 2, &device);
+    let n = config.train.batch as f32;
+    let plain = terms(&model, &batch, Objective::Full, &config.train, 0);
+    let kl = values(plain.kl.unwrap());
+    // Free bits between the smallest and largest KL: some segments pay, some do not.
+    let mut sorted = kl.clone();
+    sorted.sort_by(f32::total_cmp);
+    let free = (sorted[0] + sorted[sorted.len() - 1]) / 2.0;
+    assert!(
+        sorted[0] < free && free < sorted[sorted.len() - 1],
+        "{kl:?}"
+    );
+    config.train.free_bits = free;
+    let granted = terms(&model, &batch, Objective::Full, &config.train, 0);
+    let extra: f32 = kl.iter().map(|&k| k.max(free) - k).sum();
+    let expected = values(plain.loss)[0] + config.train.beta1 * extra / n;
+    let loss = values(granted.loss)[0];
+    assert!(
+        (loss - expected).abs() < 1e-4 * expected.abs(),
+        "loss {loss}, expected {expected}"
+    );
+    assert_eq!(
+        values(granted.kl.unwrap()),
+        kl,
+        "the logged KL stays the KL"
+    );
+}
+
+#[test]
+fn film_starts_as_plain_fusion_and_is_trained_by_behaviour_cloning() {
+    let mut config = tiny();
+    let device = Device::flex().autodiff();
+    let corpus = corpus(&config);
+    let batch = batch(&config, &corpus, 0, &device);
+    let plain = terms(
+        &model(&config, &device),
+        &batch,
+        Objective::Full,
+        &config.train,
+        0,
+    );
+    config.model.film = true;
+    let model = model(&config, &device);
+    let out = terms(&model, &batch, Objective::Full, &config.train, 0);
+    // FiLM's maps start at zero (and draw nothing from the seed): the same loss exactly.
+    assert_eq!(values(out.bc.clone()), values(plain.bc));
+    let grads = out.bc.sum().backward();
+    let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
+    for map in ["pre_fusion.film.gamma", "pre_fusion.film.beta"] {
+        assert!(summed(&norms, map) > 0.0, "BC trains {map}: {norms:?}");
+    }
+}
+
+#[test]
+fn a_separate_text_encoder_is_trained_by_the_sentences_behaviour_cloning_alone() {
+    let mut config = tiny();
+    config.model.separate_text_encoder = true;
+    let device = Device::flex().autodiff();
+    let model = model(&config, &device);
+    let corpus = corpus(&config);
+    let all = config.train.batch;
+    let batch = batch(&config, &corpus, all, &device);
+    let norms_of = |loss: Tensor<1>| {
+        let grads = loss.sum().backward();
+        grad_norms(&model, &GradientsParams::from_grads(grads, &model))
+    };
+    let out = terms(&model, &batch, Objective::Full, &config.train, 0);
+    let align = norms_of(out.align_nll.unwrap());
+    assert!(summed(&align, "encoder") > 0.0, "{align:?}");
+    assert_eq!(summed(&align, "text_encoder"), 0.0, "{align:?}");
+    let out = terms(&model, &batch, Objective::Full, &config.train, 0);
+    let bc = norms_of(out.bc);
+    assert!(summed(&bc, "text_encoder") > 0.0, "{bc:?}");
+    assert_eq!(
+        summed(&bc, "encoder"),
+        0.0,
+        "no labeled segment's BC goes through the video's encoder: {bc:?}"
+    );
+}
+
+#[test]
+fn with_a_change_token_training_and_evaluation_posteriors_agree() {
+    let mut config = tiny();
+    config.model.change_token = true;
+    config.check().unwrap();
+    training_posterior_matches_encode_video(config.clone());
+    config.model.posterior_frames = 0;
+    assert!(
+        config.check().is_err(),
+        "a change token needs every frame valid"
+    );
+}

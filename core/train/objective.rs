@@ -2,6 +2,7 @@
 //!
 //! Per segment, sums over its steps (as in the paper, not means):
 //! - unlabeled: L_dem = sum_t -log pi(a_t | o_<=t, z), z ~ e(z|o_1:N), + beta1 KL(e(z|o_1:N) || e(z|o_1))
+//!   (KL taken as max(KL, free_bits) when the config grants free bits)
 //! - labeled:   L_lab = sum_t -log pi(a_t | o_<=t, z), z ~ e(z|w),     + beta2 (-E_{z~sg[e(z|w)]} log e(z|o_1:N))
 //!
 //! The batch loss is the mean over its segments, so each objective is weighted by its share
@@ -72,7 +73,8 @@ pub fn terms(
         total = total + align.clone().sum().mul_scalar(train.beta2 * scale);
     }
     if let Some(kl) = &kl {
-        total = total + kl.clone().sum().mul_scalar(train.beta1 * scale);
+        let charged = kl.clone().clamp_min(train.free_bits);
+        total = total + charged.sum().mul_scalar(train.beta1 * scale);
     }
     if let Some(state) = &state {
         total = total + state.clone().sum().mul_scalar(train.state_weight);

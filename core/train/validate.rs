@@ -1,7 +1,8 @@
 //! Held-out validation (DESIGN §6): every run holds out episodes of its dataset (disjoint
 //! layouts), and every `val_every` steps scores them and a same-sized probe of its training
-//! episodes with the spectrum's measures: BC under the posterior, the prior, the sentence and
-//! a shuffled z, BC at t = 0, KL(posterior || prior) and KL(text || posterior).
+//! episodes with the spectrum's measures over every step: BC under the posterior, the prior,
+//! the sentence, a shuffled posterior and a shuffled sentence, BC at t = 0,
+//! KL(posterior || prior) and KL(text || posterior).
 
 use std::path::Path;
 
@@ -14,7 +15,7 @@ use super::batch::Corpus;
 use crate::data::dataset::Dataset;
 use crate::data::split::validation_split;
 use crate::data::write::write_atomic;
-use crate::latent::spectrum::{SegmentPoint, SpectrumSummary, spectrum};
+use crate::latent::spectrum::{Coverage, SegmentPoint, SpectrumSummary, spectrum};
 use crate::model::checkpoint::Run;
 use crate::model::{Config, Groot};
 
@@ -120,7 +121,7 @@ impl Validation {
     }
 
     /// Scores the held-out episodes and a probe of the training ones, on `device` (without
-    /// autodiff): their first segment each, as evaluation starts from a reset.
+    /// autodiff): every step of each, in training's segment length (BC at t = 0 apart).
     pub fn score(
         &self,
         model: &Groot,
@@ -138,6 +139,7 @@ impl Validation {
                 corpus,
                 episodes,
                 len,
+                Coverage::Whole,
                 SCORE_BATCH,
                 device,
             )
