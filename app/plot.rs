@@ -53,11 +53,12 @@ const SERIES: [Series; 4] = [
 ];
 
 /// The z each held-out BC is measured under, with its colour in the baselines panel.
-const BASELINES: [(&str, [u8; 3], fn(&SpectrumSummary) -> f32); 4] = [
+const BASELINES: [(&str, [u8; 3], fn(&SpectrumSummary) -> f32); 5] = [
     ("posterior", [31, 119, 180], |s| s.bc),
     ("prior", [214, 39, 40], |s| s.bc_prior),
     ("shuffled z", [127, 127, 127], |s| s.bc_shuffled),
     ("sentence", [44, 160, 44], |s| s.bc_text),
+    ("shuffled sentence", [148, 103, 189], |s| s.bc_text_shuffled),
 ];
 
 /// One run's logs.
