@@ -143,20 +143,20 @@ fn stack(top: &RgbImage, bottom: &RgbImage) -> RgbImage {
     out
 }
 
-/// Writes `frames` as a looping GIF at `fps`, through a temporary name.
+/// Writes `frames` as a looping GIF at `fps`, through a temporary name (nothing is left
+/// behind when encoding fails).
 pub fn write_gif(frames: &[RgbImage], fps: f32, path: &Path) -> anyhow::Result<()> {
-    let partial = path.with_extension("gif.partial");
-    let file = std::fs::File::create(&partial)
-        .with_context(|| format!("{}: cannot create", partial.display()))?;
-    let mut encoder = GifEncoder::new_with_speed(std::io::BufWriter::new(file), 10);
-    encoder.set_repeat(Repeat::Infinite)?;
-    let delay = Delay::from_numer_denom_ms((1000.0 / fps).round() as u32, 1);
-    for frame in frames {
-        let rgba: RgbaImage = image::DynamicImage::ImageRgb8(frame.clone()).to_rgba8();
-        encoder
-            .encode_frame(image::Frame::from_parts(rgba, 0, 0, delay))
-            .with_context(|| format!("{}: cannot encode", partial.display()))?;
+    let mut bytes = Vec::new();
+    {
+        let mut encoder = GifEncoder::new_with_speed(&mut bytes, 10);
+        encoder.set_repeat(Repeat::Infinite)?;
+        let delay = Delay::from_numer_denom_ms((1000.0 / fps).round() as u32, 1);
+        for frame in frames {
+            let rgba: RgbaImage = image::DynamicImage::ImageRgb8(frame.clone()).to_rgba8();
+            encoder
+                .encode_frame(image::Frame::from_parts(rgba, 0, 0, delay))
+                .with_context(|| format!("{}: cannot encode", path.display()))?;
+        }
     }
-    drop(encoder);
-    std::fs::rename(&partial, path).with_context(|| format!("{}: cannot write", path.display()))
+    groot_core::data::write::write_atomic(path, &bytes)
 }

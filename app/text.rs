@@ -8,6 +8,21 @@ fn font() -> FontRef<'static> {
     FontRef::try_from_slice(epaint_default_fonts::UBUNTU_LIGHT).expect("egui's bundled font parses")
 }
 
+/// The longest caption line drawn, in characters; longer text ends in an ellipsis. Language
+/// Table's sentences are under 100; a pasted 128 KB sentence once made a 3.5 GB GIF.
+pub const MAX_CAPTION_CHARS: usize = 300;
+
+/// `text` cut to [`MAX_CAPTION_CHARS`], ending in "…" when cut.
+pub fn clipped(text: &str) -> std::borrow::Cow<'_, str> {
+    match text.char_indices().nth(MAX_CAPTION_CHARS) {
+        None => text.into(),
+        Some(_) => {
+            let keep: String = text.chars().take(MAX_CAPTION_CHARS - 1).collect();
+            format!("{keep}…").into()
+        }
+    }
+}
+
 /// Splits `text` into lines no wider than `width` pixels at `size`.
 pub fn wrap(text: &str, size: f32, width: u32) -> Vec<String> {
     let font = font();
@@ -89,7 +104,7 @@ pub fn caption(lines: &[Line], width: u32) -> RgbImage {
         .map(|l| {
             (
                 wrap(
-                    l.text,
+                    &clipped(l.text),
                     l.size,
                     width.saturating_sub(2 * margin.ceil() as u32),
                 ),
@@ -111,4 +126,25 @@ pub fn caption(lines: &[Line], width: u32) -> RgbImage {
         }
     }
     band
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_pasted_essay_makes_a_caption_of_bounded_height() {
+        let essay = "push the red star left ".repeat(6000); // 138 KB
+        assert_eq!(clipped(&essay).chars().count(), MAX_CAPTION_CHARS);
+        assert!(clipped(&essay).ends_with('…'));
+        assert_eq!(clipped("push the red star left"), "push the red star left");
+        let line = |text| Line {
+            text,
+            size: 14.0,
+            colour: [0, 0, 0],
+        };
+        let band = caption(&[line(&essay)], 256);
+        let sentence = caption(&[line(&essay[..MAX_CAPTION_CHARS])], 256);
+        assert!(band.height() <= sentence.height() + line_height(14.0).ceil() as u32);
+    }
 }

@@ -7,8 +7,19 @@ use groot_core::data::Dataset;
 use groot_core::data::manifest::MANIFEST;
 use groot_core::env::Frame;
 use image::imageops::{self, FilterType};
-use image::{AnimationDecoder, RgbImage};
+use image::{AnimationDecoder, ImageDecoder, Limits, RgbImage};
 use std::path::{Path, PathBuf};
+
+/// The widest and tallest image a reference video may have (a GIF's logical screen, a PNG).
+pub const MAX_SIDE: u32 = 4096;
+/// The most frames a reference video may have.
+pub const MAX_FRAMES: usize = 4096;
+/// The most pixels a reference video may decode in all (every GIF frame is composited onto
+/// its whole logical screen): 2^27, 500 frames of 512 x 512, about 5 s of decoding and
+/// resizing on this project's 2-core machine.
+pub const MAX_PIXELS: u64 = 1 << 27;
+/// The most bytes a decoder may allocate for one image: one RGBA screen of `MAX_SIDE`.
+const MAX_ALLOC: u64 = (MAX_SIDE as u64) * (MAX_SIDE as u64) * 4;
 
 /// A reference video and where it came from.
 #[derive(Clone, Debug)]
@@ -70,8 +81,15 @@ pub fn load(path: &Path, size: u32) -> anyhow::Result<Video> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| path.display().to_string());
-    let images = if let Some((dir, index)) = episode_ref(path) {
-        episode_images(&dir, index)?
+    let mut budget = Budget::new(path);
+    let mut frames = Vec::new();
+    let mut keep = |image: &RgbImage| -> anyhow::Result<()> {
+        budget.take(image.width(), image.height())?;
+        frames.push(resized(image, size));
+        Ok(())
+    };
+    if let Some((dir, index)) = episode_ref(path) {
+        episode_images(&dir, index, &mut keep)?;
     } else if path.is_dir() {
         let files = png_frames(path)?;
         ensure!(
@@ -79,25 +97,73 @@ pub fn load(path: &Path, size: u32) -> anyhow::Result<Video> {
             "{}: no .png frames in it",
             path.display()
         );
-        files
-            .iter()
-            .map(|f| read_png(f))
-            .collect::<anyhow::Result<_>>()?
+        ensure!(
+            files.len() <= MAX_FRAMES,
+            "{}: {} .png frames, more than the {MAX_FRAMES} a reference video may have",
+            path.display(),
+            files.len()
+        );
+        for file in &files {
+            keep(&read_png(file)?)?;
+        }
     } else if has_extension(path, "gif") {
-        gif_images(path)?
+        gif_images(path, &mut keep)?;
     } else {
         bail!(
             "{}: a reference video is a .gif, a folder of PNGs, or DATASET#EPISODE",
             path.display()
         );
-    };
+    }
     ensure!(
-        !images.is_empty(),
+        !frames.is_empty(),
         "{}: the video has no frames",
         path.display()
     );
-    let frames = images.iter().map(|i| resized(i, size)).collect();
     Ok(Video { name, frames })
+}
+
+/// What a video has decoded so far, against the bounds on frames and pixels.
+struct Budget<'a> {
+    path: &'a Path,
+    frames: usize,
+    pixels: u64,
+}
+
+impl<'a> Budget<'a> {
+    fn new(path: &'a Path) -> Self {
+        Self {
+            path,
+            frames: 0,
+            pixels: 0,
+        }
+    }
+
+    /// Accounts for one more decoded frame of `width` x `height`.
+    fn take(&mut self, width: u32, height: u32) -> anyhow::Result<()> {
+        self.frames += 1;
+        self.pixels += u64::from(width) * u64::from(height);
+        ensure!(
+            self.frames <= MAX_FRAMES,
+            "{}: more than the {MAX_FRAMES} frames a reference video may have",
+            self.path.display()
+        );
+        ensure!(
+            self.pixels <= MAX_PIXELS,
+            "{}: its frames decode to more than {MAX_PIXELS} pixels in all (frame {} is {width}x{height})",
+            self.path.display(),
+            self.frames
+        );
+        Ok(())
+    }
+}
+
+/// The decoder limits every reference video is read under.
+fn limits() -> Limits {
+    let mut limits = Limits::default();
+    limits.max_image_width = Some(MAX_SIDE);
+    limits.max_image_height = Some(MAX_SIDE);
+    limits.max_alloc = Some(MAX_ALLOC);
+    limits
 }
 
 /// `DIR#INDEX` where DIR is a dataset.
@@ -111,11 +177,16 @@ fn episode_ref(path: &Path) -> Option<(PathBuf, usize)> {
         .then(|| (PathBuf::from(dir), index))
 }
 
-fn episode_images(dir: &Path, index: usize) -> anyhow::Result<Vec<RgbImage>> {
+fn episode_images(
+    dir: &Path,
+    index: usize,
+    keep: &mut impl FnMut(&RgbImage) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
     let episode = Dataset::open(dir)?.episode(index)?;
-    Ok((0..=episode.length())
-        .map(|t| episode.frame(t).to_image())
-        .collect())
+    for t in 0..=episode.length() {
+        keep(&episode.frame(t).to_image())?;
+    }
+    Ok(())
 }
 
 /// The folder's .png files, in name order.
@@ -130,24 +201,51 @@ fn png_frames(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
 }
 
 fn read_png(path: &Path) -> anyhow::Result<RgbImage> {
-    Ok(image::open(path)
-        .with_context(|| format!("{}: not a readable PNG", path.display()))?
-        .to_rgb8())
+    let unreadable = || format!("{}: not a readable PNG", path.display());
+    let (width, height) = image::ImageReader::open(path)
+        .with_context(|| format!("{}: cannot open", path.display()))?
+        .with_guessed_format()
+        .with_context(unreadable)?
+        .into_dimensions() // the header only
+        .with_context(unreadable)?;
+    ensure!(
+        width <= MAX_SIDE && height <= MAX_SIDE,
+        "{}: {width}x{height}, larger than the {MAX_SIDE}x{MAX_SIDE} a reference frame may be",
+        path.display()
+    );
+    let mut reader = image::ImageReader::open(path)
+        .with_context(|| format!("{}: cannot open", path.display()))?
+        .with_guessed_format()
+        .with_context(unreadable)?;
+    reader.limits(limits());
+    Ok(reader.decode().with_context(unreadable)?.to_rgb8())
 }
 
-fn gif_images(path: &Path) -> anyhow::Result<Vec<RgbImage>> {
+/// Decodes the GIF frame by frame, each composited onto its logical screen and handed to
+/// `keep` before the next is decoded.
+fn gif_images(
+    path: &Path,
+    keep: &mut impl FnMut(&RgbImage) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
     let file =
         std::fs::File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
-    let decoder = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(file))
+    let mut decoder = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(file))
         .with_context(|| format!("{}: not a GIF", path.display()))?;
-    let frames = decoder
-        .into_frames()
-        .collect_frames()
-        .with_context(|| format!("{}: a frame does not decode", path.display()))?;
-    Ok(frames
-        .into_iter()
-        .map(|f| image::DynamicImage::ImageRgba8(f.into_buffer()).to_rgb8())
-        .collect())
+    let (width, height) = decoder.dimensions();
+    ensure!(
+        width <= MAX_SIDE && height <= MAX_SIDE,
+        "{}: a {width}x{height} screen, larger than the {MAX_SIDE}x{MAX_SIDE} a reference video may have",
+        path.display()
+    );
+    decoder
+        .set_limits(limits())
+        .with_context(|| format!("{}: beyond the decoder's limits", path.display()))?;
+    for frame in decoder.into_frames() {
+        let frame =
+            frame.with_context(|| format!("{}: a frame does not decode", path.display()))?;
+        keep(&image::DynamicImage::ImageRgba8(frame.into_buffer()).to_rgb8())?;
+    }
+    Ok(())
 }
 
 /// The largest centred square of `image`, scaled to `size` x `size`. Clips `groot data gif`

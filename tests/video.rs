@@ -106,3 +106,63 @@ fn a_broken_gif_is_an_error_naming_it() {
     let err = format!("{:#}", load(&gif, 64).unwrap_err());
     assert!(err.contains("broken.gif"), "{err}");
 }
+
+/// A GIF of `frames` 1x1 images on a `side` x `side` logical screen (a few bytes each).
+fn tiny_frames_on_a_screen(side: u16, frames: usize) -> Vec<u8> {
+    let mut gif = b"GIF89a".to_vec();
+    gif.extend(side.to_le_bytes());
+    gif.extend(side.to_le_bytes());
+    gif.extend([0x80, 0, 0]); // a global colour table of two colours
+    gif.extend([0, 0, 0, 255, 255, 255]);
+    for _ in 0..frames {
+        gif.extend([0x2c, 0, 0, 0, 0, 1, 0, 1, 0, 0]); // a 1x1 image at the origin
+        gif.extend([2, 2, 0x44, 0x01, 0]); // LZW: clear, pixel 0, end
+    }
+    gif.push(0x3b);
+    gif
+}
+
+#[test]
+fn a_gif_with_a_huge_screen_is_refused_before_it_is_decoded() {
+    let dir = tempfile::tempdir().unwrap();
+    let gif = dir.path().join("screen.gif");
+    std::fs::write(&gif, tiny_frames_on_a_screen(65535, 1)).unwrap();
+    assert!(std::fs::metadata(&gif).unwrap().len() < 64);
+    let err = format!("{:#}", load(&gif, 64).unwrap_err());
+    assert!(
+        err.contains("screen.gif") && err.contains("65535x65535") && err.contains("4096"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_gif_of_many_frames_on_a_large_screen_stops_at_the_pixel_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    let gif = dir.path().join("many.gif");
+    // Each 1x1 frame is composited onto the whole 2000x2000 screen: 40 of them would decode
+    // 160 M pixels, more than the 2^27 a reference video may.
+    std::fs::write(&gif, tiny_frames_on_a_screen(2000, 40)).unwrap();
+    let err = format!("{:#}", load(&gif, 64).unwrap_err());
+    assert!(
+        err.contains("many.gif") && err.contains("134217728 pixels") && err.contains("frame 34"),
+        "{err}"
+    );
+    // Within the budget the same kind of file is a correct video.
+    std::fs::write(&gif, tiny_frames_on_a_screen(64, 3)).unwrap();
+    assert_eq!(load(&gif, 64).unwrap().frames.len(), 3);
+}
+
+#[test]
+fn a_png_larger_than_a_reference_frame_may_be_is_refused_naming_its_size() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("frames");
+    std::fs::create_dir(&frames).unwrap();
+    image::RgbImage::new(4097, 8)
+        .save(frames.join("000.png"))
+        .unwrap();
+    let err = format!("{:#}", load(&frames, 64).unwrap_err());
+    assert!(
+        err.contains("000.png") && err.contains("4097x8") && err.contains("4096"),
+        "{err}"
+    );
+}

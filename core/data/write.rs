@@ -8,11 +8,80 @@
 use anyhow::{Context, bail};
 use std::path::{Path, PathBuf};
 
-/// Writes a single file through a temporary name beside it, then renames it into place.
+/// The mode of every file groot writes (before the umask).
+pub const FILE_MODE: u32 = 0o644;
+
+/// Writes a single file through a temporary name beside it, flushed to disk, then renames it
+/// into place and flushes the directory: after a crash or a power loss the file is the old
+/// one or the new one, never a mix.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     let tmp = path.with_extension("partial");
-    std::fs::write(&tmp, bytes).with_context(|| format!("{}: cannot write", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot rename", path.display()))
+    let result = write_synced(&tmp, bytes).and_then(|()| {
+        std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot rename", path.display()))
+    });
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result?;
+    sync_dir(parent_of(path))
+}
+
+/// Writes `bytes` to `path` with [`FILE_MODE`] and flushes them to disk.
+fn write_synced(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut file = std::fs::File::create(path)
+        .with_context(|| format!("{}: cannot create", path.display()))?;
+    file.write_all(bytes)
+        .with_context(|| format!("{}: cannot write", path.display()))?;
+    finish_file(&file, path)
+}
+
+/// Sets [`FILE_MODE`] on an open file and flushes it to disk.
+fn finish_file(file: &std::fs::File, path: &Path) -> anyhow::Result<()> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        file.set_permissions(std::fs::Permissions::from_mode(FILE_MODE))
+            .with_context(|| format!("{}: cannot set its mode", path.display()))?;
+    }
+    file.sync_all()
+        .with_context(|| format!("{}: cannot flush to disk", path.display()))
+}
+
+/// Gives every file under `dir` [`FILE_MODE`] and flushes it, then flushes `dir` itself:
+/// files written by other libraries (safetensors shards, weights) before a rename.
+pub fn sync_tree(dir: &Path) -> anyhow::Result<()> {
+    let entries =
+        std::fs::read_dir(dir).with_context(|| format!("{}: cannot list", dir.display()))?;
+    for entry in entries {
+        let path = entry
+            .with_context(|| format!("{}: cannot list", dir.display()))?
+            .path();
+        if path.is_dir() {
+            sync_tree(&path)?;
+        } else {
+            let file = std::fs::File::open(&path)
+                .with_context(|| format!("{}: cannot open", path.display()))?;
+            finish_file(&file, &path)?;
+        }
+    }
+    sync_dir(dir)
+}
+
+/// Flushes a directory's entries (the renames into it) to disk.
+fn sync_dir(dir: &Path) -> anyhow::Result<()> {
+    #[cfg(unix)]
+    std::fs::File::open(dir)
+        .and_then(|d| d.sync_all())
+        .with_context(|| format!("{}: cannot flush to disk", dir.display()))?;
+    Ok(())
+}
+
+/// The directory `path` is in (`.` for a bare name).
+fn parent_of(path: &Path) -> &Path {
+    path.parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
 }
 
 /// Refuses to let a forced write replace `out` unless it is what the writer makes (a
@@ -82,10 +151,7 @@ impl PendingDir {
         let name = out
             .file_name()
             .ok_or_else(|| anyhow::anyhow!("{}: not a directory name", out.display()))?;
-        let parent = out
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
+        let parent = parent_of(out);
         if !parent.is_dir() {
             bail!("{}: parent directory does not exist", out.display());
         }
@@ -114,8 +180,7 @@ impl PendingDir {
     pub fn write_file(&self, name: &str, bytes: &[u8]) -> anyhow::Result<()> {
         let path = self.tmp.join(name);
         let partial = self.tmp.join(format!("{name}.partial"));
-        std::fs::write(&partial, bytes)
-            .with_context(|| format!("{}: cannot write", partial.display()))?;
+        write_synced(&partial, bytes)?;
         std::fs::rename(&partial, &path)
             .with_context(|| format!("{}: cannot rename", path.display()))
     }
@@ -126,6 +191,7 @@ impl PendingDir {
     /// `Run::checkpoint`), and a crash while removing it leaves a stale copy that the next
     /// commit clears.
     pub fn commit(mut self) -> anyhow::Result<()> {
+        sync_tree(&self.tmp)?;
         let old = aside(&self.out);
         if self.out.exists() {
             if !self.force {
@@ -144,6 +210,7 @@ impl PendingDir {
         }
         std::fs::rename(&self.tmp, &self.out)
             .with_context(|| format!("{}: cannot move the new dataset in", self.out.display()))?;
+        sync_dir(parent_of(&self.out))?;
         if old.exists() {
             std::fs::remove_dir_all(&old)
                 .with_context(|| format!("{}: cannot remove", old.display()))?;
@@ -247,5 +314,42 @@ mod tests {
             other.exists(),
             "another name's partial directory is left alone"
         );
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn every_file_a_commit_or_an_atomic_write_leaves_has_one_mode() {
+        use std::os::unix::fs::PermissionsExt;
+        let root = tempfile::tempdir().unwrap();
+        let out = root.path().join("data");
+        let pending = PendingDir::create(&out, false, "marker", "test directory").unwrap();
+        pending.write_file("marker", b"1").unwrap();
+        // A file another library wrote privately, in a subfolder.
+        std::fs::create_dir(pending.path().join("shards")).unwrap();
+        let private = pending.path().join("shards/0.safetensors");
+        std::fs::write(&private, b"x").unwrap();
+        std::fs::set_permissions(&private, std::fs::Permissions::from_mode(0o600)).unwrap();
+        pending.commit().unwrap();
+        let single = root.path().join("metrics.jsonl");
+        write_atomic(&single, b"{}").unwrap();
+        for path in [out.join("marker"), out.join("shards/0.safetensors"), single] {
+            let mode = std::fs::metadata(&path).unwrap().permissions().mode() & 0o777;
+            assert_eq!(mode, FILE_MODE, "{}", path.display());
+        }
+    }
+
+    #[test]
+    fn a_failed_atomic_write_leaves_nothing_behind() {
+        let root = tempfile::tempdir().unwrap();
+        let target = root.path().join("clip.gif");
+        std::fs::create_dir(&target).unwrap(); // a directory where the file should go
+        std::fs::write(target.join("keep"), b"x").unwrap();
+        assert!(write_atomic(&target, b"GIF89a").is_err());
+        let names: Vec<_> = std::fs::read_dir(root.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("clip.gif")]);
+        assert!(target.join("keep").is_file());
     }
 }
