@@ -230,3 +230,60 @@ fn asking_for_an_episode_that_is_not_there_is_an_error() {
     let err = one_line_error(&gif(&dir, "7", &out));
     assert!(err.contains("no episode 7"), "{err}");
 }
+
+/// `groot gen` of a tiny dataset with `seed` over `out`, aborted at crash point `crash`.
+fn gen_crashing(out: &Path, seed: &str, crash: Option<usize>) -> Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_groot"));
+    command.args([
+        "gen",
+        "tabletop",
+        "--episodes",
+        "3",
+        "--image-size",
+        "16",
+        "--seed",
+        seed,
+        "--force",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    if let Some(n) = crash {
+        command.env(groot_core::data::write::CRASH_AT, n.to_string());
+    }
+    command.output().expect("the groot binary runs")
+}
+
+#[test]
+fn a_dataset_write_killed_at_any_step_leaves_the_old_or_the_new_one_and_the_next_succeeds() {
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("data");
+    let seed_of = || {
+        groot_core::data::Dataset::open(&out)
+            .map(|d| d.manifest().seed)
+            .unwrap_or_else(|e| panic!("neither old nor new dataset readable: {e:#}"))
+    };
+    assert!(gen_crashing(&out, "1", None).status.success());
+    let mut crashes = 0;
+    for point in 0..50 {
+        let run = gen_crashing(&out, "2", Some(point));
+        let seed = seed_of();
+        if run.status.success() {
+            assert_eq!(seed, 2, "a write that ran to the end left the new dataset");
+            break;
+        }
+        crashes += 1;
+        assert!(seed == 1 || seed == 2, "seed {seed}");
+        // The next write, not killed, succeeds and cleans up after the dead one.
+        assert!(gen_crashing(&out, "1", None).status.success());
+        assert_eq!(seed_of(), 1);
+        let names: Vec<String> = std::fs::read_dir(root.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, ["data"], "after crash point {point}");
+    }
+    assert!(
+        crashes >= 4,
+        "the commit has at least four crash points: {crashes}"
+    );
+}

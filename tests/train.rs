@@ -381,3 +381,86 @@ fn a_run_holds_out_episodes_and_logs_validation_that_resumes_exactly() {
     }
     ok(groot(&["plot", p(&run)]));
 }
+
+/// `groot train` with `args`, aborted at crash point `crash` when given.
+fn train_crashing(args: &[&str], crash: Option<usize>) -> Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_groot"));
+    command.arg("train").args(args);
+    if let Some(n) = crash {
+        command.env(groot_core::data::write::CRASH_AT, n.to_string());
+    }
+    command.output().expect("the groot binary runs")
+}
+
+#[test]
+fn a_run_killed_at_any_write_resumes_to_the_same_complete_log() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, config) = (tmp.path().join("data"), tmp.path().join("every.toml"));
+    let generate = ["gen", "tabletop", "--episodes", "10", "--image-size", "16"];
+    ok(groot(
+        &[&generate[..], &["--seed", "3", "--out", p(&data)]].concat(),
+    ));
+    let tiny = include_str!("../assets/configs/tiny.toml")
+        .replace("checkpoint_every = 5", "checkpoint_every = 1")
+        .replace("val_every = 3", "val_every = 1");
+    std::fs::write(&config, tiny).unwrap();
+    let steps_logged = |run: &Path| -> Vec<u64> {
+        log_lines(&run.join("metrics.jsonl"))
+            .iter()
+            .map(|l| l["step"].as_u64().unwrap())
+            .collect()
+    };
+    let mut crashes = 0;
+    for point in 0..200 {
+        let run = tmp.path().join(format!("run{point}"));
+        let fresh = [
+            "--data",
+            p(&data),
+            "--out",
+            p(&run),
+            "--steps",
+            "2",
+            "--config",
+            p(&config),
+        ];
+        if train_crashing(&fresh, Some(point)).status.success() {
+            assert_eq!(steps_logged(&run), [0, 1]);
+            break;
+        }
+        crashes += 1;
+        // What a user does next: resume; where the run never got its config, start it again.
+        let resume = [
+            "--data",
+            p(&data),
+            "--out",
+            p(&run),
+            "--steps",
+            "2",
+            "--resume",
+        ];
+        let resumed = train_crashing(&resume, None);
+        if !resumed.status.success() {
+            one_line_error(&resumed);
+            ok(train_crashing(&fresh, None));
+        }
+        assert_eq!(steps_logged(&run), [0, 1], "after crash point {point}");
+        let state: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(run.join("checkpoint/state.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(state["step"], 2, "after crash point {point}");
+        let leftovers: Vec<String> = std::fs::read_dir(&run)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with('.') || n.ends_with(".partial"))
+            .collect();
+        assert!(
+            leftovers.is_empty(),
+            "after crash point {point}: {leftovers:?}"
+        );
+    }
+    assert!(
+        crashes >= 10,
+        "every checkpoint is a commit: {crashes} crash points"
+    );
+}

@@ -35,6 +35,14 @@ impl Dataset {
     /// Opens `dir`: reads the manifest and checks every shard's header against it (tensor
     /// names, dtypes and shapes, and the file's length), without reading the tensors.
     pub fn open(dir: &Path) -> anyhow::Result<Self> {
+        // A writer killed between moving the old dataset aside and the new one in leaves the
+        // old one complete under its aside name (see `write::PendingDir::commit`).
+        let aside = super::write::aside(dir);
+        let dir = if !dir.exists() && aside.join(super::manifest::MANIFEST).is_file() {
+            aside.as_path()
+        } else {
+            dir
+        };
         let manifest = Manifest::load(dir)?;
         let shape = RowShape {
             width: manifest.image.width as usize,

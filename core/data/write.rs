@@ -7,6 +7,26 @@
 
 use anyhow::{Context, bail};
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// The environment variable that makes a writer abort (as a kill -9 would stop it) at its
+/// N-th crash point, counting from 0: how the tests kill a write at every step.
+pub const CRASH_AT: &str = "GROOT_CRASH_AT";
+
+/// A point in a write sequence where a crash must leave the old or the new state readable.
+/// Aborts the process here when `GROOT_CRASH_AT` counts down to it.
+pub fn crash_point(what: &str) {
+    static TARGET: OnceLock<Option<usize>> = OnceLock::new();
+    static PASSED: AtomicUsize = AtomicUsize::new(0);
+    let Some(target) = *TARGET.get_or_init(|| std::env::var(CRASH_AT).ok()?.parse().ok()) else {
+        return;
+    };
+    if PASSED.fetch_add(1, Ordering::SeqCst) == target {
+        eprintln!("{CRASH_AT}={target}: aborting {what}");
+        std::process::abort();
+    }
+}
 
 /// The mode of every file groot writes (before the umask).
 pub const FILE_MODE: u32 = 0o644;
@@ -17,6 +37,7 @@ pub const FILE_MODE: u32 = 0o644;
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     let tmp = path.with_extension("partial");
     let result = write_synced(&tmp, bytes).and_then(|()| {
+        crash_point("after writing a file's temporary copy");
         std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot rename", path.display()))
     });
     if result.is_err() {
@@ -181,6 +202,7 @@ impl PendingDir {
         let path = self.tmp.join(name);
         let partial = self.tmp.join(format!("{name}.partial"));
         write_synced(&partial, bytes)?;
+        crash_point("after writing a file's temporary copy in a pending directory");
         std::fs::rename(&partial, &path)
             .with_context(|| format!("{}: cannot rename", path.display()))
     }
@@ -192,6 +214,7 @@ impl PendingDir {
     /// commit clears.
     pub fn commit(mut self) -> anyhow::Result<()> {
         sync_tree(&self.tmp)?;
+        crash_point("before committing a directory");
         let old = aside(&self.out);
         if self.out.exists() {
             if !self.force {
@@ -207,10 +230,12 @@ impl PendingDir {
             std::fs::rename(&self.out, &old).with_context(|| {
                 format!("{}: cannot move the old dataset aside", self.out.display())
             })?;
+            crash_point("after moving the old directory aside");
         }
         std::fs::rename(&self.tmp, &self.out)
             .with_context(|| format!("{}: cannot move the new dataset in", self.out.display()))?;
         sync_dir(parent_of(&self.out))?;
+        crash_point("after moving the new directory in");
         if old.exists() {
             std::fs::remove_dir_all(&old)
                 .with_context(|| format!("{}: cannot remove", old.display()))?;

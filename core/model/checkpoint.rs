@@ -80,6 +80,18 @@ impl Run {
         old.join(STATE_FILE).is_file().then_some(old)
     }
 
+    /// Removes the aside copy of an older checkpoint that a writer killed just after moving
+    /// the new one in left behind (the current checkpoint being complete).
+    pub fn clear_stale_checkpoint(&self) -> anyhow::Result<()> {
+        let current = self.dir.join(CHECKPOINT_DIR);
+        let old = crate::data::write::aside(&current);
+        if current.join(STATE_FILE).is_file() && old.exists() {
+            std::fs::remove_dir_all(&old)
+                .with_context(|| format!("{}: cannot remove a stale copy", old.display()))?;
+        }
+        Ok(())
+    }
+
     /// The checkpoint directory, or an error saying there is none.
     pub fn require_checkpoint(&self) -> anyhow::Result<PathBuf> {
         self.checkpoint()

@@ -218,6 +218,7 @@ fn prepare_run(opts: &TrainOptions) -> anyhow::Result<Run> {
     let out = &opts.out;
     if opts.resume {
         let run = Run::open(out)?;
+        run.clear_stale_checkpoint()?;
         if let Some(config) = &opts.config
             && config != &run.config
         {
@@ -231,11 +232,7 @@ fn prepare_run(opts: &TrainOptions) -> anyhow::Result<Run> {
     let Some(config) = &opts.config else {
         bail!("a new run needs --config")
     };
-    if out.exists()
-        && std::fs::read_dir(out)
-            .map(|mut d| d.next().is_some())
-            .unwrap_or(true)
-    {
+    if out.exists() && !only_an_interrupted_setup(out) {
         bail!(
             "{}: already exists (pass --resume to continue it)",
             out.display()
@@ -245,6 +242,19 @@ fn prepare_run(opts: &TrainOptions) -> anyhow::Result<Run> {
     write_atomic(&out.join(TOKENIZER_FILE), WordPieces::BUNDLED)?;
     write_atomic(&out.join(CONFIG_FILE), config.to_toml().as_bytes())?;
     Run::open(out)
+}
+
+/// Whether `dir` holds nothing but what a new run writes before its first step (its config
+/// and tokenizer, or their temporary copies): what a run killed while starting leaves.
+fn only_an_interrupted_setup(dir: &Path) -> bool {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return false;
+    };
+    entries.flatten().all(|e| {
+        let name = e.file_name().to_string_lossy().into_owned();
+        e.path().is_file()
+            && (name == CONFIG_FILE || name == TOKENIZER_FILE || name.ends_with(".partial"))
+    })
 }
 
 /// A JSON-lines log of the run (metrics.jsonl, validation.jsonl), cut back to the
