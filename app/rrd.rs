@@ -15,14 +15,19 @@ pub const TIMELINE: &str = "step";
 /// Writes `record` to `path` through a temporary name.
 pub fn write(record: &Record, path: &Path) -> anyhow::Result<()> {
     let partial = path.with_extension("rrd.partial");
-    let rec = rerun::RecordingStreamBuilder::new(APPLICATION)
-        .save(&partial)
-        .with_context(|| format!("{}: cannot create", partial.display()))?;
-    log(&rec, record).with_context(|| format!("{}: cannot write", partial.display()))?;
-    rec.flush_blocking()
-        .with_context(|| format!("{}: cannot write", partial.display()))?;
-    drop(rec);
-    std::fs::rename(&partial, path).with_context(|| format!("{}: cannot write", path.display()))
+    let written = (|| {
+        let rec = rerun::RecordingStreamBuilder::new(APPLICATION)
+            .save(&partial)
+            .with_context(|| format!("{}: cannot create", partial.display()))?;
+        log(&rec, record).with_context(|| format!("{}: cannot write", partial.display()))?;
+        rec.flush_blocking()
+            .with_context(|| format!("{}: cannot write", partial.display()))
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&partial);
+    }
+    written?;
+    groot_core::data::write::commit_file(&partial, path)
 }
 
 fn log(rec: &rerun::RecordingStream, record: &Record) -> anyhow::Result<()> {

@@ -47,6 +47,24 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     sync_dir(parent_of(path))
 }
 
+/// Moves a finished file that another library wrote at `partial` into place at `path`, as
+/// [`write_atomic`] does (mode, flush, rename, flush the directory); removes it on failure.
+pub fn commit_file(partial: &Path, path: &Path) -> anyhow::Result<()> {
+    let result = std::fs::File::open(partial)
+        .with_context(|| format!("{}: cannot open", partial.display()))
+        .and_then(|file| finish_file(&file, partial))
+        .and_then(|()| {
+            crash_point("after writing a file's temporary copy");
+            std::fs::rename(partial, path)
+                .with_context(|| format!("{}: cannot rename", path.display()))
+        });
+    if result.is_err() {
+        let _ = std::fs::remove_file(partial);
+    }
+    result?;
+    sync_dir(parent_of(path))
+}
+
 /// Writes `bytes` to `path` with [`FILE_MODE`] and flushes them to disk.
 fn write_synced(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     use std::io::Write;
