@@ -120,7 +120,15 @@ pub fn curves(runs: &[RunLogs]) -> RgbImage {
         (TITLE_H + 2 * PANEL_H) as f32 + MARGIN_T + 4.0,
     );
     for (k, (name, colour, _)) in BASELINES.iter().enumerate() {
-        text::draw(&mut image, name, x + 110.0 * k as f32, y, 14.0, *colour);
+        let (column, row) = ((k % 3) as f32, (k / 3) as f32);
+        text::draw(
+            &mut image,
+            name,
+            x + 150.0 * column,
+            y + 17.0 * row,
+            14.0,
+            *colour,
+        );
     }
     for (s, x, y, size) in labels {
         text::draw(&mut image, &s, x, y, size, [60, 60, 60]);
@@ -247,7 +255,8 @@ fn panel(
     }
     for k in 0..=2 {
         let v = lo + (hi - lo) * k as f32 / 2.0;
-        labels.push((format_value(v), ox + 4.0, to_px((0.0, v)).1 - 8.0, 13.0));
+        let label = format_value(v, (hi - lo) / 2.0);
+        labels.push((label, ox + 4.0, to_px((0.0, v)).1 - 8.0, 13.0));
         let s = max_x * k as f32 / 2.0;
         labels.push((
             format!("{}", s.round() as u64),
@@ -273,14 +282,19 @@ fn moving_average(points: &[(f32, f32)]) -> Vec<(f32, f32)> {
         .collect()
 }
 
-fn format_value(v: f32) -> String {
-    if v.abs() >= 100.0 {
-        format!("{v:.0}")
-    } else if v.abs() >= 1.0 {
-        format!("{v:.2}")
+/// `v` with as many decimals as ticks `step` apart need to read differently.
+fn format_value(v: f32, step: f32) -> String {
+    let decimals = if step > 0.0 && step.is_finite() {
+        (-step.log10()).ceil().clamp(0.0, 5.0) as usize
     } else {
-        format!("{v:.3}")
-    }
+        0
+    };
+    let decimals = if v.abs() >= 100.0 {
+        decimals
+    } else {
+        decimals.max(2)
+    };
+    format!("{v:.decimals$}")
 }
 
 fn stroke(pixmap: &mut Pixmap, points: &[(f32, f32)], colour: [u8; 3], width: f32, alpha: u8) {
