@@ -195,8 +195,10 @@ fn every_open_checkpoint_gets_a_spectrum_side_by_side() {
     }
     // The copy holds the same weights, so the same numbers.
     assert_eq!(scores[0].points, scores[1].points);
+    let state = std::fs::read_to_string(demo_paths()[0].join("checkpoint/state.json")).unwrap();
+    let step = serde_json::from_str::<serde_json::Value>(&state).unwrap()["step"].clone();
     assert!(
-        h.query_all_by_label("copy @ 1500").count() >= 2,
+        h.query_all_by_label(&format!("copy @ {step}")).count() >= 2,
         "a column and a curve for the copy"
     );
 }
