@@ -101,7 +101,12 @@ impl Run {
     /// A model with the latest checkpoint's weights, on `device`.
     pub fn load_model(&self, device: &Device) -> anyhow::Result<(Groot, TrainState)> {
         let ckpt = self.require_checkpoint()?;
-        let model = Groot::init(&self.config.model, self.tokenizer.vocab_size(), device);
+        let vocab = self.tokenizer.vocab_size();
+        self.config
+            .model
+            .check_size(vocab)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", self.dir.join(CONFIG_FILE).display()))?;
+        let model = Groot::init(&self.config.model, vocab, device);
         let model = load_weights(model, &ckpt.join(WEIGHTS_FILE))?;
         Ok((model, read_state(&ckpt)?))
     }

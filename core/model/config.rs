@@ -4,6 +4,8 @@
 use std::path::Path;
 
 use anyhow::{Context, ensure};
+
+use super::action::AXES;
 use serde::{Deserialize, Serialize};
 
 /// A whole config file: `[model]` and `[train]`.
@@ -129,6 +131,9 @@ pub enum Stem {
 fn default_stem_width() -> usize {
     32
 }
+
+/// The most parameters a model may have: 2 GB of f32 (paper.toml has about 0.4 G).
+pub const MAX_PARAMS: usize = 1 << 29;
 
 /// The conv stem's total stride: three stride-2 layers.
 pub const CONV_STRIDE: usize = 8;
@@ -373,6 +378,58 @@ impl ModelConfig {
     pub fn input_shape(&self) -> [usize; 2] {
         let side = self.input_patch();
         [(self.image_size / side).pow(2), side * side * 3]
+    }
+
+    /// An upper bound on the model's parameter count (within a few percent of it), from the
+    /// sizes alone: what building it would allocate, known before anything is built.
+    pub fn param_estimate(&self, vocab: usize) -> u128 {
+        let n = |x: usize| x as u128;
+        let flag = |b: bool| u128::from(b);
+        let (d, z, mlp) = (n(self.d_model), n(self.z_dim), n(self.mlp_ratio));
+        let linear = |from: u128, to: u128| from * to + to;
+        let block = 4 * linear(d, d) + linear(d, mlp * d) + linear(mlp * d, d) + 4 * d;
+        let encoders = 1 + flag(self.separate_text_encoder);
+        let blocks = n(self.vit_layers)
+            + n(self.text_layers)
+            + encoders * n(self.encoder_layers)
+            + n(self.decoder_layers);
+        let stem = match self.stem {
+            Stem::Linear => linear(n(self.patch_dim()), d),
+            Stem::Conv => {
+                let w = n(self.stem_width);
+                linear(25 * 3, w) + linear(9 * w, 2 * w) + linear(9 * 2 * w, d)
+            }
+        };
+        let grid = linear(n(self.patches()) * d, d);
+        let encoder = (4 + n(self.video_max_len.max(self.text_max_len) + 1)) * d + linear(d, 2 * z);
+        let pre_fusion = linear(z, d) * (1 + 2 * flag(self.film))
+            + 4 * linear(d, d)
+            + flag(self.spatial_readout) * grid
+            + 4 * d;
+        blocks * block
+            + 2 * d * (4 + encoders) // the stacks' and decoder's final norms
+            + stem
+            + n(self.patches()) * d
+            + n(vocab) * d
+            + n(self.text_max_len) * d
+            + encoders * encoder
+            + linear(1, mlp * d) + linear(mlp * d, d) // the return MLP
+            + pre_fusion
+            + n(self.decoder_layers) * n(self.heads) * n(self.memory + 1)
+            + linear(d, n(AXES * self.action_bins))
+            + flag(self.state_targets > 0) * linear(n(self.patches()) * d, n(self.state_targets))
+            + flag(self.spatial_video) * grid
+    }
+
+    /// Refuses a model of more than [`MAX_PARAMS`] parameters (by [`Self::param_estimate`])
+    /// before any of it is allocated.
+    pub fn check_size(&self, vocab: usize) -> anyhow::Result<()> {
+        let params = self.param_estimate(vocab);
+        ensure!(
+            params <= MAX_PARAMS as u128,
+            "the model would have about {params} parameters, more than the {MAX_PARAMS} (2 GB of f32) groot builds"
+        );
+        Ok(())
     }
 
     /// Which of a video's `len` frames the posterior sees (see `posterior_frames`).

@@ -790,3 +790,43 @@ fn with_a_change_token_training_and_evaluation_posteriors_agree() {
         "a change token needs every frame valid"
     );
 }
+
+#[test]
+fn the_parameter_estimate_bounds_the_built_model_closely() {
+    let cpu = Config::parse(include_str!("../../assets/configs/cpu.toml")).unwrap();
+    let mut variants = vec![tiny(), cpu.clone()];
+    let mut linear = cpu.clone();
+    linear.model.stem = groot_core::model::Stem::Linear;
+    linear.model.patch_size = 16;
+    linear.model.vit_layers = 2;
+    linear.model.film = false;
+    linear.model.separate_text_encoder = false;
+    linear.model.spatial_video = false;
+    linear.model.state_targets = 18;
+    linear.model.memory = 16;
+    variants.push(linear);
+    let vocab = tokenizer().vocab_size();
+    for config in variants {
+        let built = model(&config, &Device::flex()).num_params() as u128;
+        let estimate = config.model.param_estimate(vocab);
+        assert!(
+            built <= estimate && estimate * 100 <= built * 105,
+            "built {built}, estimated {estimate}"
+        );
+        config.model.check_size(vocab).unwrap();
+    }
+    let paper = Config::parse(include_str!("../../assets/configs/paper.toml")).unwrap();
+    paper
+        .model
+        .check_size(vocab)
+        .expect("paper.toml is within the bound");
+    let mut huge = cpu;
+    huge.model.d_model = 4096;
+    huge.model.decoder_layers = 64;
+    huge.check().expect("every size alone is within its bound");
+    let err = huge.model.check_size(vocab).unwrap_err().to_string();
+    assert!(
+        err.contains("parameters") && err.contains("536870912"),
+        "{err}"
+    );
+}

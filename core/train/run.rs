@@ -92,6 +92,7 @@ pub fn train(
     let validation = Validation::load(&dataset, &run, &split)?;
     let device = opts.device.clone().autodiff();
     device.seed(config.train.seed);
+    config.model.check_size(run.tokenizer.vocab_size())?;
     let mut model = Groot::init(&config.model, run.tokenizer.vocab_size(), &device);
     let mut optimizer = adamw(&config.train);
     let mut state = TrainState::default();
