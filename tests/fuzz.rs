@@ -4,7 +4,7 @@
 //! 2^31, u64::MAX) and path swaps; every case must end in an error or a correct result,
 //! never a panic, and no allocation may exceed `ALLOCATION_LIMIT`.
 //!
-//! `GROOT_FUZZ_CASES=N` sets the cases per reader (default 60); README gives the long run.
+//! `GROOT_FUZZ_CASES=N` sets the cases per reader (default 200); README gives the long run.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::panic::{AssertUnwindSafe, catch_unwind};
@@ -56,7 +56,7 @@ fn cases() -> usize {
     std::env::var("GROOT_FUZZ_CASES")
         .ok()
         .and_then(|n| n.parse().ok())
-        .unwrap_or(60)
+        .unwrap_or(200)
 }
 
 /// Integers that overflow sizes, offsets and shape products.

@@ -7,7 +7,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, bail};
+use anyhow::{Context, bail, ensure};
 use burn::module::{Module, ModuleMapper, Param, ParamId};
 use burn::optim::ModuleOptimizer;
 use burn::store::{FloatCastAdapter, ModuleSnapshot, SafetensorsStore};
@@ -102,11 +102,22 @@ impl Run {
     pub fn load_model(&self, device: &Device) -> anyhow::Result<(Groot, TrainState)> {
         let ckpt = self.require_checkpoint()?;
         let vocab = self.tokenizer.vocab_size();
-        self.config
-            .model
+        let config = &self.config.model;
+        config
             .check_size(vocab)
             .map_err(|e| anyhow::anyhow!("{}: {e}", self.dir.join(CONFIG_FILE).display()))?;
-        let model = Groot::init(&self.config.model, vocab, device);
+        let weights = ckpt.join(WEIGHTS_FILE);
+        if weights.is_file() {
+            // Before the model is built: the file must hold about as many numbers as it has.
+            let stored = stored_params(&weights)?;
+            let expected = config.param_estimate(vocab);
+            ensure!(
+                stored <= expected && 2 * stored >= expected,
+                "{}: weights disagree with the config: they hold {stored} parameters, its model about {expected}",
+                weights.display()
+            );
+        }
+        let model = Groot::init(config, vocab, device);
         let model = load_weights(model, &ckpt.join(WEIGHTS_FILE))?;
         Ok((model, read_state(&ckpt)?))
     }
@@ -155,6 +166,48 @@ pub fn save_weights(model: &Groot, path: &Path, half: bool) -> anyhow::Result<()
     model
         .save_into(&mut store)
         .map_err(|e| anyhow::anyhow!("{}: cannot write weights: {e}", path.display()))
+}
+
+/// The most bytes a safetensors header may take.
+const MAX_HEADER: u64 = 16 << 20;
+
+/// The number of values a safetensors file holds, from its header alone.
+pub fn stored_params(path: &Path) -> anyhow::Result<u128> {
+    use std::io::Read;
+    let unreadable = |why: &str| anyhow::anyhow!("{}: unreadable weights: {why}", path.display());
+    let mut file =
+        std::fs::File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
+    let size = file.metadata()?.len();
+    let mut len = [0u8; 8];
+    file.read_exact(&mut len)
+        .map_err(|_| unreadable("shorter than its header"))?;
+    let len = u64::from_le_bytes(len);
+    if len > MAX_HEADER || len + 8 > size {
+        return Err(unreadable(&format!("a header of {len} bytes")));
+    }
+    let mut header = vec![0u8; len as usize];
+    file.read_exact(&mut header)
+        .map_err(|_| unreadable("truncated header"))?;
+    let header: serde_json::Value =
+        serde_json::from_slice(&header).map_err(|_| unreadable("malformed header"))?;
+    let tensors = header
+        .as_object()
+        .ok_or_else(|| unreadable("malformed header"))?;
+    let mut total: u128 = 0;
+    for (name, tensor) in tensors.iter().filter(|(k, _)| *k != "__metadata__") {
+        let shape = tensor["shape"]
+            .as_array()
+            .ok_or_else(|| unreadable(&format!("tensor {name} has no shape")))?;
+        let mut count: u128 = 1;
+        for dim in shape {
+            let dim = dim
+                .as_u64()
+                .ok_or_else(|| unreadable(&format!("tensor {name} has a bad shape")))?;
+            count = count.saturating_mul(u128::from(dim));
+        }
+        total = total.saturating_add(count);
+    }
+    Ok(total)
 }
 
 /// Loads safetensors weights into `model`, failing on any tensor that is missing, extra or

@@ -456,6 +456,11 @@ fn bad_checkpoints_give_a_clear_error() {
     std::fs::write(other.join("config.toml"), config.to_toml()).unwrap();
     let e = error(Agent::load(&other));
     assert!(e.contains("disagree"), "{e}");
+    // One far larger than the weights is refused from the file's header, before it is built.
+    config.model.d_model = 1024;
+    std::fs::write(other.join("config.toml"), config.to_toml()).unwrap();
+    let e = error(Agent::load(&other));
+    assert!(e.contains("disagree") && e.contains("they hold"), "{e}");
 
     // A truncated weights file.
     let bytes = std::fs::read(&weights).unwrap();
