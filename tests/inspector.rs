@@ -77,6 +77,27 @@ fn every_panel_matches_its_committed_screenshot() {
 }
 
 #[test]
+fn a_gif_beyond_the_decoder_limits_dropped_on_the_window_is_an_error_in_it() {
+    let mut h = harness(&demo_paths());
+    let dir = tempfile::tempdir().unwrap();
+    let bomb = dir.path().join("bomb.gif");
+    // 35 bytes: a 65535 x 65535 screen holding one 1x1 frame.
+    let mut gif = b"GIF89a\xff\xff\xff\xff\x80\x00\x00\x00\x00\x00\xff\xff\xff".to_vec();
+    gif.extend([0x2c, 0, 0, 0, 0, 1, 0, 1, 0, 0, 2, 2, 0x44, 0x01, 0, 0x3b]);
+    std::fs::write(&bomb, &gif).unwrap();
+    drop_file(&mut h, bomb);
+    h.step();
+    headless::settle(&mut h).unwrap();
+    let errors = h.state().errors().to_vec();
+    assert_eq!(errors.len(), 1, "{errors:?}");
+    assert!(
+        errors[0].contains("bomb.gif") && errors[0].contains("4096"),
+        "{errors:?}"
+    );
+    h.get_by_label(&errors[0]);
+}
+
+#[test]
 fn a_bad_file_dropped_on_the_window_shows_an_error_and_the_app_keeps_running() {
     let mut h = harness(&demo_paths());
     let dir = tempfile::tempdir().unwrap();
