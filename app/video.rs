@@ -202,23 +202,27 @@ fn png_frames(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
 
 fn read_png(path: &Path) -> anyhow::Result<RgbImage> {
     let unreadable = || format!("{}: not a readable PNG", path.display());
-    let (width, height) = image::ImageReader::open(path)
+    let mut decoder = image::ImageReader::open(path)
         .with_context(|| format!("{}: cannot open", path.display()))?
         .with_guessed_format()
         .with_context(unreadable)?
-        .into_dimensions() // the header only
+        .into_decoder() // reads the header only
         .with_context(unreadable)?;
+    check_side(path, decoder.dimensions(), "a reference frame may be")?;
+    decoder.set_limits(limits()).with_context(unreadable)?;
+    Ok(image::DynamicImage::from_decoder(decoder)
+        .with_context(unreadable)?
+        .to_rgb8())
+}
+
+/// Refuses an image (a PNG, a GIF's screen) wider or taller than [`MAX_SIDE`].
+fn check_side(path: &Path, (width, height): (u32, u32), what: &str) -> anyhow::Result<()> {
     ensure!(
         width <= MAX_SIDE && height <= MAX_SIDE,
-        "{}: {width}x{height}, larger than the {MAX_SIDE}x{MAX_SIDE} a reference frame may be",
+        "{}: {width}x{height}, larger than the {MAX_SIDE}x{MAX_SIDE} {what}",
         path.display()
     );
-    let mut reader = image::ImageReader::open(path)
-        .with_context(|| format!("{}: cannot open", path.display()))?
-        .with_guessed_format()
-        .with_context(unreadable)?;
-    reader.limits(limits());
-    Ok(reader.decode().with_context(unreadable)?.to_rgb8())
+    Ok(())
 }
 
 /// Decodes the GIF frame by frame, each composited onto its logical screen and handed to
@@ -231,12 +235,11 @@ fn gif_images(
         std::fs::File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
     let mut decoder = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(file))
         .with_context(|| format!("{}: not a GIF", path.display()))?;
-    let (width, height) = decoder.dimensions();
-    ensure!(
-        width <= MAX_SIDE && height <= MAX_SIDE,
-        "{}: a {width}x{height} screen, larger than the {MAX_SIDE}x{MAX_SIDE} a reference video may have",
-        path.display()
-    );
+    check_side(
+        path,
+        decoder.dimensions(),
+        "screen a reference video may have",
+    )?;
     decoder
         .set_limits(limits())
         .with_context(|| format!("{}: beyond the decoder's limits", path.display()))?;

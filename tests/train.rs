@@ -35,18 +35,7 @@ fn p(path: &Path) -> &str {
 fn train_resume_eval_and_plot_a_tiny_model() {
     let tmp = tempfile::tempdir().unwrap();
     let (data, run) = (tmp.path().join("data"), tmp.path().join("run"));
-    ok(groot(&[
-        "gen",
-        "tabletop",
-        "--episodes",
-        "10",
-        "--image-size",
-        "16",
-        "--seed",
-        "5",
-        "--out",
-        p(&data),
-    ]));
+    gen_tiny(&data, "10", "5");
     let out = ok(groot(&[
         "train",
         "--data",
@@ -292,14 +281,27 @@ fn log_lines(path: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// `groot gen` of `episodes` 16x16 episodes of `seed` into `out`.
+fn gen_tiny(out: &Path, episodes: &str, seed: &str) {
+    ok(groot(&[
+        "gen",
+        "tabletop",
+        "--episodes",
+        episodes,
+        "--image-size",
+        "16",
+        "--seed",
+        seed,
+        "--out",
+        p(out),
+    ]));
+}
+
 #[test]
 fn a_run_holds_out_episodes_and_logs_validation_that_resumes_exactly() {
     let tmp = tempfile::tempdir().unwrap();
     let (data, run) = (tmp.path().join("data"), tmp.path().join("run"));
-    let generate = ["gen", "tabletop", "--episodes", "15", "--image-size", "16"];
-    ok(groot(
-        &[&generate[..], &["--seed", "6", "--out", p(&data)]].concat(),
-    ));
+    gen_tiny(&data, "15", "6");
     let train = ["train", "--data", p(&data), "--out", p(&run)];
     ok(groot(
         &[&train[..], &["--config", "tiny", "--steps", "4"]].concat(),
@@ -396,10 +398,7 @@ fn train_crashing(args: &[&str], crash: Option<usize>) -> Output {
 fn a_run_killed_at_any_write_resumes_to_the_same_complete_log() {
     let tmp = tempfile::tempdir().unwrap();
     let (data, config) = (tmp.path().join("data"), tmp.path().join("every.toml"));
-    let generate = ["gen", "tabletop", "--episodes", "10", "--image-size", "16"];
-    ok(groot(
-        &[&generate[..], &["--seed", "3", "--out", p(&data)]].concat(),
-    ));
+    gen_tiny(&data, "10", "3");
     let tiny = include_str!("../assets/configs/tiny.toml")
         .replace("checkpoint_every = 5", "checkpoint_every = 1")
         .replace("val_every = 3", "val_every = 1");

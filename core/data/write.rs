@@ -36,30 +36,28 @@ pub const FILE_MODE: u32 = 0o644;
 /// one or the new one, never a mix.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     let tmp = path.with_extension("partial");
-    let result = write_synced(&tmp, bytes).and_then(|()| {
-        crash_point("after writing a file's temporary copy");
-        std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot rename", path.display()))
-    });
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result?;
-    sync_dir(parent_of(path))
+    let written = write_synced(&tmp, bytes);
+    move_into_place(&tmp, path, written)
 }
 
 /// Moves a finished file that another library wrote at `partial` into place at `path`, as
 /// [`write_atomic`] does (mode, flush, rename, flush the directory); removes it on failure.
 pub fn commit_file(partial: &Path, path: &Path) -> anyhow::Result<()> {
-    let result = std::fs::File::open(partial)
+    let finished = std::fs::File::open(partial)
         .with_context(|| format!("{}: cannot open", partial.display()))
-        .and_then(|file| finish_file(&file, partial))
-        .and_then(|()| {
-            crash_point("after writing a file's temporary copy");
-            std::fs::rename(partial, path)
-                .with_context(|| format!("{}: cannot rename", path.display()))
-        });
+        .and_then(|file| finish_file(&file, partial));
+    move_into_place(partial, path, finished)
+}
+
+/// Renames the flushed file `tmp` (when `ready` is Ok) to `path` and flushes the directory;
+/// on any failure `tmp` is removed and nothing is left behind.
+fn move_into_place(tmp: &Path, path: &Path, ready: anyhow::Result<()>) -> anyhow::Result<()> {
+    let result = ready.and_then(|()| {
+        crash_point("after writing a file's temporary copy");
+        std::fs::rename(tmp, path).with_context(|| format!("{}: cannot rename", path.display()))
+    });
     if result.is_err() {
-        let _ = std::fs::remove_file(partial);
+        let _ = std::fs::remove_file(tmp);
     }
     result?;
     sync_dir(parent_of(path))
@@ -215,11 +213,13 @@ impl PendingDir {
         &self.tmp
     }
 
-    /// Writes `bytes` to `name` inside the pending directory through a temporary name.
+    /// Writes `bytes` to `name` inside the pending directory through a temporary name (its
+    /// mode and flush to disk come with the whole directory's, in [`PendingDir::commit`]).
     pub fn write_file(&self, name: &str, bytes: &[u8]) -> anyhow::Result<()> {
         let path = self.tmp.join(name);
         let partial = self.tmp.join(format!("{name}.partial"));
-        write_synced(&partial, bytes)?;
+        std::fs::write(&partial, bytes)
+            .with_context(|| format!("{}: cannot write", partial.display()))?;
         crash_point("after writing a file's temporary copy in a pending directory");
         std::fs::rename(&partial, &path)
             .with_context(|| format!("{}: cannot rename", path.display()))

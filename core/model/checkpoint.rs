@@ -117,8 +117,7 @@ impl Run {
                 weights.display()
             );
         }
-        let model = Groot::init(config, vocab, device);
-        let model = load_weights(model, &ckpt.join(WEIGHTS_FILE))?;
+        let model = load_weights(Groot::init(config, vocab, device), &weights)?;
         Ok((model, read_state(&ckpt)?))
     }
 }

@@ -79,6 +79,12 @@ fn summed(norms: &[(String, f32)], prefix: &str) -> f32 {
         .sum()
 }
 
+/// Each parameter's gradient norm under `loss` summed.
+fn grad_norms_of(model: &Groot, loss: Tensor<1>) -> Vec<(String, f32)> {
+    let grads = loss.sum().backward();
+    grad_norms(model, &GradientsParams::from_grads(grads, model))
+}
+
 fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.try_into_vec_as::<f32>().unwrap()
 }
@@ -177,8 +183,7 @@ fn alignment_gradients_reach_the_video_encoder_and_not_the_text_branch() {
     let corpus = corpus(&config);
     let batch = batch(&config, &corpus, 2, &device);
     let out = terms(&model, &batch, Objective::Full, &config.train, 0);
-    let grads = out.align_nll.unwrap().sum().backward();
-    let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
+    let norms = grad_norms_of(&model, out.align_nll.unwrap());
     let total = |prefix: &str| summed(&norms, prefix);
     assert!(
         total("backbone") > 0.0,
@@ -196,8 +201,7 @@ fn alignment_gradients_reach_the_video_encoder_and_not_the_text_branch() {
 
     // The BC of the same labeled segments does train the text branch.
     let out = terms(&model, &batch, Objective::Full, &config.train, 0);
-    let grads = out.bc.sum().backward();
-    let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
+    let norms = grad_norms_of(&model, out.bc);
     assert!(norms.iter().any(|(p, n)| p.starts_with("text") && *n > 0.0));
 }
 
@@ -619,8 +623,7 @@ fn the_state_loss_trains_the_backbone_and_its_head() {
     let corpus = corpus(&config);
     let batch = batch(&config, &corpus, 2, &device);
     let out = terms(&model, &batch, Objective::Full, &config.train, 0);
-    let grads = out.state.unwrap().sum().backward();
-    let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
+    let norms = grad_norms_of(&model, out.state.unwrap());
     let total = |prefix: &str| summed(&norms, prefix);
     assert!(
         total("backbone") > 0.0 && total("state_head") > 0.0,
@@ -683,8 +686,7 @@ fn behaviour_cloning_of_unlabeled_segments_trains_the_posterior_through_z() {
     let corpus = corpus(&config);
     let batch = batch(&config, &corpus, 0, &device);
     let out = terms(&model, &batch, Objective::Full, &config.train, 0);
-    let grads = out.bc.sum().backward();
-    let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
+    let norms = grad_norms_of(&model, out.bc);
     let total = |prefix: &str| summed(&norms, prefix);
     assert!(
         total("encoder") > 0.0,
@@ -749,8 +751,7 @@ fn film_starts_as_plain_fusion_and_is_trained_by_behaviour_cloning() {
     let out = terms(&model, &batch, Objective::Full, &config.train, 0);
     // FiLM's maps start at zero (and draw nothing from the seed): the same loss exactly.
     assert_eq!(values(out.bc.clone()), values(plain.bc));
-    let grads = out.bc.sum().backward();
-    let norms = grad_norms(&model, &GradientsParams::from_grads(grads, &model));
+    let norms = grad_norms_of(&model, out.bc);
     for map in ["pre_fusion.film.gamma", "pre_fusion.film.beta"] {
         assert!(summed(&norms, map) > 0.0, "BC trains {map}: {norms:?}");
     }
@@ -765,16 +766,12 @@ fn a_separate_text_encoder_is_trained_by_the_sentences_behaviour_cloning_alone()
     let corpus = corpus(&config);
     let all = config.train.batch;
     let batch = batch(&config, &corpus, all, &device);
-    let norms_of = |loss: Tensor<1>| {
-        let grads = loss.sum().backward();
-        grad_norms(&model, &GradientsParams::from_grads(grads, &model))
-    };
     let out = terms(&model, &batch, Objective::Full, &config.train, 0);
-    let align = norms_of(out.align_nll.unwrap());
+    let align = grad_norms_of(&model, out.align_nll.unwrap());
     assert!(summed(&align, "encoder") > 0.0, "{align:?}");
     assert_eq!(summed(&align, "text_encoder"), 0.0, "{align:?}");
     let out = terms(&model, &batch, Objective::Full, &config.train, 0);
-    let bc = norms_of(out.bc);
+    let bc = grad_norms_of(&model, out.bc);
     assert!(summed(&bc, "text_encoder") > 0.0, "{bc:?}");
     assert_eq!(
         summed(&bc, "encoder"),
