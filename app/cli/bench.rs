@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use clap::{Args, Subcommand};
 use groot_core::data::Dataset;
-use groot_core::latent::{TsneOptions, embed_dataset, tsne};
+use groot_core::latent::{TsneOptions, embed_dataset, knn_preservation, tsne};
 use groot_core::model::Agent;
 use groot_core::train::batch::{Corpus, normal};
 use rand::SeedableRng;
@@ -32,7 +32,7 @@ pub struct InspectorArgs {
 #[derive(Args, Debug)]
 pub struct TsneArgs {
     /// Point counts, comma-separated.
-    #[arg(long, default_value = "1000,5000")]
+    #[arg(long, default_value = "1000,5000,10000")]
     points: String,
     /// Map real latents: this run's videos and texts of --data (half of each count each).
     #[arg(long, requires = "data")]
@@ -40,6 +40,9 @@ pub struct TsneArgs {
     /// The dataset to embed.
     #[arg(long, requires = "ckpt")]
     data: Option<PathBuf>,
+    /// Also map with round 1's t-SNE (bhtsne 0.7) and print its time and quality.
+    #[arg(long)]
+    reference: bool,
 }
 
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
@@ -109,14 +112,56 @@ fn tsne_times(args: TsneArgs) -> anyhow::Result<()> {
             "synthetic points: 10 Gaussian clusters in 32-d",
         ),
     };
-    println!("t-SNE (bhtsne 0.7, perplexity 30, theta 0.5, 1000 epochs) on {what}:");
+    let options = TsneOptions::default();
+    println!(
+        "t-SNE on {what} (perplexity {}, theta {}); quality: share of each point's {KEPT} nearest neighbours kept in the map",
+        options.perplexity, options.theta
+    );
     for n in counts {
         anyhow::ensure!(n <= points.len(), "only {} points to map", points.len());
+        let points = &points[..n];
         let start = Instant::now();
-        tsne(&points[..n], TsneOptions::default(), |_| {})?;
-        println!("  {n:>6} points: {:.2} s", start.elapsed().as_secs_f64());
+        let map = tsne(points, options, |_| {})?;
+        let seconds = start.elapsed().as_secs_f64();
+        let quality = knn_preservation(points, &map, KEPT)?;
+        print!(
+            "  {n:>6} points: groot {seconds:.2} s ({} epochs), quality {quality:.3}",
+            options.epochs
+        );
+        if args.reference {
+            let start = Instant::now();
+            let map = reference_tsne(points, options.perplexity, options.theta);
+            let seconds = start.elapsed().as_secs_f64();
+            let quality = knn_preservation(points, &map, KEPT)?;
+            print!(" | bhtsne 0.7 {seconds:.2} s (1000 epochs), quality {quality:.3}");
+        }
+        println!();
     }
     Ok(())
+}
+
+/// Neighbours per point in the map-quality measure.
+const KEPT: usize = 10;
+
+/// Round 1's t-SNE: bhtsne 0.7, 1000 epochs from a seeded N(0, 1e-4) start.
+fn reference_tsne(points: &[Vec<f32>], perplexity: f32, theta: f32) -> Vec<[f32; 2]> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let initial: Vec<f32> = (0..2 * points.len())
+        .map(|_| 1e-4 * normal(&mut rng))
+        .collect();
+    let samples: Vec<&[f32]> = points.iter().map(|p| p.as_slice()).collect();
+    let mut tsne = bhtsne::tSNE::<f32, &[f32], 2>::new(&samples);
+    tsne.perplexity(perplexity)
+        .epochs(1000)
+        .initial_embedding(initial)
+        .barnes_hut(theta, |a, b| {
+            a.iter()
+                .zip(b.iter())
+                .map(|(x, y)| (x - y).powi(2))
+                .sum::<f32>()
+                .sqrt()
+        });
+    tsne.embedding().chunks(2).map(|c| [c[0], c[1]]).collect()
 }
 
 fn real_latents(

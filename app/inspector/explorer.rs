@@ -57,9 +57,6 @@ pub struct Explorer {
     pub join: bool,
     /// The typed sentence to embed.
     pub sentence: String,
-    /// Run t-SNE on one thread, so that the same points give the same map (the parallel
-    /// Barnes-Hut sums are not reduced in a fixed order). For screenshots and tests.
-    pub deterministic: bool,
     embedding: Option<Arc<Embedding>>,
     job: Option<Job<Embedding>>,
     rerun: Option<Job<(Vec<[f32; 2]>, f32, f32)>>,
@@ -82,7 +79,6 @@ impl Default for Explorer {
             colouring: Colouring::Family,
             join: false,
             sentence: "push the red moon to the blue cube".into(),
-            deterministic: false,
             embedding: None,
             job: None,
             rerun: None,
@@ -151,14 +147,14 @@ impl Explorer {
             job.cancel();
         }
         let n = self.episodes.clamp(1, data.len());
-        let (perplexity, one_thread) = (self.perplexity, self.deterministic);
+        let perplexity = self.perplexity;
         self.embedding = None;
         self.probes.clear();
         self.selected = None;
         self.thumbs.clear();
         self.error = None;
         self.job = Some(Job::spawn("latents", self.repaint.clone(), move |w| {
-            embed(&agent, &data, n, segment, perplexity, one_thread, w)
+            embed(&agent, &data, n, segment, perplexity, w)
         }));
     }
 
@@ -166,9 +162,9 @@ impl Explorer {
     fn rerun_tsne(&mut self) {
         let Some(e) = &self.embedding else { return };
         let mus: Vec<Vec<f32>> = e.points.iter().map(|p| p.mu.clone()).collect();
-        let (perplexity, one_thread) = (self.perplexity, self.deterministic);
+        let perplexity = self.perplexity;
         self.rerun = Some(Job::spawn("t-SNE", self.repaint.clone(), move |w| {
-            map(&mus, perplexity, one_thread, w)
+            map(&mus, perplexity, w)
         }));
     }
 

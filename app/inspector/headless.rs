@@ -16,8 +16,7 @@ const PATIENCE: Duration = Duration::from_secs(300);
 
 /// A harness around an inspector that opened `paths`, with the wgpu renderer.
 pub fn harness(paths: &[PathBuf]) -> Harness<'static, Inspector> {
-    let mut inspector = Inspector::new(paths, None);
-    inspector.explorer.deterministic = true;
+    let inspector = Inspector::new(paths, None);
     Harness::builder()
         .with_size(SIZE)
         .with_pixels_per_point(1.0)

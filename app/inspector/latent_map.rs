@@ -56,7 +56,6 @@ pub fn embed(
     n: usize,
     segment: usize,
     perplexity: f32,
-    one_thread: bool,
     w: &Worker,
 ) -> anyhow::Result<Embedding> {
     w.stage("reading episodes", 0);
@@ -93,7 +92,7 @@ pub fn embed(
         })
         .collect();
     let mus: Vec<Vec<f32>> = points.iter().map(|p| p.mu.clone()).collect();
-    let (xy, perplexity, tsne_seconds) = map(&mus, perplexity, one_thread, w)?;
+    let (xy, perplexity, tsne_seconds) = map(&mus, perplexity, w)?;
     Ok(Embedding {
         points,
         xy,
@@ -104,17 +103,12 @@ pub fn embed(
 }
 
 /// t-SNE of `mus`: coordinates, the perplexity used (lowered to what the count allows) and
-/// seconds taken. `one_thread` makes it reproducible.
+/// seconds taken. The same points give the same map on any number of threads.
 pub fn map(
     mus: &[Vec<f32>],
     perplexity: f32,
-    one_thread: bool,
     w: &Worker,
 ) -> anyhow::Result<(Vec<[f32; 2]>, f32, f32)> {
-    if one_thread {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
-        return pool.install(|| map(mus, perplexity, false, w));
-    }
     let options = TsneOptions {
         perplexity: perplexity.min((mus.len().saturating_sub(1)) as f32 / 3.0 - 0.01),
         ..TsneOptions::default()

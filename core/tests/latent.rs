@@ -1,6 +1,6 @@
 //! t-SNE of latents keeps well-separated groups apart.
 
-use groot_core::latent::{TsneOptions, tsne};
+use groot_core::latent::{TsneOptions, knn_preservation, tsne};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -56,4 +56,54 @@ fn a_perplexity_too_large_for_the_points_is_an_error() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("perplexity 50"), "{e}");
+}
+
+/// `n` points around 10 centres in 32-d, 8 apart on average; the cluster of point i is i % 10.
+fn ten_clusters(n: usize) -> Vec<Vec<f32>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let normal = |rng: &mut ChaCha8Rng| groot_core::train::batch::normal(rng);
+    let centres: Vec<Vec<f32>> = (0..10)
+        .map(|_| (0..32).map(|_| 4.0 * normal(&mut rng)).collect())
+        .collect();
+    (0..n)
+        .map(|i| centres[i % 10].iter().map(|c| c + normal(&mut rng)).collect())
+        .collect()
+}
+
+#[test]
+fn the_map_is_the_same_on_one_thread_and_on_two() {
+    let points = ten_clusters(300);
+    let options = TsneOptions {
+        perplexity: 20.0,
+        epochs: 200,
+        ..TsneOptions::default()
+    };
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| tsne(&points, options, |_| {}).unwrap())
+    };
+    assert!(on(1) == on(2), "the maps differ");
+}
+
+#[test]
+fn the_map_keeps_clusters_and_neighbourhoods() {
+    let points = ten_clusters(1000);
+    let map = tsne(&points, TsneOptions::default(), |_| {}).unwrap();
+    // Each point's nearest neighbour on the map is of its own cluster.
+    let own = (0..map.len())
+        .filter(|&i| {
+            let d = |j: usize| (map[i][0] - map[j][0]).powi(2) + (map[i][1] - map[j][1]).powi(2);
+            let nearest = (0..map.len())
+                .filter(|&j| j != i)
+                .min_by(|&a, &b| d(a).total_cmp(&d(b)))
+                .unwrap();
+            nearest % 10 == i % 10
+        })
+        .count();
+    assert!(own >= 995, "{own} of 1000 points sit next to their own cluster");
+    let kept = knn_preservation(&points, &map, 10).unwrap();
+    assert!(kept > 0.3, "kNN preservation {kept}");
 }
