@@ -193,6 +193,9 @@ fn baselines(runs: &[RunLogs]) -> Vec<Line> {
 
 type Label = (String, f32, f32, f32);
 
+/// The share of a run's steps left out of a panel's value range.
+const SETTLED: f32 = 0.02;
+
 fn panel(
     pixmap: &mut Pixmap,
     (ox, oy): (u32, u32),
@@ -224,7 +227,15 @@ fn panel(
         return labels;
     }
     let max_x = all.iter().map(|p| p.0).fold(1.0f32, f32::max);
-    let (lo, hi) = all
+    // The first 2% of steps (KL and the alignment NLL start in the thousands) would flatten
+    // the rest; they are drawn clipped at the panel's edge.
+    let settled: Vec<&(f32, f32)> = all
+        .iter()
+        .copied()
+        .filter(|p| p.0 >= SETTLED * max_x)
+        .collect();
+    let ranged = if settled.is_empty() { &all } else { &settled };
+    let (lo, hi) = ranged
         .iter()
         .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
             (lo.min(p.1), hi.max(p.1))
@@ -237,7 +248,7 @@ fn panel(
     let to_px = |(x, y): (f32, f32)| {
         (
             x0 + (x1 - x0) * x / max_x,
-            y1 - (y1 - y0) * (y - lo) / (hi - lo),
+            y1 - (y1 - y0) * (y.clamp(lo, hi) - lo) / (hi - lo),
         )
     };
     for line in &lines {
