@@ -163,6 +163,9 @@ mod tests {
     #[test]
     fn more_neighbours_than_points_is_an_error() {
         let e = nearest(&random_points(5, 2, 0), 5).unwrap_err();
-        assert!(e.to_string().contains("5 neighbours asked of 5 points"), "{e}");
+        assert!(
+            e.to_string().contains("5 neighbours asked of 5 points"),
+            "{e}"
+        );
     }
 }

@@ -129,7 +129,11 @@ fn conditional(row: &[Neighbour], perplexity: f32) -> Vec<f32> {
         }
         if entropy > target {
             lo = beta;
-            beta = if hi.is_finite() { (beta + hi) / 2.0 } else { 2.0 * beta };
+            beta = if hi.is_finite() {
+                (beta + hi) / 2.0
+            } else {
+                2.0 * beta
+            };
         } else {
             hi = beta;
             beta = (beta + lo) / 2.0;
@@ -224,7 +228,9 @@ fn pca_start(points: &[Vec<f32>], seed: u64) -> Vec<[f32; 2]> {
     let (n, dim) = (points.len(), points[0].len());
     let mut mean = vec![0.0f64; dim];
     for p in points {
-        mean.iter_mut().zip(p).for_each(|(m, &v)| *m += v as f64 / n as f64);
+        mean.iter_mut()
+            .zip(p)
+            .for_each(|(m, &v)| *m += v as f64 / n as f64);
     }
     let centred: Vec<Vec<f64>> = points
         .iter()
@@ -252,7 +258,10 @@ fn pca_start(points: &[Vec<f32>], seed: u64) -> Vec<[f32; 2]> {
     let scale = std_dev(&u);
     let axis = |values: Vec<f64>, rng: &mut ChaCha8Rng| -> Vec<f32> {
         if scale > 0.0 && std_dev(&values) > 1e-6 * scale {
-            values.iter().map(|x| (x / scale * START_STD) as f32).collect()
+            values
+                .iter()
+                .map(|x| (x / scale * START_STD) as f32)
+                .collect()
         } else {
             (0..n).map(|_| START_STD as f32 * normal(rng)).collect()
         }

@@ -66,7 +66,12 @@ fn ten_clusters(n: usize) -> Vec<Vec<f32>> {
         .map(|_| (0..32).map(|_| 4.0 * normal(&mut rng)).collect())
         .collect();
     (0..n)
-        .map(|i| centres[i % 10].iter().map(|c| c + normal(&mut rng)).collect())
+        .map(|i| {
+            centres[i % 10]
+                .iter()
+                .map(|c| c + normal(&mut rng))
+                .collect()
+        })
         .collect()
 }
 
@@ -103,7 +108,10 @@ fn the_map_keeps_clusters_and_neighbourhoods() {
             nearest % 10 == i % 10
         })
         .count();
-    assert!(own >= 995, "{own} of 1000 points sit next to their own cluster");
+    assert!(
+        own >= 995,
+        "{own} of 1000 points sit next to their own cluster"
+    );
     let kept = knn_preservation(&points, &map, 10).unwrap();
     assert!(kept > 0.3, "kNN preservation {kept}");
 }
