@@ -412,31 +412,15 @@ fn a_run_killed_at_any_write_resumes_to_the_same_complete_log() {
     let mut crashes = 0;
     for point in 0..200 {
         let run = tmp.path().join(format!("run{point}"));
-        let fresh = [
-            "--data",
-            p(&data),
-            "--out",
-            p(&run),
-            "--steps",
-            "2",
-            "--config",
-            p(&config),
-        ];
+        let common = ["--data", p(&data), "--out", p(&run), "--steps", "2"];
+        let fresh = [&common[..], &["--config", p(&config)]].concat();
         if train_crashing(&fresh, Some(point)).status.success() {
             assert_eq!(steps_logged(&run), [0, 1]);
             break;
         }
         crashes += 1;
         // What a user does next: resume; where the run never got its config, start it again.
-        let resume = [
-            "--data",
-            p(&data),
-            "--out",
-            p(&run),
-            "--steps",
-            "2",
-            "--resume",
-        ];
+        let resume = [&common[..], &["--resume"]].concat();
         let resumed = train_crashing(&resume, None);
         if !resumed.status.success() {
             one_line_error(&resumed);

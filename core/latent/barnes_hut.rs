@@ -15,8 +15,6 @@ struct Node {
     /// Centre of mass.
     com: [f32; 2],
     count: f32,
-    /// The cell's side, squared.
-    side2: f32,
     /// The cell's centre and half-side.
     centre: [f32; 2],
     half: f32,
@@ -26,7 +24,35 @@ struct Node {
     end: u32,
 }
 
+impl Repulsion {
+    /// Adds `count` bodies at offset (dx, dy) from the point.
+    fn add(&mut self, dx: f32, dy: f32, count: f32) {
+        let w = 1.0 / (1.0 + dx * dx + dy * dy);
+        self.z += count * w;
+        self.force[0] += count * w * w * dx;
+        self.force[1] += count * w * w * dy;
+    }
+}
+
+/// The smallest and largest coordinates of `points`.
+fn bounds(points: &[[f32; 2]]) -> ([f32; 2], [f32; 2]) {
+    points.iter().fold(
+        ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]),
+        |(lo, hi), p| {
+            (
+                [lo[0].min(p[0]), lo[1].min(p[1])],
+                [hi[0].max(p[0]), hi[1].max(p[1])],
+            )
+        },
+    )
+}
+
 impl Node {
+    /// Whether the cell's side is below theta times a distance (squared both).
+    fn far(&self, distance2: f32, theta2: f32) -> bool {
+        4.0 * self.half * self.half < theta2 * distance2
+    }
+
     /// Whether `y` lies in the cell (then the cell may hold the point itself, and is never
     /// summarised: possible only for theta above 1 / sqrt(2)).
     fn holds(&self, y: [f32; 2]) -> bool {
@@ -54,13 +80,7 @@ pub struct Repulsion {
 impl QuadTree {
     /// The tree of `points` (at least one).
     pub fn build(points: &[[f32; 2]]) -> Self {
-        let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
-        for p in points {
-            for a in 0..2 {
-                lo[a] = lo[a].min(p[a]);
-                hi[a] = hi[a].max(p[a]);
-            }
-        }
+        let (lo, hi) = bounds(points);
         let half = ((hi[0] - lo[0]).max(hi[1] - lo[1]) / 2.0).max(1e-6) * 1.001;
         let centre = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
         let mut tree = Self {
@@ -83,9 +103,11 @@ impl QuadTree {
         }
         let node = self.nodes.len() as u32;
         self.nodes.push(Node {
-            com: [(com[0] / count as f64) as f32, (com[1] / count as f64) as f32],
+            com: [
+                (com[0] / count as f64) as f32,
+                (com[1] / count as f64) as f32,
+            ],
             count: count as f32,
-            side2: 4.0 * half * half,
             centre,
             half,
             children: [NONE; 4],
@@ -141,27 +163,21 @@ impl QuadTree {
     fn repulsion(&self, i: u32, y: [f32; 2], theta: f32) -> Repulsion {
         let theta2 = theta * theta;
         let mut out = Repulsion::default();
-        let mut add = |dx: f32, dy: f32, count: f32| {
-            let w = 1.0 / (1.0 + dx * dx + dy * dy);
-            out.z += count * w;
-            out.force[0] += count * w * w * dx;
-            out.force[1] += count * w * w * dy;
-        };
         let mut stack = [0u32; 4 * MAX_DEPTH + 4];
         let mut top = 1;
         while top > 0 {
             top -= 1;
             let node = &self.nodes[stack[top] as usize];
             let (dx, dy) = (y[0] - node.com[0], y[1] - node.com[1]);
-            if node.side2 < theta2 * (dx * dx + dy * dy) && !node.holds(y) {
-                add(dx, dy, node.count);
+            if node.far(dx * dx + dy * dy, theta2) && !node.holds(y) {
+                out.add(dx, dy, node.count);
                 continue;
             }
             if node.start < node.end {
                 for k in node.start as usize..node.end as usize {
                     if self.index[k] != i {
                         let p = self.position[k];
-                        add(y[0] - p[0], y[1] - p[1], 1.0);
+                        out.add(y[0] - p[0], y[1] - p[1], 1.0);
                     }
                 }
                 continue;
@@ -185,8 +201,10 @@ impl QuadTree {
         let leaves: Vec<usize> = (0..self.nodes.len())
             .filter(|&n| self.nodes[n].start < self.nodes[n].end)
             .collect();
-        let per_leaf: Vec<Vec<Repulsion>> =
-            leaves.par_iter().map(|&l| self.leaf_repulsion(l, theta)).collect();
+        let per_leaf: Vec<Vec<Repulsion>> = leaves
+            .par_iter()
+            .map(|&l| self.leaf_repulsion(l, theta))
+            .collect();
         let mut out = vec![Repulsion::default(); self.index.len()];
         for (&l, reps) in leaves.iter().zip(per_leaf) {
             let leaf = &self.nodes[l];
@@ -200,19 +218,10 @@ impl QuadTree {
     fn leaf_repulsion(&self, leaf: usize, theta: f32) -> Vec<Repulsion> {
         let own = &self.nodes[leaf];
         let points = &self.position[own.start as usize..own.end as usize];
-        let (lo, hi) = points.iter().fold(
-            ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]),
-            |(lo, hi), p| ([lo[0].min(p[0]), lo[1].min(p[1])], [hi[0].max(p[0]), hi[1].max(p[1])]),
-        );
+        let (lo, hi) = bounds(points);
         let centre = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
         let radius = (hi[0] - lo[0]).hypot(hi[1] - lo[1]) / 2.0;
         let mut out = vec![Repulsion::default(); points.len()];
-        let add = |r: &mut Repulsion, dx: f32, dy: f32, count: f32| {
-            let w = 1.0 / (1.0 + dx * dx + dy * dy);
-            r.z += count * w;
-            r.force[0] += count * w * w * dx;
-            r.force[1] += count * w * w * dy;
-        };
         let mut stack = [0u32; 4 * MAX_DEPTH + 4];
         let mut top = 1;
         while top > 0 {
@@ -220,9 +229,9 @@ impl QuadTree {
             let node_id = stack[top] as usize;
             let node = &self.nodes[node_id];
             let gap = (centre[0] - node.com[0]).hypot(centre[1] - node.com[1]) - radius;
-            if gap > 0.0 && node.side2 < theta * theta * gap * gap && !node.holds(centre) {
+            if gap > 0.0 && node.far(gap * gap, theta * theta) && !node.holds(centre) {
                 for (r, y) in out.iter_mut().zip(points) {
-                    add(r, y[0] - node.com[0], y[1] - node.com[1], node.count);
+                    r.add(y[0] - node.com[0], y[1] - node.com[1], node.count);
                 }
                 continue;
             }
@@ -231,7 +240,7 @@ impl QuadTree {
                     for k in node.start as usize..node.end as usize {
                         if node_id != leaf || k != own.start as usize + a {
                             let p = self.position[k];
-                            add(r, y[0] - p[0], y[1] - p[1], 1.0);
+                            r.add(y[0] - p[0], y[1] - p[1], 1.0);
                         }
                     }
                 }
@@ -267,7 +276,12 @@ mod tests {
     fn map(n: usize) -> Vec<[f32; 2]> {
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         let mut points: Vec<[f32; 2]> = (0..n)
-            .map(|_| [rng.random::<f32>() * 40.0 - 20.0, rng.random::<f32>() * 10.0])
+            .map(|_| {
+                [
+                    rng.random::<f32>() * 40.0 - 20.0,
+                    rng.random::<f32>() * 10.0,
+                ]
+            })
             .collect();
         points.extend_from_slice(&[[3.0, 3.0]; 20]); // duplicates beyond a leaf's size
         points
@@ -288,7 +302,8 @@ mod tests {
                 "point {i}: {got:?} against {want:?}"
             );
             let got = tree.repulsion(i as u32, points[i], 0.5);
-            error2 += (got.force[0] - want.force[0]).powi(2) + (got.force[1] - want.force[1]).powi(2);
+            error2 +=
+                (got.force[0] - want.force[0]).powi(2) + (got.force[1] - want.force[1]).powi(2);
             force2 += want.force[0].powi(2) + want.force[1].powi(2);
             z_error += (got.z - want.z).abs();
             z += want.z;
@@ -297,15 +312,22 @@ mod tests {
         for (i, (got, p)) in all.iter().zip(&points).enumerate() {
             let want = tree.repulsion(i as u32, *p, 0.0);
             let error = (got.force[0] - want.force[0]).hypot(got.force[1] - want.force[1]);
-            assert!(error < 1e-5 && (got.z - want.z).abs() < 1e-4, "leafwise, point {i}");
+            assert!(
+                error < 1e-5 && (got.z - want.z).abs() < 1e-4,
+                "leafwise, point {i}"
+            );
         }
         let (mut leaf_error2, mut leaf_z_error) = (0.0, 0.0);
         for (i, got) in tree.repulsions(0.5).iter().enumerate() {
             let want = exact(&points, i);
-            leaf_error2 += (got.force[0] - want.force[0]).powi(2) + (got.force[1] - want.force[1]).powi(2);
+            leaf_error2 +=
+                (got.force[0] - want.force[0]).powi(2) + (got.force[1] - want.force[1]).powi(2);
             leaf_z_error += (got.z - want.z).abs();
         }
-        assert!((leaf_error2 / force2).sqrt() < 0.05 && leaf_z_error / z < 0.01, "leafwise");
+        assert!(
+            (leaf_error2 / force2).sqrt() < 0.05 && leaf_z_error / z < 0.01,
+            "leafwise"
+        );
         // Barnes-Hut at theta 0.5: a few per cent on the forces, less on Z.
         let force_error = (error2 / force2).sqrt();
         assert!(force_error < 0.05, "forces off by {force_error}");
