@@ -6,6 +6,7 @@ pub mod cli;
 pub mod clip;
 pub mod inspector;
 pub mod plot;
+pub mod profile;
 pub mod progress;
 pub mod rrd;
 pub mod session;

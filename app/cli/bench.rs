@@ -20,6 +20,8 @@ pub enum BenchCommand {
     Inspector(InspectorArgs),
     /// t-SNE time for each point count.
     Tsne(TsneArgs),
+    /// Training segments/s by phase, optionally profiled by operation and beside PyTorch.
+    Train(super::bench_train::TrainBenchArgs),
 }
 
 #[derive(Args, Debug)]
@@ -49,6 +51,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
     match command {
         BenchCommand::Inspector(args) => inspector(args),
         BenchCommand::Tsne(args) => tsne_times(args),
+        BenchCommand::Train(args) => super::bench_train::run(args),
     }
 }
 

@@ -1,6 +1,7 @@
 //! The command line: one subcommand per job, each a thin layer over `groot-core`.
 
 mod bench;
+mod bench_train;
 mod data;
 mod embed;
 mod eval;

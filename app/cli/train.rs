@@ -70,7 +70,7 @@ pub fn bundled_config(name: &str) -> Option<&'static str> {
     }
 }
 
-fn load_config(arg: &str) -> anyhow::Result<Config> {
+pub fn load_config(arg: &str) -> anyhow::Result<Config> {
     match bundled_config(arg) {
         Some(text) => Config::parse(text).map_err(|e| anyhow::anyhow!("--config {arg}: {e}")),
         None => Config::load(std::path::Path::new(arg)),

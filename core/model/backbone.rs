@@ -8,6 +8,7 @@ use burn::tensor::{Device, Distribution, Tensor};
 
 use super::block::Stack;
 use super::config::{ModelConfig, Stem};
+use super::conv::conv2d_nhwc;
 
 /// Patch embedding (or the conv stem), learned positions and a stack of non-causal blocks.
 #[derive(Module, Debug)]
@@ -69,14 +70,13 @@ impl Backbone {
         }
         let [frames, _, _] = patches.dims();
         let size = self.image_size;
-        let mut x = patches
-            .reshape([frames, size, size, 3])
-            .permute([0, 3, 1, 2]);
+        // Frames arrive channels-last (H x W x 3), which is the layout conv2d_nhwc takes.
+        let mut x = patches.reshape([frames, size, size, 3]);
         for conv in &self.conv {
-            x = relu(conv.forward(x));
+            x = relu(conv2d_nhwc(conv, x, conv.kernel_size[0] / 2));
         }
-        let [_, d, h, w] = x.dims();
-        x.reshape([frames, d, h * w]).swap_dims(1, 2) // [frames, h * w, d], raster order
+        let [_, h, w, d] = x.dims();
+        x.reshape([frames, h * w, d]) // raster order
     }
 }
 

@@ -9,6 +9,7 @@ pub mod backbone;
 pub mod block;
 pub mod checkpoint;
 pub mod config;
+pub mod conv;
 pub mod decoder;
 pub mod encoder;
 pub mod fusion;

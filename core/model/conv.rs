@@ -1,0 +1,411 @@
+//! A channels-last 2-D convolution as im2col and one matmul, forward and backward, for the
+//! conv stem on the CPU (issue 10).
+//!
+//! burn-flex 0.22's conv2d spends most of a training step of the cpu config: its forward
+//! takes 136 ms for the stem's first layer (3 -> 16 channels, 5 x 5 / 2, 320 frames of
+//! 64 x 64, 0.79 GFLOP, on 2 cores), and its backward is burn's generic one (a conv with the
+//! output gradient as kernel for the weights, a transposed conv for the input). Here each
+//! output pixel's receptive field is gathered once into a row (channels-last, so each kernel
+//! row is one contiguous copy), and the layer is `cols [pixels, k*k*c] @ weight [k*k*c, out]`;
+//! the backward is `cols^T @ grad` for the weight, a column sum for the bias and, only when
+//! the input needs it, `grad @ weight^T` scattered back (col2im). It is a backend extension of
+//! burn (`#[backend_extension]`) with its own `Backward`, on Flex and Autodiff<Flex>; other
+//! devices use burn's conv2d.
+
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::ops::FloatTensorOps;
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Autodiff, Backend, Dispatch, Flex, backend_extension};
+use burn::nn::conv::Conv2d;
+use burn::tensor::{Device, Tensor, TensorData};
+use rayon::prelude::*;
+
+/// The convolution's shape: square kernel, equal stride and zero padding on every side.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Geometry {
+    pub frames: usize,
+    pub height: usize,
+    pub width: usize,
+    pub channels: usize,
+    pub kernel: usize,
+    pub stride: usize,
+    pub padding: usize,
+}
+
+impl Geometry {
+    pub fn out_height(&self) -> usize {
+        (self.height + 2 * self.padding - self.kernel) / self.stride + 1
+    }
+
+    pub fn out_width(&self) -> usize {
+        (self.width + 2 * self.padding - self.kernel) / self.stride + 1
+    }
+
+    /// Output pixels of one frame.
+    fn pixels(&self) -> usize {
+        self.out_height() * self.out_width()
+    }
+
+    /// Length of a receptive field's row: kernel rows, kernel columns, channels.
+    fn row(&self) -> usize {
+        self.kernel * self.kernel * self.channels
+    }
+
+    /// Each kernel row (ky) of output pixel (oy, ox): where it starts in the frame (pixel
+    /// index), where in the receptive field's row, and how many pixels of it are inside.
+    fn taps(&self, oy: usize, ox: usize) -> impl Iterator<Item = (usize, usize, usize)> + '_ {
+        let (k, s, p) = (
+            self.kernel as isize,
+            self.stride as isize,
+            self.padding as isize,
+        );
+        let (h, w) = (self.height as isize, self.width as isize);
+        let x0 = ox as isize * s - p;
+        let first = (-x0).clamp(0, k); // kernel columns left of the frame
+        let last = (w - x0).clamp(0, k); // kernel columns up to the right edge
+        (0..k).filter_map(move |ky| {
+            let iy = oy as isize * s - p + ky;
+            (iy >= 0 && iy < h && last > first).then(|| {
+                let pixel = (iy * w + x0 + first) as usize;
+                let at = ((ky * k + first) as usize) * self.channels;
+                (pixel, at, (last - first) as usize)
+            })
+        })
+    }
+}
+
+/// The receptive fields of every output pixel, `[frames * pixels, k * k * channels]`, zero
+/// where the kernel hangs over the frame's edge.
+///
+/// # Shapes
+/// - x: `frames * height * width * channels` floats, channels-last
+pub fn im2col(x: &[f32], g: Geometry) -> Vec<f32> {
+    let (row, c) = (g.row(), g.channels);
+    let frame_in = g.height * g.width * c;
+    let mut cols = vec![0.0f32; g.frames * g.pixels() * row];
+    cols.par_chunks_mut(g.pixels() * row)
+        .enumerate()
+        .for_each(|(f, out)| {
+            let frame = &x[f * frame_in..(f + 1) * frame_in];
+            for oy in 0..g.out_height() {
+                for ox in 0..g.out_width() {
+                    let dst = &mut out[(oy * g.out_width() + ox) * row..][..row];
+                    for (pixel, at, len) in g.taps(oy, ox) {
+                        dst[at..at + len * c].copy_from_slice(&frame[pixel * c..][..len * c]);
+                    }
+                }
+            }
+        });
+    cols
+}
+
+/// The adjoint of [`im2col`]: each receptive field's row added back onto the pixels it
+/// came from, `frames * height * width * channels` floats.
+pub fn col2im(cols: &[f32], g: Geometry) -> Vec<f32> {
+    let (row, c) = (g.row(), g.channels);
+    let frame_in = g.height * g.width * c;
+    let mut x = vec![0.0f32; g.frames * frame_in];
+    x.par_chunks_mut(frame_in)
+        .enumerate()
+        .for_each(|(f, frame)| {
+            let rows = &cols[f * g.pixels() * row..][..g.pixels() * row];
+            for oy in 0..g.out_height() {
+                for ox in 0..g.out_width() {
+                    let src = &rows[(oy * g.out_width() + ox) * row..][..row];
+                    for (pixel, at, len) in g.taps(oy, ox) {
+                        let dst = &mut frame[pixel * c..][..len * c];
+                        for (d, s) in dst.iter_mut().zip(&src[at..at + len * c]) {
+                            *d += s;
+                        }
+                    }
+                }
+            }
+        });
+    x
+}
+
+/// The channels-last convolution as a burn backend extension.
+#[backend_extension(Autodiff, Flex)]
+pub trait ConvBackend: Backend {
+    /// `x [frames, height, width, channels]`, `weight [k * k * channels, out]` (rows in
+    /// kernel-row, kernel-column, channel order), `bias [out]` -> `[frames, oh, ow, out]`.
+    fn conv_nhwc(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        kernel: usize,
+        stride: usize,
+        padding: usize,
+    ) -> FloatTensor<Self>;
+}
+
+fn geometry(x: &FloatTensor<Flex>, kernel: usize, stride: usize, padding: usize) -> Geometry {
+    let shape = x.layout().shape();
+    Geometry {
+        frames: shape[0],
+        height: shape[1],
+        width: shape[2],
+        channels: shape[3],
+        kernel,
+        stride,
+        padding,
+    }
+}
+
+/// A tensor's f32 values in row-major order (copied only when it is not contiguous).
+fn values(x: &FloatTensor<Flex>) -> FloatTensor<Flex> {
+    x.to_contiguous()
+}
+
+fn contiguous_f32(x: &FloatTensor<Flex>) -> &[f32] {
+    let (start, end) = x
+        .layout()
+        .contiguous_offsets()
+        .expect("a contiguous tensor");
+    &x.storage::<f32>()[start..end]
+}
+
+fn flex_tensor(values: Vec<f32>, shape: Vec<usize>) -> FloatTensor<Flex> {
+    Flex::float_from_data(TensorData::new(values, shape), &Default::default())
+}
+
+/// The im2col matrix of `x`.
+fn columns(x: &FloatTensor<Flex>, g: Geometry) -> FloatTensor<Flex> {
+    let x = values(x);
+    let cols = im2col(contiguous_f32(&x), g);
+    flex_tensor(cols, vec![g.frames * g.pixels(), g.row()])
+}
+
+/// `cols @ weight + bias`, shaped `[frames, oh, ow, out]`.
+fn from_columns(
+    cols: FloatTensor<Flex>,
+    weight: FloatTensor<Flex>,
+    bias: FloatTensor<Flex>,
+    g: Geometry,
+) -> FloatTensor<Flex> {
+    let out = weight.layout().shape()[1];
+    let y = Flex::float_matmul(cols, weight);
+    let y = Flex::float_add(y, Flex::float_reshape(bias, [1, out].into()));
+    Flex::float_reshape(y, [g.frames, g.out_height(), g.out_width(), out].into())
+}
+
+impl ConvBackend for Flex {
+    fn conv_nhwc(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        kernel: usize,
+        stride: usize,
+        padding: usize,
+    ) -> FloatTensor<Self> {
+        let g = geometry(&x, kernel, stride, padding);
+        from_columns(columns(&x, g), weight, bias, g)
+    }
+}
+
+/// The backward of [`ConvBackend::conv_nhwc`] on Flex: parents x, weight, bias.
+#[derive(Debug)]
+struct ConvNhwcBackward;
+
+impl Backward<Flex, 3> for ConvNhwcBackward {
+    /// The im2col matrix, the weight and the geometry.
+    type State = (FloatTensor<Flex>, FloatTensor<Flex>, Geometry);
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 3>,
+        grads: &mut Gradients,
+        _checkpointer: &mut Checkpointer,
+    ) {
+        let [node_x, node_weight, node_bias] = ops.parents;
+        let grad = grads.consume::<Flex>(&ops.node);
+        let (cols, weight, g) = ops.state;
+        let out = weight.layout().shape()[1];
+        let grad = Flex::float_reshape(grad, [g.frames * g.pixels(), out].into());
+        if let Some(node) = node_weight {
+            let d_weight = Flex::float_matmul(Flex::float_transpose(cols), grad.clone());
+            grads.register::<Flex>(node.id, d_weight);
+        }
+        if let Some(node) = node_bias {
+            let d_bias = Flex::float_sum_dim(grad.clone(), 0);
+            grads.register::<Flex>(node.id, Flex::float_reshape(d_bias, [out].into()));
+        }
+        if let Some(node) = node_x {
+            let d_cols = values(&Flex::float_matmul(grad, Flex::float_transpose(weight)));
+            let d_x = col2im(contiguous_f32(&d_cols), g);
+            let shape = vec![g.frames, g.height, g.width, g.channels];
+            grads.register::<Flex>(node.id, flex_tensor(d_x, shape));
+        }
+    }
+}
+
+impl<C: CheckpointStrategy> ConvBackend for Autodiff<Flex, C> {
+    fn conv_nhwc(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        kernel: usize,
+        stride: usize,
+        padding: usize,
+    ) -> FloatTensor<Self> {
+        let prepared = ConvNhwcBackward
+            .prepare::<C>([x.node(), weight.node(), bias.node()])
+            .compute_bound()
+            .stateful();
+        match prepared {
+            OpsKind::Tracked(prep) => {
+                let g = geometry(x.primitive(), kernel, stride, padding);
+                let cols = columns(x.primitive(), g);
+                let w = weight.primitive().clone();
+                let y = from_columns(cols.clone(), w.clone(), bias.primitive().clone(), g);
+                prep.finish((cols, w, g), y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(Flex::conv_nhwc(
+                x.into_primitive(),
+                weight.into_primitive(),
+                bias.into_primitive(),
+                kernel,
+                stride,
+                padding,
+            )),
+        }
+    }
+}
+
+/// Whether the tensor extension runs on `device` (Flex, with or without autodiff).
+fn on_flex(device: &Device) -> bool {
+    device.clone().without_autodiff() == Device::flex()
+}
+
+/// `conv` applied to channels-last frames `[frames, height, width, channels]`, giving
+/// `[frames, oh, ow, out]`: through [`ConvBackend::conv_nhwc`] on Flex, through burn's conv2d
+/// elsewhere. The kernel must be square with equal strides and symmetric explicit padding.
+pub fn conv2d_nhwc(conv: &Conv2d, x: Tensor<4>, padding: usize) -> Tensor<4> {
+    let [out, channels, kh, kw] = conv.weight.dims();
+    assert!(
+        kh == kw && conv.stride[0] == conv.stride[1] && conv.groups == 1,
+        "conv2d_nhwc needs a square, ungrouped kernel"
+    );
+    let bias = match &conv.bias {
+        Some(b) => b.val(),
+        None => Tensor::zeros([out], &x.device()),
+    };
+    if !on_flex(&x.device()) {
+        let y = conv.forward(x.permute([0, 3, 1, 2]));
+        return y.permute([0, 2, 3, 1]);
+    }
+    // [out, channels, kh, kw] -> [kh, kw, channels, out] -> rows of the im2col matrix.
+    let weight = conv
+        .weight
+        .val()
+        .permute([2, 3, 1, 0])
+        .reshape([kh * kw * channels, out]);
+    Tensor::from_dispatch(<Dispatch as ConvBackend>::conv_nhwc(
+        x.into_dispatch(),
+        weight.into_dispatch(),
+        bias.into_dispatch(),
+        kh,
+        conv.stride[0],
+        padding,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::nn::PaddingConfig2d;
+    use burn::nn::conv::Conv2dConfig;
+    use burn::tensor::Distribution;
+
+    /// The largest |a - b| relative to the largest |b|.
+    fn relative_error(a: Tensor<4>, b: Tensor<4>) -> f32 {
+        let (a, b) = (
+            a.try_into_vec_as::<f32>().unwrap(),
+            b.try_into_vec_as::<f32>().unwrap(),
+        );
+        let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let worst = a
+            .iter()
+            .zip(&b)
+            .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+        worst / scale
+    }
+
+    /// Forward and every gradient against burn's conv2d, for the stem's three shapes and one
+    /// with stride 1 and a kernel wider than the padding allows.
+    #[test]
+    fn conv_nhwc_matches_burns_conv2d_forward_and_backward() {
+        let device = Device::flex().autodiff();
+        for (c, out, k, s, p, side) in [
+            (3, 16, 5, 2, 2, 16),
+            (16, 32, 3, 2, 1, 8),
+            (32, 128, 3, 2, 1, 4),
+            (4, 5, 3, 1, 0, 7),
+        ] {
+            let conv = Conv2dConfig::new([c, out], [k, k])
+                .with_stride([s, s])
+                .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
+                .init(&device);
+            let x =
+                Tensor::<4>::random([3, side, side, c], Distribution::Normal(0.0, 1.0), &device)
+                    .require_grad();
+            let reference = conv
+                .forward(x.clone().permute([0, 3, 1, 2]))
+                .permute([0, 2, 3, 1]);
+            let ours = conv2d_nhwc(&conv, x.clone(), p);
+            assert_eq!(ours.dims(), reference.dims());
+            // A loss that weighs every output differently, so each gradient is exercised.
+            let weights = Tensor::<4>::random(ours.dims(), Distribution::Normal(0.0, 1.0), &device);
+            let grads_ours = (ours.clone() * weights.clone()).sum().backward();
+            let grads_ref = (reference.clone() * weights).sum().backward();
+            let e = relative_error(ours.clone(), reference.clone());
+            assert!(e < 1e-5, "forward of {c}->{out} k{k}: {e}");
+            let pairs = [
+                (x.grad(&grads_ours).unwrap(), x.grad(&grads_ref).unwrap()),
+                (
+                    conv.weight.grad(&grads_ours).unwrap(),
+                    conv.weight.grad(&grads_ref).unwrap(),
+                ),
+            ];
+            for (i, (a, b)) in pairs.into_iter().enumerate() {
+                let e = relative_error(a, b);
+                assert!(e < 1e-4, "gradient {i} of {c}->{out} k{k}: {e}");
+            }
+            let bias = conv.bias.as_ref().unwrap();
+            let (a, b) = (
+                bias.grad(&grads_ours).unwrap(),
+                bias.grad(&grads_ref).unwrap(),
+            );
+            let e = relative_error(a.reshape([1, 1, 1, out]), b.reshape([1, 1, 1, out]));
+            assert!(e < 1e-4, "bias gradient of {c}->{out} k{k}: {e}");
+        }
+    }
+
+    #[test]
+    fn col2im_is_the_adjoint_of_im2col() {
+        // <im2col(x), y> = <x, col2im(y)> for any x, y.
+        let g = Geometry {
+            frames: 2,
+            height: 7,
+            width: 6,
+            channels: 3,
+            kernel: 3,
+            stride: 2,
+            padding: 1,
+        };
+        let x: Vec<f32> = (0..2 * 7 * 6 * 3)
+            .map(|i| ((i * 37) % 11) as f32 - 5.0)
+            .collect();
+        let cols = im2col(&x, g);
+        let y: Vec<f32> = (0..cols.len())
+            .map(|i| ((i * 13) % 7) as f32 - 3.0)
+            .collect();
+        let lhs: f32 = cols.iter().zip(&y).map(|(a, b)| a * b).sum();
+        let rhs: f32 = x.iter().zip(col2im(&y, g)).map(|(a, b)| a * b).sum();
+        assert_eq!(lhs, rhs);
+        assert_eq!(cols.len(), 2 * 4 * 3 * 27, "4 x 3 output pixels per frame");
+    }
+}
