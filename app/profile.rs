@@ -49,7 +49,10 @@ const KINDS: &[(&str, &[&str])] = &[
             "strided",
         ],
     ),
-    ("conv", &["conv2d", "conv3d", "im2col", "conv_"]),
+    (
+        "conv",
+        &["conv2d", "conv3d", "im2col", "conv_", "model::conv::"],
+    ),
     ("matmul", &["gemm", "float_matmul", "matmul"]),
     ("softmax", &["softmax"]),
     ("layer norm", &["layer_norm"]),

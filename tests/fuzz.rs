@@ -275,6 +275,7 @@ fn fixtures() -> Fixtures {
         out: run.clone(),
         steps: 1,
         resume: false,
+        init: None,
         device: burn::tensor::Device::flex(),
     };
     train(&options, |_| {}).unwrap();

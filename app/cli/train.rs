@@ -29,6 +29,9 @@ pub struct TrainArgs {
     /// Continue the run in --out from its last checkpoint.
     #[arg(long)]
     resume: bool,
+    /// Start a new run from this run's weights (e.g. assets/demo/run), with a fresh optimiser.
+    #[arg(long, conflicts_with = "resume")]
+    init: Option<PathBuf>,
     /// Redraw the label split at this fraction (default: the dataset's own).
     #[arg(long)]
     label_fraction: Option<f64>,
@@ -95,6 +98,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         out: args.out.clone(),
         steps: args.steps,
         resume: args.resume,
+        init: args.init,
         device: args.backend.device()?,
     };
     let bar = progress::bar(args.steps, "steps");

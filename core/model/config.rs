@@ -215,6 +215,13 @@ pub struct TrainConfig {
     /// (frames, states, actions and the words left/right swapped).
     #[serde(default)]
     pub mirror: bool,
+    /// Cosine decay of the learning rate, from `lr` at the end of the warm-up to `lr_final`
+    /// at this step (and `lr_final` after it); 0 keeps `lr` constant.
+    #[serde(default)]
+    pub decay_steps: usize,
+    /// Where the cosine decay ends.
+    #[serde(default)]
+    pub lr_final: f64,
 }
 
 fn default_val_episodes() -> usize {
@@ -296,6 +303,10 @@ impl Config {
         ensure!(
             t.lr > 0.0 && t.warmup >= 1,
             "lr and warmup must be positive"
+        );
+        ensure!(
+            t.decay_steps == 0 || (t.decay_steps > t.warmup && (0.0..=t.lr).contains(&t.lr_final)),
+            "decay_steps must be 0 or past the warm-up, and lr_final within 0..=lr"
         );
         ensure!(
             t.clip_norm > 0.0 && t.checkpoint_every >= 1 && t.val_every >= 1,

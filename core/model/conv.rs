@@ -275,9 +275,22 @@ impl<C: CheckpointStrategy> ConvBackend for Autodiff<Flex, C> {
     }
 }
 
+thread_local! {
+    static PLAIN_BURN: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `work` with burn's own conv2d in place of the extension on this thread: the plain
+/// burn version of the model, which the exactness tests compare the optimised one with.
+pub fn with_plain_burn<T>(work: impl FnOnce() -> T) -> T {
+    let before = PLAIN_BURN.replace(true);
+    let out = work();
+    PLAIN_BURN.set(before);
+    out
+}
+
 /// Whether the tensor extension runs on `device` (Flex, with or without autodiff).
 fn on_flex(device: &Device) -> bool {
-    device.clone().without_autodiff() == Device::flex()
+    !PLAIN_BURN.get() && device.clone().without_autodiff() == Device::flex()
 }
 
 /// `conv` applied to channels-last frames `[frames, height, width, channels]`, giving

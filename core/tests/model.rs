@@ -363,6 +363,7 @@ fn train_options(out: &Path, steps: usize, resume: bool) -> TrainOptions {
         out: out.to_path_buf(),
         steps,
         resume,
+        init: None,
         device: Device::flex(),
     }
 }
@@ -491,6 +492,48 @@ fn with_the_conv_stem_and_spatial_video_tokens_training_and_evaluation_agree() {
     config.model.spatial_video = true;
     config.check().unwrap();
     training_posterior_matches_encode_video(config);
+}
+
+/// The optimised training step (the conv stem as im2col + matmul with its own backward)
+/// against the plain burn version (burn's conv2d): the same loss, the same gradient of every
+/// parameter within 1e-4 of its norm.
+#[test]
+fn the_optimised_step_gives_the_plain_burn_loss_and_gradients() {
+    let mut config = tiny();
+    config.model.stem = groot_core::model::Stem::Conv;
+    config.check().unwrap();
+    let device = Device::flex().autodiff();
+    let model = model(&config, &device);
+    let corpus = corpus(&config);
+    let step = |plain: bool| {
+        let run = || {
+            let batch = batch(&config, &corpus, 2, &device);
+            let out = terms(&model, &batch, Objective::Full, &config.train, 1000);
+            let loss = out.loss.clone().into_scalar::<f32>();
+            (loss, grad_norms_of(&model, out.loss))
+        };
+        if plain {
+            groot_core::model::conv::with_plain_burn(run)
+        } else {
+            run()
+        }
+    };
+    let (ours, plain) = (step(false), step(true));
+    assert!(
+        (ours.0 - plain.0).abs() <= 1e-4 * plain.0.abs(),
+        "{} vs {}",
+        ours.0,
+        plain.0
+    );
+    assert_eq!(ours.1.len(), plain.1.len());
+    assert!(
+        ours.1
+            .iter()
+            .any(|(p, n)| p.starts_with("backbone.conv") && *n > 0.0)
+    );
+    for ((name, a), (_, b)) in ours.1.iter().zip(&plain.1) {
+        assert!((a - b).abs() <= 1e-4 * b.max(1e-3), "{name}: {a} vs {b}");
+    }
 }
 
 fn training_posterior_matches_encode_video(config: Config) {

@@ -36,6 +36,9 @@ pub struct TrainOptions {
     pub steps: usize,
     /// Continue the run in `out` from its last checkpoint.
     pub resume: bool,
+    /// A new run starts from this run's weights (its latest checkpoint, which may be an
+    /// export) instead of a fresh initialisation; the optimiser starts afresh.
+    pub init: Option<PathBuf>,
     /// Where tensors live: `Device::flex()` or a GPU; autodiff is added here.
     pub device: Device,
 }
@@ -96,6 +99,13 @@ pub fn train(
     let mut model = Groot::init(&config.model, run.tokenizer.vocab_size(), &device);
     let mut optimizer = adamw(&config.train);
     let mut state = TrainState::default();
+    if let (None, Some(init)) = (run.checkpoint(), &opts.init) {
+        let from = Run::open(init).with_context(|| format!("--init {}", init.display()))?;
+        let ckpt = from
+            .checkpoint()
+            .with_context(|| format!("--init {}: no checkpoint", init.display()))?;
+        model = load_weights(model, &ckpt.join(WEIGHTS_FILE))?;
+    }
     if let Some(ckpt) = run.checkpoint() {
         model = load_weights(model, &ckpt.join(WEIGHTS_FILE))?;
         optimizer = load_optimizer(optimizer, &ckpt)?;
