@@ -33,6 +33,10 @@ pub struct EvalArgs {
     /// comma-separated; with several, rates are averaged over seeds.
     #[arg(long, alias = "seed", value_delimiter = ',', default_value = "0")]
     seeds: Vec<u64>,
+    /// Episodes stepped together by one batched policy forward (0: enough to batch and to keep
+    /// every core busy, at most 64; 1: each alone). Results agree up to float rounding.
+    #[arg(long, default_value_t = 0)]
+    lanes: usize,
     #[command(flatten)]
     table: TableArgs,
     /// Print one JSON object: condition, then family (and "overall"), to the mean rate, its
@@ -117,6 +121,7 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
                         &families,
                         args.episodes,
                         seed,
+                        args.lanes,
                         &|| bar.inc(1),
                     )
                 })

@@ -8,16 +8,19 @@ pub mod rollout;
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::tabletop::oracle::per_family_episode;
 use crate::env::tabletop::tasks::Family;
 use crate::env::tabletop::{MAX_STEPS, Tabletop, TabletopConfig, TaskSpec};
 use crate::env::{Environment, Frame};
 use crate::model::Agent;
 use crate::model::agent::Latent;
 use crate::seed::derive;
+use rayon::prelude::*;
 
 pub use references::{Curated, References, reference_video};
-pub use rollout::{Rollout, Step, rollout};
+pub use rollout::{Rollout, Step, rollout, rollout_lanes};
+
+/// Most episodes that step together in one batched policy forward.
+const MAX_LANES: usize = 64;
 
 /// Seed stream of evaluation layouts (training episodes use `derive(seed, index, attempt)`).
 const STREAM_EVAL: u64 = 0x0e7a_1000;
@@ -147,8 +150,9 @@ pub fn eval_seed(seed: u64, family: Family, index: usize) -> u64 {
     derive(derive(seed, STREAM_EVAL, 0), family as u64, index as u64)
 }
 
-/// Rolls out `episodes` per family under `condition`, in parallel; `progress` is called
-/// after each episode.
+/// Rolls out `episodes` per family under `condition`, in parallel, `lanes` episodes at a time
+/// through one batched policy step (0: chosen from the job count); `progress` is called after
+/// each episode.
 pub fn evaluate(
     agent: &Agent,
     tabletop: &TabletopConfig,
@@ -156,26 +160,47 @@ pub fn evaluate(
     families: &[Family],
     episodes: usize,
     seed: u64,
+    lanes: usize,
     progress: &(dyn Fn() + Sync),
 ) -> anyhow::Result<Vec<FamilyResult>> {
     Tabletop::new(tabletop.clone())?;
     let instructor = Instructor::new(condition)?;
-    let outcomes = per_family_episode(
-        families,
-        episodes,
-        || {
+    let jobs: Vec<(Family, usize)> = families
+        .iter()
+        .flat_map(|&f| (0..episodes).map(move |i| (f, i)))
+        .collect();
+    // Enough lanes per chunk to batch the policy, enough chunks to keep every core busy.
+    let lanes = match lanes {
+        0 => jobs
+            .len()
+            .div_ceil(2 * rayon::current_num_threads())
+            .clamp(1, MAX_LANES),
+        n => n,
+    };
+    let chunks: Vec<Vec<(Family, usize)>> = jobs.chunks(lanes).map(<[_]>::to_vec).collect();
+    let scored: Vec<Vec<bool>> = chunks
+        .par_iter()
+        .map(|chunk| {
             let env = || Tabletop::new(tabletop.clone()).expect("checked above");
-            (agent.clone(), env(), env())
-        },
-        |(agent, env, reference), family, index| {
-            let seed = eval_seed(seed, family, index);
-            let first = env.reset(seed, TaskSpec::Family(family))?;
-            let latent = instructor.latent(agent, env, &first, reference, (index, seed))?;
-            let success = rollout(agent, env, first, &latent.mu, MAX_STEPS, false)?.success;
-            progress();
-            Ok(success)
-        },
-    )?;
+            let (mut envs, mut reference) = (Vec::new(), env());
+            let (mut firsts, mut zs) = (Vec::new(), Vec::new());
+            for &(family, index) in chunk {
+                let mut e = env();
+                let seed = eval_seed(seed, family, index);
+                let first = e.reset(seed, TaskSpec::Family(family))?;
+                let latent = instructor.latent(agent, &e, &first, &mut reference, (index, seed))?;
+                zs.push(latent.mu);
+                firsts.push(first);
+                envs.push(e);
+            }
+            rollout_lanes(agent, &mut envs, firsts, &zs, MAX_STEPS, progress)
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let outcomes: Vec<(Family, bool)> = jobs
+        .iter()
+        .map(|&(f, _)| f)
+        .zip(scored.into_iter().flatten())
+        .collect();
     Ok(families
         .iter()
         .map(|&family| {

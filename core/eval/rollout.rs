@@ -74,3 +74,51 @@ pub fn rollout(
         length: max_steps,
     })
 }
+
+/// Rolls out one episode per environment together, greedy as [`rollout`] without recording:
+/// one batched policy step for all the episodes still running, each with its own z. Returns
+/// each episode's success.
+pub fn rollout_lanes(
+    agent: &Agent,
+    envs: &mut [Tabletop],
+    firsts: Vec<Frame>,
+    zs: &[Vec<f32>],
+    max_steps: usize,
+    on_done: &(dyn Fn() + Sync),
+) -> anyhow::Result<Vec<bool>> {
+    anyhow::ensure!(
+        envs.len() == firsts.len() && envs.len() == zs.len(),
+        "one first frame and one z per environment"
+    );
+    let mut lanes = agent.lanes(zs)?;
+    let mut success = vec![false; envs.len()];
+    // Running episodes (environment index) and their current observations.
+    let mut running: Vec<usize> = (0..envs.len()).collect();
+    let mut observations = firsts;
+    for _ in 0..max_steps {
+        let frames: Vec<&Frame> = observations.iter().collect();
+        let distributions = lanes.step(&frames)?;
+        let (mut kept, mut next) = (Vec::new(), Vec::new());
+        for (lane, (&e, distribution)) in running.iter().zip(distributions).enumerate() {
+            let transition = envs[e].step(&distribution.mode());
+            if transition.outcome.done {
+                success[e] = transition.outcome.success;
+                on_done();
+            } else {
+                kept.push(lane);
+                next.push(transition.observation);
+            }
+        }
+        running = kept.iter().map(|&lane| running[lane]).collect();
+        if running.is_empty() {
+            return Ok(success);
+        }
+        lanes.keep(&kept);
+        observations = next;
+    }
+    for &e in &running {
+        success[e] = envs[e].success();
+        on_done();
+    }
+    Ok(success)
+}

@@ -183,25 +183,65 @@ impl Agent {
         let Some(z) = self.z.clone() else {
             bail!("Agent::step before Agent::reset")
         };
-        let tokens = self.model.observe(self.patches(&[observation])?);
-        let (log_probs, memory) = self.model.policy(z, tokens, &self.memory);
+        let (log_probs, memory) = self.act(z, &[observation], &self.memory)?;
         self.memory = memory;
         self.steps += 1;
-        Ok(self.distribution(log_probs))
+        Ok(self.distributions(log_probs).remove(0))
     }
 
-    fn distribution(&self, log_probs: Tensor<4>) -> ActionDistribution {
+    /// Starts one lane per z: episodes that step together, one batched forward per step
+    /// (evaluation), each lane with its own z and memory.
+    pub fn lanes(&self, zs: &[Vec<f32>]) -> anyhow::Result<Lanes<'_>> {
+        ensure!(!zs.is_empty(), "no lanes to start");
+        for z in zs {
+            ensure!(
+                z.len() == self.config.z_dim,
+                "z has {} numbers, the model expects {}",
+                z.len(),
+                self.config.z_dim
+            );
+        }
+        let flat: Vec<f32> = zs.concat();
+        let z = Tensor::from_data(
+            TensorData::new(flat, [zs.len(), self.config.z_dim]),
+            &self.device,
+        );
+        Ok(Lanes {
+            agent: self,
+            z,
+            memory: Memory::default(),
+        })
+    }
+
+    /// pi(a | o, z) of one step for each row of `z` and its observation, after `memory`.
+    fn act(
+        &self,
+        z: Tensor<2>,
+        observations: &[&Frame],
+        memory: &Memory,
+    ) -> anyhow::Result<(Tensor<4>, Memory)> {
+        let tokens = self.model.observe(self.patches(observations)?);
+        Ok(self.model.policy(z, tokens, memory))
+    }
+
+    /// The action distribution of each row of `log_probs` (`[rows, 1, AXES, bins]`).
+    fn distributions(&self, log_probs: Tensor<4>) -> Vec<ActionDistribution> {
         let bins = Bins::of(&self.config);
         let probs: Vec<f32> = softmax(log_probs.clone(), 3)
             .try_into_vec_as::<f32>()
             .expect("f32");
         let logs: Vec<f32> = log_probs.try_into_vec_as::<f32>().expect("f32");
         let n = bins.count;
-        ActionDistribution {
-            probs: std::array::from_fn(|a| probs[a * n..(a + 1) * n].to_vec()),
-            log_probs: std::array::from_fn(|a| logs[a * n..(a + 1) * n].to_vec()),
-            bins,
-        }
+        let row = |values: &[f32], r: usize| -> [Vec<f32>; AXES] {
+            std::array::from_fn(|a| values[(r * AXES + a) * n..(r * AXES + a + 1) * n].to_vec())
+        };
+        (0..probs.len() / (AXES * n))
+            .map(|r| ActionDistribution {
+                probs: row(&probs, r),
+                log_probs: row(&logs, r),
+                bins,
+            })
+            .collect()
     }
 
     /// Patches of frames, checked against the model's image size.
@@ -223,6 +263,56 @@ impl Agent {
             TensorData::new(data, shape),
             &self.device,
         ))
+    }
+}
+
+/// Episodes stepping together through one agent (see [`Agent::lanes`]).
+pub struct Lanes<'a> {
+    agent: &'a Agent,
+    /// `[lanes, z_dim]`: each running lane's z.
+    z: Tensor<2>,
+    memory: Memory,
+}
+
+impl Lanes<'_> {
+    /// Running lanes.
+    pub fn len(&self) -> usize {
+        self.z.dims()[0]
+    }
+
+    /// Whether every lane has been dropped.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// One step of every running lane, observation `i` for lane `i`: the same distributions
+    /// as [`Agent::step`] on each alone.
+    pub fn step(&mut self, observations: &[&Frame]) -> anyhow::Result<Vec<ActionDistribution>> {
+        ensure!(
+            observations.len() == self.len(),
+            "{} observations for {} lanes",
+            observations.len(),
+            self.len()
+        );
+        let (log_probs, memory) = self.agent.act(self.z.clone(), observations, &self.memory)?;
+        self.memory = memory;
+        Ok(self.agent.distributions(log_probs))
+    }
+
+    /// Keeps lanes `rows` (indices among the running lanes, in order) and drops the rest.
+    pub fn keep(&mut self, rows: &[usize]) {
+        if rows.is_empty() {
+            let z_dim = self.z.dims()[1];
+            self.z = Tensor::zeros([0, z_dim], &self.z.device());
+            self.memory = Memory::default();
+            return;
+        }
+        let index = Tensor::<1, Int>::from_data(
+            TensorData::new(rows.iter().map(|&r| r as i64).collect(), [rows.len()]),
+            &self.z.device(),
+        );
+        self.z = self.z.clone().select(0, index);
+        self.memory = self.memory.rows(rows);
     }
 }
 

@@ -45,6 +45,28 @@ impl Memory {
     pub fn is_empty(&self) -> bool {
         self.layers.is_empty()
     }
+
+    /// The memory of batch rows `rows` only, in that order.
+    pub fn rows(&self, rows: &[usize]) -> Self {
+        let Some(first) = self.layers.first() else {
+            return Self::default();
+        };
+        let index = Tensor::<1, Int>::from_data(
+            TensorData::new(rows.iter().map(|&r| r as i64).collect(), [rows.len()]),
+            &first.key.device(),
+        );
+        let pick = |t: &Tensor<4>| t.clone().select(0, index.clone());
+        Self {
+            layers: self
+                .layers
+                .iter()
+                .map(|kv| KeyValue {
+                    key: pick(&kv.key),
+                    value: pick(&kv.value),
+                })
+                .collect(),
+        }
+    }
 }
 
 impl Decoder {

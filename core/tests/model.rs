@@ -216,6 +216,53 @@ fn agent(config: &Config, model: Groot) -> Agent {
     Agent::new(model, config.model.clone(), tokenizer(), Device::flex())
 }
 
+/// Lanes (evaluation's batched step) give each episode the distributions it gets stepping
+/// alone, through the decoder memory and after lanes are dropped, for the tiny config
+/// (memory 6) and the conv stem.
+#[test]
+fn lanes_step_each_episode_as_it_steps_alone() {
+    let mut conv = tiny();
+    conv.model.stem = groot_core::model::Stem::Conv;
+    conv.model.memory = 0;
+    for config in [tiny(), conv] {
+        let device = Device::flex();
+        let corpus = corpus(&config);
+        let agent = agent(&config, model(&config, &device));
+        let z_dim = config.model.z_dim;
+        let zs: Vec<Vec<f32>> = (0..3)
+            .map(|l| {
+                (0..z_dim)
+                    .map(|i| ((i * 7 + l * 3) % 5) as f32 * 0.3 - 0.6)
+                    .collect()
+            })
+            .collect();
+        let videos: Vec<Vec<Frame>> = (0..3).map(|l| frames(&config, &corpus, l, 9)).collect();
+        let mut lanes = agent.lanes(&zs).unwrap();
+        let mut alone: Vec<Agent> = (0..3).map(|_| agent.clone()).collect();
+        for (a, z) in alone.iter_mut().zip(&zs) {
+            a.reset(z).unwrap();
+        }
+        let mut running = vec![0usize, 1, 2];
+        for t in 0..8 {
+            if t == 4 {
+                running = vec![0, 2];
+                lanes.keep(&[0, 2]);
+            }
+            let observations: Vec<&Frame> = running.iter().map(|&l| &videos[l][t]).collect();
+            let batched = lanes.step(&observations).unwrap();
+            for (&l, got) in running.iter().zip(&batched) {
+                let want = alone[l].step(&videos[l][t]).unwrap();
+                for a in 0..2 {
+                    for (x, y) in got.log_probs[a].iter().zip(&want.log_probs[a]) {
+                        assert!((x - y).abs() < 1e-4, "lane {l} step {t}: {x} vs {y}");
+                    }
+                }
+            }
+        }
+        assert_eq!(lanes.len(), 2);
+    }
+}
+
 #[test]
 fn prior_ignores_frames_after_the_first() {
     let config = tiny();
