@@ -51,6 +51,23 @@ class Attention(nn.Module):
         return self.o(out.transpose(1, 2).reshape(b, t, d))
 
 
+def attend_one(attn, x, context):
+    """groot's one-query attention (core/model/attention.rs, attend_one): with one query per
+    row, q.(W_k x + b_k) = x.(W_k^T q) + q.b_k and sum_j a_j (W_v x_j + b_v) = W_v sum_j a_j x_j
+    + b_v, so keys and values are never projected. Enabled by --one-query."""
+    rows, _, d = x.shape
+    h, dh = attn.heads, d // attn.heads
+    q = attn.q(x).view(rows, h, dh)
+    wk = attn.k.weight.view(h, dh, d)  # torch's Linear weight is [out, in]
+    u = torch.einsum("rhc,hci->rhi", q, wk)
+    scores = context @ u.transpose(1, 2) + (q * attn.k.bias.view(1, h, dh)).sum(-1).unsqueeze(1)
+    weights = (scores / math.sqrt(dh)).softmax(1)  # [rows, n, heads]
+    pooled = weights.transpose(1, 2) @ context  # [rows, heads, d]
+    wv = attn.v.weight.view(h, dh, d)
+    out = torch.einsum("rhi,hci->rhc", pooled, wv).reshape(rows, 1, d) + attn.v.bias
+    return attn.o(out)
+
+
 class Mlp(nn.Module):
     def __init__(self, d_in, d_hidden, d_out):
         super().__init__()
@@ -177,7 +194,7 @@ class Groot(nn.Module):
             gamma = self.film[0](z).repeat_interleave(t, 0).unsqueeze(1)
             beta = self.film[1](z).repeat_interleave(t, 0).unsqueeze(1)
             kv = kv + kv * gamma + beta
-        x = q + self.fuse(q, kv)
+        x = q + (attend_one(self.fuse, q, kv) if self.m.get("one_query") else self.fuse(q, kv))
         if self.spatial is not None:
             x = x + self.spatial(kv.reshape(f, 1, p * d))
         return self.norm_fused(x.view(b, t, d))
@@ -295,6 +312,8 @@ def main():
     p.add_argument("--steps", type=int, default=20)
     p.add_argument("--warmup", type=int, default=3)
     p.add_argument("--profile", action="store_true", help="print torch.profiler's self time by kind of op")
+    p.add_argument("--one-query", action="store_true",
+                   help="pre-fusion through groot's one-query rewrite instead of projected keys and values")
     p.add_argument("--threads", type=int, default=0, help="torch's intra-op threads (0: its default)")
     a = p.parse_args()
     if a.threads:
@@ -302,6 +321,7 @@ def main():
     with open(a.config, "rb") as f:
         config = tomllib.load(f)
     m, t = config["model"], config["train"]
+    m["one_query"] = a.one_query
     torch.manual_seed(0)
     model = Groot(m)
     params = [q for q in model.parameters()]

@@ -98,9 +98,97 @@ impl Attention {
         self.output.forward(out)
     }
 
+    /// One query per row attending to its row's context, unmasked, as [`Attention::forward`]
+    /// computes it but with the keys and values never projected: with one query,
+    /// q.(W_k x + b_k) = x.(W_k q) + q.b_k and sum_j a_j (W_v x_j + b_v) = W_v (sum_j a_j x_j)
+    /// + b_v, so each row costs about 3 d^2 instead of 2 n d^2 (pre-fusion: z over a frame's
+    /// n patches).
+    ///
+    /// # Shapes
+    /// - x: `[rows, 1, d_model]`; context: `[rows, n, d_model]` -> `[rows, 1, d_model]`
+    pub fn attend_one(&self, x: Tensor<3>, context: Tensor<3>) -> Tensor<3> {
+        let [rows, _, d] = x.dims();
+        let (h, dh) = (self.heads, d / self.heads);
+        let q = self.query.forward(x).reshape([rows, h, dh]); // [rows, heads, d_head]
+        // Per head, W_k's block [d, d_head] applied to q: u [heads, rows, d].
+        let blocks = |w: Tensor<2>| w.reshape([d, h, dh]).permute([1, 0, 2]); // [heads, d, d_head]
+        let u = q
+            .clone()
+            .swap_dims(0, 1)
+            .matmul(blocks(self.key.weight.val()).swap_dims(1, 2));
+        let mut scores = context.clone().matmul(u.permute([1, 2, 0])); // [rows, n, heads]
+        if let Some(b) = &self.key.bias {
+            let offset = (q.clone() * b.val().reshape([1, h, dh])).sum_dim(2); // [rows, heads, 1]
+            scores = scores + offset.swap_dims(1, 2);
+        }
+        let weights = softmax(scores.div_scalar((dh as f32).sqrt()), 1); // over the n keys
+        let pooled = weights.swap_dims(1, 2).matmul(context); // [rows, heads, d]
+        let mut out = pooled
+            .swap_dims(0, 1)
+            .matmul(blocks(self.value.weight.val())) // [heads, rows, d_head]
+            .swap_dims(0, 1)
+            .reshape([rows, 1, d]);
+        if let Some(b) = &self.value.bias {
+            out = out + b.val().reshape([1, 1, d]);
+        }
+        self.output.forward(out)
+    }
+
     fn split(&self, x: Tensor<3>) -> Tensor<4> {
         let [batch, time, d_model] = x.dims();
         x.reshape([batch, time, self.heads, d_model / self.heads])
             .swap_dims(1, 2)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::Distribution;
+
+    #[test]
+    fn one_query_attention_equals_attention_through_projected_keys_and_values() {
+        let device = Device::flex().autodiff();
+        let attn = Attention::new(16, 4, &device);
+        let x = Tensor::<3>::random([5, 1, 16], Distribution::Normal(0.0, 1.0), &device);
+        let context =
+            Tensor::<3>::random([5, 9, 16], Distribution::Normal(0.0, 1.0), &device).require_grad();
+        let (ours, plain) = (
+            attn.attend_one(x.clone(), context.clone()),
+            attn.forward(x, context.clone(), None),
+        );
+        let close = |a: Tensor<3>, b: Tensor<3>| {
+            let (a, b) = (
+                a.try_into_vec_as::<f32>().unwrap(),
+                b.try_into_vec_as::<f32>().unwrap(),
+            );
+            a.iter()
+                .zip(&b)
+                .all(|(x, y)| (x - y).abs() < 1e-5 * (1.0 + y.abs()))
+        };
+        assert!(close(ours.clone(), plain.clone()), "outputs");
+        let w = Tensor::<3>::random([5, 1, 16], Distribution::Normal(0.0, 1.0), &device);
+        let g_ours = (ours * w.clone()).sum().backward();
+        let g_plain = (plain * w).sum().backward();
+        assert!(
+            close(
+                context.grad(&g_ours).unwrap(),
+                context.grad(&g_plain).unwrap()
+            ),
+            "context"
+        );
+        let (a, b) = (
+            attn.key.weight.grad(&g_ours).unwrap(),
+            attn.key.weight.grad(&g_plain).unwrap(),
+        );
+        assert!(close(a.unsqueeze_dim(0), b.unsqueeze_dim(0)), "key weights");
+        let (a, b) = (
+            attn.value.weight.grad(&g_ours).unwrap(),
+            attn.value.weight.grad(&g_plain).unwrap(),
+        );
+        assert!(
+            close(a.unsqueeze_dim(0), b.unsqueeze_dim(0)),
+            "value weights"
+        );
     }
 }

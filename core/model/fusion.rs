@@ -95,7 +95,7 @@ impl PreFusion {
         if let Some(film) = &self.film {
             kv = film.forward(z, kv);
         }
-        let mut x = q.clone() + self.attn.forward(q, kv.clone(), None); // [batch * time, 1, d]
+        let mut x = q.clone() + self.attn.attend_one(q, kv.clone()); // [batch * time, 1, d]
         if let Some(spatial) = &self.spatial {
             x = x + spatial.forward(kv.reshape([frames, 1, patches * d]));
         }
