@@ -106,7 +106,12 @@ fn policy(c: &mut Criterion) {
         group.bench_function(format!("memory/t={t}"), |b| {
             b.iter_batched(
                 || agent.clone(),
-                |mut a| a.step(&frames[t - 1]).unwrap(),
+                // The agent is returned, so its drop (a copy of the whole model, ~2 ms) is
+                // not timed: criterion drops routine outputs after measuring.
+                |mut a| {
+                    let d = a.step(&frames[t - 1]).unwrap();
+                    (a, d)
+                },
                 BatchSize::SmallInput,
             )
         });
