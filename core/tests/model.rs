@@ -416,6 +416,41 @@ fn train_options(out: &Path, steps: usize, resume: bool) -> TrainOptions {
 }
 
 #[test]
+fn a_run_started_from_another_runs_weights_begins_where_that_run_ended() {
+    let _turn = seeding();
+    let tmp = tempfile::tempdir().unwrap();
+    let (first, fresh, from) = (
+        tmp.path().join("a"),
+        tmp.path().join("b"),
+        tmp.path().join("c"),
+    );
+    let mut trained = Vec::new();
+    train(&train_options(&first, 10, false), |m| trained.push(m.loss)).unwrap();
+    let mut fresh_loss = Vec::new();
+    train(&train_options(&fresh, 1, false), |m| {
+        fresh_loss.push(m.loss)
+    })
+    .unwrap();
+    let mut options = train_options(&from, 1, false);
+    options.init = Some(first.clone());
+    let mut init_loss = Vec::new();
+    train(&options, |m| init_loss.push(m.loss)).unwrap();
+    // Step 0 of both new runs sees the same batch: from a's weights it scores like a's last
+    // steps, not like a fresh initialisation.
+    assert_eq!(
+        fresh_loss[0], trained[0],
+        "a fresh run repeats a's first step"
+    );
+    assert!(
+        init_loss[0] < 0.8 * fresh_loss[0],
+        "from a's weights {} against fresh {} (a ended at {})",
+        init_loss[0],
+        fresh_loss[0],
+        trained[9]
+    );
+}
+
+#[test]
 fn a_resumed_run_continues_the_same_loss_curve() {
     let _turn = seeding();
     let tmp = tempfile::tempdir().unwrap();
