@@ -27,8 +27,11 @@ const KINDS: &[(&str, &[&str])] = &[
             "page_fault",
         ],
     ),
-    ("AdamW", &["burn_optim::optim::adamw", "AdaptiveMomentumW"]),
-    ("global-norm clip", &["SumSquares", "ScaleGradients"]),
+    (
+        "global-norm clip",
+        &["clip_global_norm", "SumSquares", "optim::Scale"],
+    ),
+    ("AdamW", &["burn_optim", "AdaptiveMomentumW"]),
     (
         "reshape / permute / copy",
         &[
