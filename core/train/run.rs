@@ -24,6 +24,9 @@ use crate::model::checkpoint::{
 use crate::model::text::{TOKENIZER_FILE, WordPieces};
 use crate::model::{Config, Groot};
 
+/// Where a run started with `init` records the run and step its weights came from.
+pub const INIT_FILE: &str = "init.json";
+
 /// What `groot train` was asked to do.
 pub struct TrainOptions {
     /// The dataset directory.
@@ -105,6 +108,11 @@ pub fn train(
             .checkpoint()
             .with_context(|| format!("--init {}: no checkpoint", init.display()))?;
         model = load_weights(model, &ckpt.join(WEIGHTS_FILE))?;
+        let provenance = serde_json::json!({
+            "from": init.display().to_string(),
+            "step": read_state(&ckpt)?.step,
+        });
+        write_atomic(&run.dir.join(INIT_FILE), provenance.to_string().as_bytes())?;
     }
     if let Some(ckpt) = run.checkpoint() {
         model = load_weights(model, &ckpt.join(WEIGHTS_FILE))?;
