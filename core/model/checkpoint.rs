@@ -363,8 +363,9 @@ pub fn export(run: &Run, out: &Path, half: bool) -> anyhow::Result<TrainState> {
         }
         pending.write_file(name, &bytes)?;
     }
-    // Runs trained before held-out validation have neither file.
-    for name in [HELD_OUT_FILE, VALIDATION_LOG] {
+    // Runs trained before held-out validation have neither file; only runs started from
+    // another run's weights have init.json.
+    for name in [HELD_OUT_FILE, VALIDATION_LOG, crate::train::run::INIT_FILE] {
         let from = run.dir.join(name);
         if let Ok(bytes) = std::fs::read(&from) {
             let text = String::from_utf8_lossy(&bytes);
