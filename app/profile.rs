@@ -153,10 +153,6 @@ pub fn sample<T>(profile: &mut Profile, work: impl FnOnce() -> T) -> anyhow::Res
             .filter(|n| !is_sampler(n))
             .collect();
         let count = count.max(0) as u64;
-        if std::env::var_os("GROOT_PROFILE_STACKS").is_some() && count >= 5 {
-            let stack: Vec<String> = names.iter().take(14).map(|n| short(n)).collect();
-            eprintln!("{count} samples: {}", stack.join(" <- "));
-        }
         let (kind, frame) = classify(&names);
         let symbol = frame
             .or(names.first())
@@ -203,16 +199,13 @@ fn short(symbol: &str) -> String {
 }
 
 impl Profile {
-    /// Each kind's share of the samples, largest first, with `seconds` of work split by share.
-    pub fn rows(&self, seconds: f64) -> Vec<(String, f64, f64)> {
+    /// Each kind's share of the samples, largest first.
+    pub fn rows(&self) -> Vec<(String, f64)> {
         let total = self.samples.max(1) as f64;
-        let mut rows: Vec<(String, f64, f64)> = self
+        let mut rows: Vec<(String, f64)> = self
             .kinds
             .iter()
-            .map(|(k, &n)| {
-                let share = n as f64 / total;
-                (k.to_string(), share, share * seconds)
-            })
+            .map(|(k, &n)| (k.to_string(), n as f64 / total))
             .collect();
         rows.sort_by(|a, b| b.1.total_cmp(&a.1));
         rows

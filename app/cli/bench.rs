@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use clap::{Args, Subcommand};
 use groot_core::data::Dataset;
-use groot_core::latent::{TsneOptions, embed_dataset, knn_preservation, tsne};
+use groot_core::latent::{TsneOptions, embed_dataset, knn_preservation, ten_clusters, tsne};
 use groot_core::model::Agent;
 use groot_core::train::batch::{Corpus, normal};
 use rand::SeedableRng;
@@ -111,7 +111,7 @@ fn tsne_times(args: TsneArgs) -> anyhow::Result<()> {
             "latents of dataset videos and texts",
         ),
         _ => (
-            clustered(largest, 32),
+            ten_clusters(largest, 32, 0),
             "synthetic points: 10 Gaussian clusters in 32-d",
         ),
     };
@@ -186,21 +186,6 @@ fn real_latents(
         .zip(texts)
         .flat_map(|(v, t)| [v.mu, t.mu])
         .collect())
-}
-
-fn clustered(n: usize, dim: usize) -> Vec<Vec<f32>> {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let centres: Vec<Vec<f32>> = (0..10)
-        .map(|_| (0..dim).map(|_| 4.0 * normal(&mut rng)).collect())
-        .collect();
-    (0..n)
-        .map(|i| {
-            centres[i % 10]
-                .iter()
-                .map(|c| c + normal(&mut rng))
-                .collect()
-        })
-        .collect()
 }
 
 fn ms(d: std::time::Duration) -> f64 {

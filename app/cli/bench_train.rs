@@ -61,7 +61,7 @@ pub fn run(args: TrainBenchArgs) -> anyhow::Result<()> {
     let tokenizer = WordPieces::load_bundled();
     let corpus = Corpus::load(&Dataset::open(&data)?, &tokenizer, &config.model)?;
     let mut bench = Bench::new(config, corpus, tokenizer.vocab_size());
-    let script = mirror_script()?;
+    let script = mirror_script();
     if args.peer.is_some() {
         anyhow::ensure!(
             script.is_file(),
@@ -133,8 +133,8 @@ fn resolve(arg: &str) -> anyhow::Result<(Config, PathBuf)> {
     Ok((config, file))
 }
 
-fn mirror_script() -> anyhow::Result<PathBuf> {
-    Ok(Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/groot2_torch_mirror.py"))
+fn mirror_script() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/groot2_torch_mirror.py")
 }
 
 /// Runs the PyTorch mirror and returns what it prints: its profile (when asked for) and,
@@ -188,21 +188,16 @@ struct Times([Vec<f64>; 4]);
 
 impl Times {
     fn median(&self, phase: usize) -> f64 {
-        let mut v = self.0[phase].clone();
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
+        median(self.0[phase].clone())
     }
 
     /// Medians of each phase, and segments/s of the model's step (forward + backward +
     /// optimiser, the batch left out as the peer's is) and of the whole step.
     fn line(&self, batch: usize) -> String {
-        let steps = self.0[0].len();
-        let model: Vec<f64> = (0..steps)
+        let model: Vec<f64> = (0..self.0[0].len())
             .map(|s| self.0[1][s] + self.0[2][s] + self.0[3][s])
             .collect();
-        let mut sorted = model.clone();
-        sorted.sort_by(f64::total_cmp);
-        let step = sorted[steps / 2];
+        let step = median(model);
         let whole = step + self.median(0);
         format!(
             "batch={:.1}ms forward={:.1}ms backward={:.1}ms optimiser={:.1}ms step={step:.1}ms segments/s={:.2} (with the batch {:.2})",
@@ -214,6 +209,11 @@ impl Times {
             batch as f64 / (whole / 1e3),
         )
     }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }
 
 impl Bench {
@@ -286,8 +286,8 @@ impl Bench {
         })?;
         self.model = Some(next);
         self.step += 1;
-        for (total, ms) in self.phase_seconds.iter_mut().zip(timer.ms) {
-            if timer.profiling {
+        if timer.profiles.is_some() {
+            for (total, ms) in self.phase_seconds.iter_mut().zip(timer.ms) {
                 *total += ms / 1e3;
             }
         }
@@ -299,16 +299,13 @@ impl Bench {
 struct Phases<'a> {
     profiles: Option<&'a mut Vec<Profile>>,
     ms: [f64; 4],
-    profiling: bool,
 }
 
 impl<'a> Phases<'a> {
     fn new(profiles: Option<&'a mut Vec<Profile>>) -> Self {
-        let profiling = profiles.is_some();
         Self {
             profiles,
             ms: [0.0; 4],
-            profiling,
         }
     }
 
@@ -332,7 +329,7 @@ fn print_profiles(profiles: &[Profile], seconds: &[f64; 4], symbols: usize) {
             100.0 * s / total.max(1e-9),
             profile.samples
         );
-        for (kind, share, _) in profile.rows(s) {
+        for (kind, share) in profile.rows() {
             println!("    {:<38} {:>5.1}%", kind, 100.0 * share);
             for (symbol, share) in profile.top_symbols(&kind, symbols) {
                 println!("        {:>5.1}% {symbol}", 100.0 * share);
@@ -347,7 +344,7 @@ fn print_profiles(profiles: &[Profile], seconds: &[f64; 4], symbols: usize) {
         overall.samples += p.samples;
     }
     println!("  whole step, by kind:");
-    for (kind, share, _) in overall.rows(total) {
+    for (kind, share) in overall.rows() {
         println!("    {:<38} {:>5.1}%", kind, 100.0 * share);
     }
 }

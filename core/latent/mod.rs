@@ -8,6 +8,6 @@ pub mod spectrum;
 pub mod tsne;
 
 pub use embed::{LatentPoint, embed_dataset};
-pub use neighbours::knn_preservation;
+pub use neighbours::{knn_preservation, ten_clusters};
 pub use spectrum::{Coverage, SegmentPoint, SpectrumSummary, spectrum};
 pub use tsne::{TsneOptions, tsne};

@@ -117,6 +117,26 @@ fn squared_distance(a: &[f32], b: &[f32]) -> f32 {
     lanes.iter().sum::<f32>() + tail
 }
 
+/// `n` points in `dim` dimensions around 10 seeded centres (N(0, 16) per coordinate), each
+/// point its centre plus N(0, 1) noise; the cluster of point i is i % 10. The synthetic input
+/// of `groot bench tsne` and the t-SNE tests.
+pub fn ten_clusters(n: usize, dim: usize, seed: u64) -> Vec<Vec<f32>> {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let normal = crate::train::batch::normal;
+    let centres: Vec<Vec<f32>> = (0..10)
+        .map(|_| (0..dim).map(|_| 4.0 * normal(&mut rng)).collect())
+        .collect();
+    (0..n)
+        .map(|i| {
+            centres[i % 10]
+                .iter()
+                .map(|c| c + normal(&mut rng))
+                .collect()
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -307,10 +307,7 @@ impl Lanes<'_> {
             self.memory = Memory::default();
             return;
         }
-        let index = Tensor::<1, Int>::from_data(
-            TensorData::new(rows.iter().map(|&r| r as i64).collect(), [rows.len()]),
-            &self.z.device(),
-        );
+        let index = super::decoder::row_index(rows, &self.z.device());
         self.z = self.z.clone().select(0, index);
         self.memory = self.memory.rows(rows);
     }

@@ -155,11 +155,6 @@ fn geometry(x: &FloatTensor<Flex>, kernel: usize, stride: usize, padding: usize)
     }
 }
 
-/// A tensor's f32 values in row-major order (copied only when it is not contiguous).
-fn values(x: &FloatTensor<Flex>) -> FloatTensor<Flex> {
-    x.to_contiguous()
-}
-
 fn contiguous_f32(x: &FloatTensor<Flex>) -> &[f32] {
     let (start, end) = x
         .layout()
@@ -174,7 +169,7 @@ fn flex_tensor(values: Vec<f32>, shape: Vec<usize>) -> FloatTensor<Flex> {
 
 /// The im2col matrix of `x`.
 fn columns(x: &FloatTensor<Flex>, g: Geometry) -> FloatTensor<Flex> {
-    let x = values(x);
+    let x = x.to_contiguous();
     let cols = im2col(contiguous_f32(&x), g);
     flex_tensor(cols, vec![g.frames * g.pixels(), g.row()])
 }
@@ -234,7 +229,7 @@ impl Backward<Flex, 3> for ConvNhwcBackward {
             grads.register::<Flex>(node.id, Flex::float_reshape(d_bias, [out].into()));
         }
         if let Some(node) = node_x {
-            let d_cols = values(&Flex::float_matmul(grad, Flex::float_transpose(weight)));
+            let d_cols = Flex::float_matmul(grad, Flex::float_transpose(weight)).to_contiguous();
             let d_x = col2im(contiguous_f32(&d_cols), g);
             let shape = vec![g.frames, g.height, g.width, g.channels];
             grads.register::<Flex>(node.id, flex_tensor(d_x, shape));

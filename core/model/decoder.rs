@@ -51,10 +51,7 @@ impl Memory {
         let Some(first) = self.layers.first() else {
             return Self::default();
         };
-        let index = Tensor::<1, Int>::from_data(
-            TensorData::new(rows.iter().map(|&r| r as i64).collect(), [rows.len()]),
-            &first.key.device(),
-        );
+        let index = row_index(rows, &first.key.device());
         let pick = |t: &Tensor<4>| t.clone().select(0, index.clone());
         Self {
             layers: self
@@ -67,6 +64,14 @@ impl Memory {
                 .collect(),
         }
     }
+}
+
+/// Batch rows as an index tensor for `select`.
+pub(super) fn row_index(rows: &[usize], device: &Device) -> Tensor<1, Int> {
+    Tensor::from_data(
+        TensorData::new(rows.iter().map(|&r| r as i64).collect(), [rows.len()]),
+        device,
+    )
 }
 
 impl Decoder {

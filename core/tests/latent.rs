@@ -60,19 +60,7 @@ fn a_perplexity_too_large_for_the_points_is_an_error() {
 
 /// `n` points around 10 centres in 32-d, 8 apart on average; the cluster of point i is i % 10.
 fn ten_clusters(n: usize) -> Vec<Vec<f32>> {
-    let mut rng = ChaCha8Rng::seed_from_u64(7);
-    let normal = |rng: &mut ChaCha8Rng| groot_core::train::batch::normal(rng);
-    let centres: Vec<Vec<f32>> = (0..10)
-        .map(|_| (0..32).map(|_| 4.0 * normal(&mut rng)).collect())
-        .collect();
-    (0..n)
-        .map(|i| {
-            centres[i % 10]
-                .iter()
-                .map(|c| c + normal(&mut rng))
-                .collect()
-        })
-        .collect()
+    groot_core::latent::ten_clusters(n, 32, 7)
 }
 
 #[test]

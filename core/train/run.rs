@@ -102,22 +102,14 @@ pub fn train(
     let mut model = Groot::init(&config.model, run.tokenizer.vocab_size(), &device);
     let mut optimizer = adamw(&config.train);
     let mut state = TrainState::default();
-    if let (None, Some(init)) = (run.checkpoint(), &opts.init) {
-        let from = Run::open(init).with_context(|| format!("--init {}", init.display()))?;
-        let ckpt = from
-            .checkpoint()
-            .with_context(|| format!("--init {}: no checkpoint", init.display()))?;
-        model = load_weights(model, &ckpt.join(WEIGHTS_FILE))?;
-        let provenance = serde_json::json!({
-            "from": init.display().to_string(),
-            "step": read_state(&ckpt)?.step,
-        });
-        write_atomic(&run.dir.join(INIT_FILE), provenance.to_string().as_bytes())?;
-    }
-    if let Some(ckpt) = run.checkpoint() {
-        model = load_weights(model, &ckpt.join(WEIGHTS_FILE))?;
-        optimizer = load_optimizer(optimizer, &ckpt)?;
-        state = read_state(&ckpt)?;
+    match (run.checkpoint(), &opts.init) {
+        (Some(ckpt), _) => {
+            model = load_weights(model, &ckpt.join(WEIGHTS_FILE))?;
+            optimizer = load_optimizer(optimizer, &ckpt)?;
+            state = read_state(&ckpt)?;
+        }
+        (None, Some(init)) => model = init_from(model, init, &run.dir)?,
+        (None, None) => {}
     }
     let mut metrics = MetricsLog::open(&run.dir, METRICS_FILE, state.step)?;
     let mut val_log = MetricsLog::open(&run.dir, VALIDATION_LOG, state.step)?;
@@ -171,6 +163,21 @@ pub fn train(
         }
     }
     Ok(state)
+}
+
+/// `model` with the weights of run `init`'s latest checkpoint, recorded in `dir`'s init.json.
+fn init_from(model: Groot, init: &Path, dir: &Path) -> anyhow::Result<Groot> {
+    let from = Run::open(init).with_context(|| format!("--init {}", init.display()))?;
+    let ckpt = from
+        .checkpoint()
+        .with_context(|| format!("--init {}: no checkpoint", init.display()))?;
+    let model = load_weights(model, &ckpt.join(WEIGHTS_FILE))?;
+    let provenance = serde_json::json!({
+        "from": init.display().to_string(),
+        "step": read_state(&ckpt)?.step,
+    });
+    write_atomic(&dir.join(INIT_FILE), provenance.to_string().as_bytes())?;
+    Ok(model)
 }
 
 fn update(
