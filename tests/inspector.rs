@@ -334,3 +334,58 @@ fn export_to_rerun_writes_the_rollout() {
     assert!(std::fs::metadata(&out).unwrap().len() > 1000);
     h.get_by_label(&format!("wrote {}", out.display()));
 }
+
+#[test]
+fn export_gif_writes_every_step_of_the_rollout() {
+    let mut h = harness(&demo_paths());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("from-window.gif");
+    h.state_mut().tab = Tab::Rollout;
+    h.state_mut().rollout.seek(5);
+    h.state_mut().rollout.export_path = dir.path().join("from-window.rrd").display().to_string();
+    headless::settle(&mut h).unwrap();
+    h.get_by_label("Export GIF").click();
+    h.step();
+    headless::settle(&mut h).unwrap();
+    h.get_by_label(&format!("wrote {}", out.display()));
+    let gif = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(
+        std::fs::File::open(&out).unwrap(),
+    ))
+    .unwrap();
+    let frames = image::AnimationDecoder::into_frames(gif).count();
+    let steps = h.state().rollout.record().expect("a rollout").steps.len();
+    assert_eq!(frames, steps + 1, "one frame per observation");
+}
+
+#[test]
+fn save_map_writes_the_map_as_png_and_its_points_as_csv() {
+    let mut h = harness(&demo_paths());
+    h.state_mut().tab = Tab::Explorer;
+    let dir = tempfile::tempdir().unwrap();
+    let stem = dir.path().join("map");
+    h.state_mut().explorer.export_stem = stem.display().to_string();
+    h.step();
+    h.get_by_label("Save map (PNG + CSV)").click();
+    h.step();
+    headless::settle(&mut h).unwrap();
+    let e = h.state().explorer.embedding().expect("the map");
+    let csv = std::fs::read_to_string(stem.with_extension("csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(rows[0], "episode,kind,family,block,labeled,x,y,instruction");
+    assert_eq!(rows.len(), e.points.len() + 1);
+    let first: Vec<&str> = rows[1].splitn(8, ',').collect();
+    assert_eq!(first[0], e.points[0].episode.to_string());
+    assert_eq!(first[1], "video");
+    assert_eq!(first[5].parse::<f32>().unwrap(), e.xy[0][0]);
+    assert_eq!(first[7], format!("\"{}\"", e.points[0].instruction));
+    let png = image::open(stem.with_extension("png")).unwrap().to_rgb8();
+    let side = groot::inspector::latent_map::PNG_SIDE;
+    assert_eq!(png.dimensions(), (side, side));
+    let [x, y] = groot::inspector::latent_map::png_position(e, e.xy[0]);
+    assert_ne!(
+        png.get_pixel(x, y).0,
+        [12, 12, 12],
+        "a video's disc is drawn where it lies"
+    );
+    assert_eq!(png.get_pixel(0, 0).0, [12, 12, 12], "the margin is empty");
+}

@@ -9,12 +9,12 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use egui::{Color32, TextureHandle, Vec2};
-use egui_plot::{Arrows, Legend, MarkerShape, Plot, PlotPoint, Points};
+use egui_plot::{Arrows, MarkerShape, Plot, PlotPoint, Points};
 use groot_core::data::Dataset;
 use groot_core::model::Agent;
 
 use super::job::{Job, progress_ui};
-use super::latent_map::{Embedding, MapPoint, NEIGHBOURS, embed, map, place};
+use super::latent_map::{Embedding, MapPoint, NEIGHBOURS, embed, map, place, write_csv, write_png};
 use super::paint::{block_colour, color_image, family_colour, label_colour};
 use super::{Action, Shared};
 use crate::video::Video;
@@ -62,6 +62,11 @@ pub struct Explorer {
     rerun: Option<Job<(Vec<[f32; 2]>, f32, f32)>>,
     probes: Vec<Probe>,
     probe_job: Option<Job<Probe>>,
+    /// Where "Save map" writes (`.png` and `.csv` are put on it).
+    pub export_stem: String,
+    export_job: Option<Job<String>>,
+    /// What the last save wrote.
+    exported: Option<String>,
     hovered: Option<usize>,
     selected: Option<usize>,
     transform: Option<egui_plot::PlotTransform>,
@@ -84,6 +89,9 @@ impl Default for Explorer {
             rerun: None,
             probes: Vec::new(),
             probe_job: None,
+            export_stem: "latent-map".into(),
+            export_job: None,
+            exported: None,
             hovered: None,
             selected: None,
             transform: None,
@@ -96,9 +104,12 @@ impl Default for Explorer {
 }
 
 impl Explorer {
-    /// Whether embedding or t-SNE is running.
+    /// Whether embedding, t-SNE or a save is running.
     pub fn busy(&self) -> bool {
-        self.job.is_some() || self.rerun.is_some() || self.probe_job.is_some()
+        self.job.is_some()
+            || self.rerun.is_some()
+            || self.probe_job.is_some()
+            || self.export_job.is_some()
     }
 
     /// Selects marker `i` (as a click does).
@@ -254,6 +265,41 @@ impl Explorer {
                 Err(e) => self.error = Some(format!("embedding: {e:#}")),
             }
         }
+        if let Some(job) = &mut self.export_job
+            && let Some(result) = job.poll()
+        {
+            self.export_job = None;
+            match result {
+                Ok(written) => self.exported = Some(written),
+                Err(e) => self.error = Some(format!("save map: {e:#}")),
+            }
+        }
+    }
+
+    /// Writes the map as it is coloured now to `<stem>.png` and its points to `<stem>.csv`,
+    /// on a worker.
+    pub fn save_map(&mut self) {
+        let Some(e) = self.embedding.clone() else {
+            self.error = Some("save map: there is no map yet".into());
+            return;
+        };
+        let colours: Vec<[u8; 3]> = e
+            .points
+            .iter()
+            .map(|p| {
+                let c = self.colour(p);
+                [c.r(), c.g(), c.b()]
+            })
+            .collect();
+        let stem = std::path::PathBuf::from(&self.export_stem);
+        self.exported = None;
+        self.export_job = Some(Job::spawn("save map", self.repaint.clone(), move |w| {
+            w.stage("writing", 0);
+            let (png, csv) = (stem.with_extension("png"), stem.with_extension("csv"));
+            write_png(&e, &colours, &png)?;
+            write_csv(&e, &csv)?;
+            Ok(format!("wrote {} and {}", png.display(), csv.display()))
+        }));
     }
 
     /// Draws the panel.
@@ -367,7 +413,7 @@ impl Explorer {
     }
 
     fn map(&mut self, ui: &mut egui::Ui, e: &Embedding, side: f32) {
-        let mut groups: Vec<(String, Color32, bool, Vec<[f64; 2]>)> = Vec::new();
+        let mut groups: Vec<Group> = Vec::new();
         for (p, xy) in e.points.iter().zip(&e.xy) {
             let name = self.group(p);
             let at = [f64::from(xy[0]), f64::from(xy[1])];
@@ -388,12 +434,12 @@ impl Explorer {
             .iter()
             .map(|p| (p.name.clone(), [p.xy[0].into(), p.xy[1].into()], p.video))
             .collect();
+        legend(ui, &groups);
         let response = Plot::new("latent map")
             .width(side)
-            .height(side)
+            .height(side.min(ui.available_height()))
             .data_aspect(1.0)
             .show_axes(false)
-            .legend(Legend::default())
             .show(ui, |plot| {
                 if join {
                     let (from, to): (Vec<[f64; 2]>, Vec<[f64; 2]>) = pairs.iter().copied().unzip();
@@ -511,6 +557,22 @@ impl Explorer {
             e.tsne_seconds
         ));
         ui.weak("Hover a marker to see its clip; click to select it.");
+        ui.horizontal(|ui| {
+            ui.add(egui::TextEdit::singleline(&mut self.export_stem).desired_width(160.0));
+            let idle = self.export_job.is_none();
+            if ui
+                .add_enabled(idle, egui::Button::new("Save map (PNG + CSV)"))
+                .on_hover_text(
+                    "the map as coloured now to .png, every point's position and labels to .csv",
+                )
+                .clicked()
+            {
+                self.save_map();
+            }
+        });
+        if let Some(written) = &self.exported {
+            ui.weak(written);
+        }
         ui.weak(format!("Pink stars (videos) and crosses (sentences) are yours, placed at the weighted mean position of their {NEIGHBOURS} nearest latents in z (t-SNE is not re-run)."));
         for p in &self.probes {
             ui.label(format!("• {}", p.name));
@@ -566,4 +628,30 @@ fn nearest_on_screen(
         .filter(|(_, d)| *d <= HOVER_RADIUS)
         .min_by(|a, b| a.1.total_cmp(&b.1))
         .map(|(i, _)| i)
+}
+
+/// One colour of the map: its name, colour, whether its points are videos, and where they lie.
+type Group = (String, Color32, bool, Vec<[f64; 2]>);
+
+/// The map's key, above the map so that it never covers a point: a filled circle for each
+/// group of videos, a hollow diamond for each group of sentences, with how many points.
+fn legend(ui: &mut egui::Ui, groups: &[Group]) {
+    ui.horizontal_wrapped(|ui| {
+        for (name, colour, video, at) in groups {
+            let (rect, _) = ui.allocate_exact_size(egui::vec2(10.0, 10.0), egui::Sense::hover());
+            let c = rect.center();
+            if *video {
+                ui.painter().circle_filled(c, 4.0, *colour);
+            } else {
+                let r = 4.5;
+                let corners = [(0.0, -r), (r, 0.0), (0.0, r), (-r, 0.0)];
+                let points = corners.iter().map(|&(x, y)| c + egui::vec2(x, y)).collect();
+                ui.painter().add(egui::Shape::closed_line(
+                    points,
+                    egui::Stroke::new(1.5, *colour),
+                ));
+            }
+            ui.label(egui::RichText::new(format!("{name} ({})", at.len())).small());
+        }
+    });
 }

@@ -232,3 +232,87 @@ mod tests {
         );
     }
 }
+
+/// Writes the map's points as CSV: one row per marker with its episode, whether it is a
+/// video or a text, its family, moved block, label visibility, t-SNE position and
+/// instruction.
+pub fn write_csv(e: &Embedding, path: &std::path::Path) -> anyhow::Result<()> {
+    let mut out = String::from("episode,kind,family,block,labeled,x,y,instruction\n");
+    for (p, xy) in e.points.iter().zip(&e.xy) {
+        out += &format!(
+            "{},{},{},{},{},{},{},\"{}\"\n",
+            p.episode,
+            if p.video { "video" } else { "text" },
+            p.family,
+            p.block.full_name(),
+            p.labeled,
+            xy[0],
+            xy[1],
+            p.instruction.replace('"', "\"\"")
+        );
+    }
+    groot_core::data::write::write_atomic(path, out.as_bytes())
+}
+
+/// Side of the PNG [`write_png`] draws, pixels.
+pub const PNG_SIDE: u32 = 800;
+
+/// Draws the map as the explorer shows it (filled discs for videos, hollow diamonds for
+/// texts, point k in `colours[k]`, on the map's dark ground) to a PNG of [`PNG_SIDE`]
+/// pixels a side.
+pub fn write_png(e: &Embedding, colours: &[[u8; 3]], path: &std::path::Path) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        colours.len() == e.points.len(),
+        "{}: {} colours for {} points",
+        path.display(),
+        colours.len(),
+        e.points.len()
+    );
+    let mut image = image::RgbImage::from_pixel(PNG_SIDE, PNG_SIDE, image::Rgb([12, 12, 12]));
+    for ((p, xy), rgb) in e.points.iter().zip(&e.xy).zip(colours) {
+        let [x, y] = png_position(e, *xy);
+        let rgb = image::Rgb(*rgb);
+        for dy in -6i32..=6 {
+            for dx in -6i32..=6 {
+                let (d, r) = ((dx.abs() + dy.abs()) as f32, (dx * dx + dy * dy) as f32);
+                let on = if p.video {
+                    r <= 16.0
+                } else {
+                    (4.0..=5.5).contains(&d)
+                };
+                let (px, py) = (x as i32 + dx, y as i32 + dy);
+                if on && (0..PNG_SIDE as i32).contains(&px) && (0..PNG_SIDE as i32).contains(&py) {
+                    image.put_pixel(px as u32, py as u32, rgb);
+                }
+            }
+        }
+    }
+    let mut bytes = Vec::new();
+    image::DynamicImage::ImageRgb8(image).write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )?;
+    groot_core::data::write::write_atomic(path, &bytes)
+}
+
+/// Where a map position lands in [`write_png`]'s picture: the points' bounding square with
+/// a 5% margin, y up.
+pub fn png_position(e: &Embedding, xy: [f32; 2]) -> [u32; 2] {
+    let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+    for p in &e.xy {
+        for k in 0..2 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let span = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1e-6);
+    let side = PNG_SIDE as f32;
+    let scale = side * 0.9 / span;
+    let centre = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+    let x = side / 2.0 + (xy[0] - centre[0]) * scale;
+    let y = side / 2.0 - (xy[1] - centre[1]) * scale;
+    [
+        x.clamp(0.0, side - 1.0) as u32,
+        y.clamp(0.0, side - 1.0) as u32,
+    ]
+}

@@ -20,9 +20,9 @@ use super::rollout_views::{
 };
 use super::runner::{Event, Runner};
 use super::{Action, Checkpoint, Shared};
-use crate::rrd;
 use crate::session::{Instruction, Record, Setup};
 use crate::video::Video;
+use crate::{clip, rrd};
 
 /// Side of the large frame, pixels.
 const PICTURE: u32 = 512;
@@ -510,12 +510,23 @@ impl RolloutPanel {
                 .desired_width(200.0)
                 .hint_text("file.rrd"),
         );
-        if ui.button("Export to Rerun").clicked() {
+        let rerun = ui.button("Export to Rerun").clicked();
+        let gif = ui
+            .button("Export GIF")
+            .on_hover_text("every step at 10 frames/s, the frame with its caption (the file name's extension becomes .gif)")
+            .clicked();
+        if rerun || gif {
             let record = record.clone();
-            let path = PathBuf::from(&self.export_path);
+            let extension = if gif { "gif" } else { "rrd" };
+            let path = PathBuf::from(&self.export_path).with_extension(extension);
+            self.export_path = path.display().to_string();
             self.export = Some(Job::spawn("export", self.repaint.clone(), move |w| {
-                w.stage("writing .rrd", 0);
-                rrd::write(&record, &path)?;
+                w.stage(&format!("writing .{extension}"), 0);
+                if gif {
+                    clip::write_gif(&clip::rollout_frames(&record, 2)?, 10.0, &path)?;
+                } else {
+                    rrd::write(&record, &path)?;
+                }
                 Ok(path)
             }));
         }

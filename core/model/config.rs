@@ -75,6 +75,14 @@ pub struct ModelConfig {
     /// about where things are, which behaviour cloning alone gives it slowly.
     #[serde(default)]
     pub state_targets: usize,
+    /// A linear head on the policy's hidden state (not in the paper) that predicts, at every
+    /// step, where the demonstration's moved block is now and where it ends up (4 normalised
+    /// coordinates, [`crate::model::GOAL_TARGETS`]). The moved block is the one the episode
+    /// displaces most, read off its first and last stored states: no label is used. It asks
+    /// the policy, in the layout before it, for the two things an instruction names, and asks
+    /// the posterior (which sees the last frame) to carry where the block went.
+    #[serde(default)]
+    pub goal_head: bool,
     /// Lead a video's instruction tokens with x^v_N - x^v_1, the change between its last and
     /// first frame (not in the paper). After the encoder's LayerNorm the change, small beside
     /// what every frame of an episode shares, is as loud as a frame: what a video asks for is
@@ -211,6 +219,10 @@ pub struct TrainConfig {
     /// over a segment's steps) when the model has a state head.
     #[serde(default = "default_state_weight")]
     pub state_weight: f32,
+    /// Weight of the auxiliary goal loss (summed squared error of the goal head's four
+    /// normalised coordinates over a segment's steps) when the model has a goal head.
+    #[serde(default = "default_state_weight")]
+    pub goal_weight: f32,
     /// Train on the exact left-right mirror of each sampled segment with probability 1/2
     /// (frames, states, actions and the words left/right swapped).
     #[serde(default)]
@@ -361,6 +373,15 @@ impl Config {
             "free_bits = {} must be a finite number of nats >= 0",
             t.free_bits
         );
+        for (name, weight) in [
+            ("state_weight", t.state_weight),
+            ("goal_weight", t.goal_weight),
+        ] {
+            ensure!(
+                weight.is_finite() && weight >= 0.0,
+                "{name} = {weight} must be a finite weight >= 0"
+            );
+        }
         Ok(())
     }
 }
@@ -429,6 +450,7 @@ impl ModelConfig {
             + n(self.decoder_layers) * n(self.heads) * n(self.memory + 1)
             + linear(d, n(AXES * self.action_bins))
             + flag(self.state_targets > 0) * linear(n(self.patches()) * d, n(self.state_targets))
+            + flag(self.goal_head) * linear(d, n(super::GOAL_TARGETS))
             + flag(self.spatial_video) * grid
     }
 

@@ -34,6 +34,10 @@ use encoder::InstructionEncoder;
 use fusion::PreFusion;
 use text::TextEncoder;
 
+/// Outputs of the goal head (`ModelConfig::goal_head`): the moved block's normalised (x, y)
+/// now, then where the episode leaves it.
+pub const GOAL_TARGETS: usize = 4;
+
 /// All of GROOT-2's learned modules.
 #[derive(Module, Debug)]
 pub struct Groot {
@@ -47,6 +51,7 @@ pub struct Groot {
     decoder: Decoder,
     action_head: ActionHead,
     state_head: Option<burn::nn::Linear>,
+    goal_head: Option<burn::nn::Linear>,
     video_readout: Option<burn::nn::Linear>,
     /// Whether a video's instruction tokens lead with its change token (`change_token`).
     change_token: bool,
@@ -70,6 +75,9 @@ impl Groot {
             state_head: (config.state_targets > 0).then(|| {
                 burn::nn::LinearConfig::new(config.patches() * d, config.state_targets).init(device)
             }),
+            goal_head: config
+                .goal_head
+                .then(|| burn::nn::LinearConfig::new(d, GOAL_TARGETS).init(device)),
             video_readout: config
                 .spatial_video
                 .then(|| burn::nn::LinearConfig::new(config.patches() * d, d).init(device)),
@@ -86,6 +94,17 @@ impl Groot {
         let head = self.state_head.as_ref()?;
         let [frames, patches, d] = patch_tokens.dims();
         Some(head.forward(patch_tokens.reshape([frames, patches * d])))
+    }
+
+    /// The goal head's prediction, at each step, of the moved block's position now and at the
+    /// episode's end (see `ModelConfig::goal_head`), when the model has one.
+    ///
+    /// # Shapes
+    /// - hidden: `[batch, chunk, d_model]` (from [`Self::policy_hidden`]) -> `[batch * chunk, GOAL_TARGETS]`
+    pub fn predict_goal(&self, hidden: Tensor<3>) -> Option<Tensor<2>> {
+        let head = self.goal_head.as_ref()?;
+        let [batch, chunk, d] = hidden.dims();
+        Some(head.forward(hidden.reshape([batch * chunk, d])))
     }
 
     /// Patch tokens x^o of each frame.
@@ -181,9 +200,32 @@ impl Groot {
         patch_tokens: Tensor<3>,
         memory: &Memory,
     ) -> (Tensor<4>, Memory) {
+        let (hidden, memory) = self.policy_hidden(z, patch_tokens, memory);
+        (self.act(hidden), memory)
+    }
+
+    /// The decoder's output that [`Self::policy`] reads its actions from, and the memory
+    /// after the chunk.
+    ///
+    /// # Shapes
+    /// - z: `[batch, z_dim]`; patch_tokens: `[batch * chunk, patches, d_model]`
+    /// - returns `[batch, chunk, d_model]`
+    pub fn policy_hidden(
+        &self,
+        z: Tensor<2>,
+        patch_tokens: Tensor<3>,
+        memory: &Memory,
+    ) -> (Tensor<3>, Memory) {
         let fused = self.pre_fusion.forward(z, patch_tokens); // [batch, chunk, d_model]
-        let (hidden, memory) = self.decoder.forward(fused, memory);
-        (self.action_head.forward(hidden), memory)
+        self.decoder.forward(fused, memory)
+    }
+
+    /// log pi(a | .) of every action bin from the policy's hidden state.
+    ///
+    /// # Shapes
+    /// - hidden: `[batch, chunk, d_model]` -> `[batch, chunk, AXES, bins]`
+    pub fn act(&self, hidden: Tensor<3>) -> Tensor<4> {
+        self.action_head.forward(hidden)
     }
 }
 

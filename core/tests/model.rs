@@ -13,6 +13,7 @@ use groot_core::env::Frame;
 use groot_core::env::tabletop::TabletopConfig;
 use groot_core::model::checkpoint::{self, Run, TrainState, WEIGHTS_FILE};
 use groot_core::model::{Agent, Config, Gaussian, Groot, Memory, Objective, WordPieces};
+use groot_core::train::batch::moved_block;
 use groot_core::train::optim::{adamw, grad_norms};
 use groot_core::train::{Corpus, Segment, TrainOptions, terms, train};
 
@@ -758,6 +759,135 @@ fn the_state_loss_trains_the_backbone_and_its_head() {
         total("decoder"),
         0.0,
         "the state head reads frames, not the policy"
+    );
+}
+
+/// The board coordinates the state and goal targets use.
+fn board(p: rapier2d::glamx::Vec2) -> [f32; 2] {
+    [(p.x - 0.375) / 0.225, p.y / 0.3048]
+}
+
+#[test]
+fn the_moved_block_is_the_one_each_solved_episode_was_asked_to_move() {
+    use groot_core::env::tabletop::blocks::Block;
+    use groot_core::env::tabletop::tasks::Objective as _;
+    let data = Dataset::open(dataset()).unwrap();
+    let mut solved = 0;
+    for i in 0..data.len() {
+        let e = data.episode(i).unwrap();
+        if !e.record.success {
+            continue;
+        }
+        solved += 1;
+        let end = e.state(e.length()).unwrap();
+        let asked = Block::ALL
+            .iter()
+            .position(|b| *b == e.record.task.moved_block());
+        assert_eq!(
+            moved_block(&e, &end),
+            asked,
+            "episode {i}: {}",
+            e.record.instruction
+        );
+    }
+    assert!(
+        solved >= 6,
+        "only {solved} of the test episodes were solved"
+    );
+}
+
+#[test]
+fn goal_targets_are_the_moved_block_now_and_at_the_end_and_mirror_with_the_segment() {
+    let mut config = tiny();
+    config.model.goal_head = true;
+    let device = Device::flex();
+    let corpus = corpus(&config);
+    let segment = |mirror| Segment {
+        episode: 0,
+        start: 1,
+        len: 2,
+        mirror,
+    };
+    let eps = vec![0.0; 2 * config.model.z_dim];
+    let batch = corpus.batch(
+        vec![segment(false), segment(true)],
+        0,
+        &eps,
+        2,
+        &config.model,
+        &device,
+    );
+    let t = values(batch.goal_targets.unwrap()); // [2 segments * 2 steps, 4]
+    assert_eq!(t.len(), 4 * 4);
+    let e = corpus.episode(0);
+    let end = e.state(e.length()).unwrap();
+    let b = moved_block(e, &end).unwrap();
+    let close = |a: &[f32], b: [f32; 2]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
+    for step in 0..2 {
+        let now = board(e.state(1 + step).unwrap().blocks[b].position);
+        assert!(close(&t[4 * step..4 * step + 2], now), "step {step}: {t:?}");
+        assert!(close(
+            &t[4 * step + 2..4 * step + 4],
+            board(end.blocks[b].position)
+        ));
+    }
+    assert_ne!(t[0..2], t[4..6], "the block moves between the two steps");
+    // The mirrored segment: x kept, y negated.
+    let m = &t[8..];
+    assert!(
+        m.iter()
+            .zip(&t[..8])
+            .enumerate()
+            .all(|(k, (a, b))| if k % 2 == 0 { a == b } else { *a == -b })
+    );
+}
+
+#[test]
+fn the_goal_loss_trains_the_policy_and_both_encoders_through_z() {
+    let mut config = tiny();
+    config.model.goal_head = true;
+    config.model.separate_text_encoder = true;
+    let device = Device::flex().autodiff();
+    let model = model(&config, &device);
+    let corpus = corpus(&config);
+    let batch = batch(&config, &corpus, 2, &device);
+    let out = terms(&model, &batch, Objective::Full, &config.train, 0);
+    let goal = out.goal.clone().unwrap();
+    assert!(
+        values(goal.clone())
+            .iter()
+            .all(|g| g.is_finite() && *g > 0.0)
+    );
+    let norms = grad_norms_of(&model, goal);
+    let total = |prefix: &str| summed(&norms, prefix);
+    for part in [
+        "goal_head",
+        "decoder",
+        "pre_fusion",
+        "backbone",
+        "encoder",
+        "text_encoder",
+    ] {
+        assert!(
+            total(part) > 0.0,
+            "no goal gradient reaches {part}: {norms:?}"
+        );
+    }
+    assert_eq!(
+        total("action_head"),
+        0.0,
+        "the goal head does not read the action head"
+    );
+    // Its weight scales its share of the loss.
+    let mut heavier = config.train.clone();
+    heavier.goal_weight = 3.0;
+    let loss = |train| values(terms(&model, &batch, Objective::Full, train, 0).loss)[0];
+    let per_segment = values(out.goal.unwrap()).iter().sum::<f32>() / config.train.batch as f32;
+    let gained = loss(&heavier) - loss(&config.train);
+    let expected = (3.0 - config.train.goal_weight) * per_segment;
+    assert!(
+        (gained - expected).abs() < 1e-3 * expected.abs().max(1.0),
+        "goal_weight 3 added {gained}, expected {expected}"
     );
 }
 

@@ -11,9 +11,11 @@ use crate::data::dataset::{Dataset, Episode};
 use crate::env::tabletop::board::{X_MAX, X_MIN, Y_MAX};
 use crate::env::tabletop::mirror::{mirror_action, mirror_frame, mirror_instruction};
 use crate::env::tabletop::physics::BLOCK_STATE_LEN;
+use crate::env::tabletop::physics::SimState;
 use crate::model::backbone::patchify;
-use crate::model::{AXES, Bins, ModelConfig, Objective, WordPieces};
+use crate::model::{AXES, Bins, GOAL_TARGETS, ModelConfig, Objective, WordPieces};
 use crate::seed::derive;
+use rapier2d::glamx::Vec2;
 
 /// The board's middle and half-height along x, for the state targets.
 const BOARD_X_MID: f32 = (X_MIN + X_MAX) / 2.0;
@@ -72,6 +74,9 @@ pub struct Batch {
     /// `[batch * time, state_targets]`: the normalised board positions of each policy
     /// frame's effector and blocks, when the model has a state head.
     pub state_targets: Option<Tensor<2>>,
+    /// `[batch * time, GOAL_TARGETS]`: the normalised position of the episode's moved block
+    /// at each policy frame and at the episode's end, when the model has a goal head.
+    pub goal_targets: Option<Tensor<2>>,
 }
 
 impl Corpus {
@@ -296,6 +301,9 @@ impl Corpus {
         }
         let state_targets = (model.state_targets > 0)
             .then(|| self.state_targets(&segments, time, model.state_targets, device));
+        let goal_targets = model
+            .goal_head
+            .then(|| self.goal_targets(&segments, time, device));
         let frames = self.frames(&segments, &rows, model.image_size);
         let frames: Vec<&[u8]> = frames.iter().map(Vec::as_slice).collect();
         let patches = patchify(&frames, model.image_size, model.input_patch());
@@ -313,6 +321,7 @@ impl Corpus {
             text: self.text(&segments[..labeled], device),
             eps: Tensor::from_data(TensorData::new(eps.to_vec(), [n, model.z_dim]), device),
             state_targets,
+            goal_targets,
             segments,
         }
     }
@@ -336,15 +345,37 @@ impl Corpus {
                     let points = std::iter::once(state.effector)
                         .chain(state.blocks.iter().map(|b| b.position));
                     for (k, p) in points.take(count / 2).enumerate() {
-                        let y = if s.mirror { -p.y } else { p.y };
-                        row[2 * k] = (p.x - BOARD_X_MID) / BOARD_X_HALF;
-                        row[2 * k + 1] = y / Y_MAX;
+                        row[2 * k..2 * k + 2].copy_from_slice(&board_coordinates(p, s.mirror));
                     }
                 }
                 out.extend(row);
             }
         }
         Tensor::from_data(TensorData::new(out, [segments.len() * time, count]), device)
+    }
+
+    /// The moved block's position at each step, then at the episode's end, scaled as the
+    /// state targets (y negated for mirrored segments); zeros on padding.
+    fn goal_targets(&self, segments: &[Segment], time: usize, device: &Device) -> Tensor<2> {
+        let mut out = Vec::with_capacity(segments.len() * time * GOAL_TARGETS);
+        for s in segments {
+            let e = &self.episodes[s.episode];
+            let end = e.state(e.length()).ok();
+            let block = end.as_ref().and_then(|end| moved_block(e, end));
+            for t in 0..time {
+                let mut row = [0.0f32; GOAL_TARGETS];
+                let now = (t < s.len).then(|| e.state(s.start + t).ok()).flatten();
+                if let (Some(b), Some(now), Some(end)) = (block, now, &end) {
+                    row[..2].copy_from_slice(&board_coordinates(now.blocks[b].position, s.mirror));
+                    row[2..].copy_from_slice(&board_coordinates(end.blocks[b].position, s.mirror));
+                }
+                out.extend(row);
+            }
+        }
+        Tensor::from_data(
+            TensorData::new(out, [segments.len() * time, GOAL_TARGETS]),
+            device,
+        )
     }
 
     /// The RGB bytes of each (segment, observation) row: stored or rendered, mirrored where
@@ -402,6 +433,26 @@ impl Corpus {
             Tensor::from_data(TensorData::new(valid, [segments.len(), len]), device),
         ))
     }
+}
+
+/// The block the episode displaces most between its first and last state: the one its task
+/// moves, read off the demonstration itself (no label).
+pub fn moved_block(episode: &Episode, end: &SimState) -> Option<usize> {
+    let start = episode.state(0).ok()?;
+    start
+        .blocks
+        .iter()
+        .zip(&end.blocks)
+        .map(|(a, b)| a.position.distance(b.position))
+        .enumerate()
+        .max_by(|(_, a), (_, b)| a.total_cmp(b))
+        .map(|(k, _)| k)
+}
+
+/// A board point scaled to [-1, 1] over the board; y negated for a mirrored segment.
+fn board_coordinates(p: Vec2, mirror: bool) -> [f32; 2] {
+    let y = if mirror { -p.y } else { p.y };
+    [(p.x - BOARD_X_MID) / BOARD_X_HALF, y / Y_MAX]
 }
 
 /// Whether the objective samples from every episode, labels unused.

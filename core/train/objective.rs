@@ -46,6 +46,8 @@ pub struct Terms {
     pub align_nll: Option<Tensor<1>>,
     /// Summed squared error of the state head over each segment's steps, when it has one.
     pub state: Option<Tensor<1>>,
+    /// Summed squared error of the goal head over each segment's steps, when it has one.
+    pub goal: Option<Tensor<1>>,
 }
 
 /// Computes the objective on a batch at optimiser step `step` (which sets the betas' warm-up).
@@ -65,8 +67,9 @@ pub fn terms(
         latents(model, batch, video, video_valid, objective)
     };
     let state = state_error(model, &tokens, batch);
-    let (log_probs, _) = model.policy(z, tokens, &Memory::default()); // [n, time, axes, bins]
-    let bc = behaviour_cloning(log_probs, batch);
+    let (hidden, _) = model.policy_hidden(z, tokens, &Memory::default()); // [n, time, d_model]
+    let goal = goal_error(model, &hidden, batch);
+    let bc = behaviour_cloning(model.act(hidden), batch);
     // The mean over segments of each segment's L_dem or L_lab.
     let mut total = bc.clone().sum();
     if let Some(align) = &align_nll {
@@ -79,12 +82,16 @@ pub fn terms(
     if let Some(state) = &state {
         total = total + state.clone().sum().mul_scalar(train.state_weight);
     }
+    if let Some(goal) = &goal {
+        total = total + goal.clone().sum().mul_scalar(train.goal_weight);
+    }
     Terms {
         loss: total.div_scalar(n as f32),
         bc,
         kl,
         align_nll,
         state,
+        goal,
     }
 }
 
@@ -93,13 +100,24 @@ pub fn terms(
 fn state_error(model: &Groot, tokens: &Tensor<3>, batch: &Batch) -> Option<Tensor<1>> {
     let targets = batch.state_targets.clone()?;
     let predicted = model.predict_state(tokens.clone())?; // [n * time, targets]
+    Some(squared_error(predicted, targets, batch))
+}
+
+/// The auxiliary goal loss (not in the paper): per segment, the squared error of the
+/// predicted positions of the moved block now and at the end, summed over its valid steps.
+fn goal_error(model: &Groot, hidden: &Tensor<3>, batch: &Batch) -> Option<Tensor<1>> {
+    let targets = batch.goal_targets.clone()?;
+    let predicted = model.predict_goal(hidden.clone())?; // [n * time, GOAL_TARGETS]
+    Some(squared_error(predicted, targets, batch))
+}
+
+/// Squared error summed over outputs and valid steps: `[n * time, k]` twice -> `[batch]`.
+fn squared_error(predicted: Tensor<2>, targets: Tensor<2>, batch: &Batch) -> Tensor<1> {
     let [n, time] = batch.valid.dims();
     let per_frame = (predicted - targets).square().sum_dim(1).reshape([n, time]);
-    Some(
-        (per_frame * batch.step_mask.clone())
-            .sum_dim(1)
-            .squeeze_dim(1),
-    )
+    (per_frame * batch.step_mask.clone())
+        .sum_dim(1)
+        .squeeze_dim(1)
 }
 
 /// One backbone pass over every frame of the batch: the policy's patch tokens

@@ -66,6 +66,9 @@ pub struct StepMetrics {
     /// Mean squared error of the state head per step (sum over its outputs), when it has one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub state_mse: Option<f32>,
+    /// Mean squared error of the goal head per step (sum over its outputs), when it has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal_mse: Option<f32>,
     /// Learning rate used for this step.
     pub lr: f64,
     /// Global gradient norm before clipping.
@@ -220,10 +223,8 @@ fn summarise(
         kl: kl.as_deref().map(mean),
         r,
         align_nll: terms.align_nll.as_ref().map(|a| mean(&values(a))),
-        state_mse: terms
-            .state
-            .as_ref()
-            .map(|s| values(s).iter().sum::<f32>() / steps.max(1) as f32),
+        state_mse: terms.state.as_ref().map(|s| per_step(s, steps)),
+        goal_mse: terms.goal.as_ref().map(|g| per_step(g, steps)),
         lr,
         grad_norm,
         samples_per_s: samples_per_s as f32,
@@ -233,6 +234,11 @@ fn summarise(
 
 fn values(t: &burn::tensor::Tensor<1>) -> Vec<f32> {
     t.clone().detach().try_into_vec_as::<f32>().expect("f32")
+}
+
+/// A per-segment sum averaged over the batch's steps.
+fn per_step(per_segment: &burn::tensor::Tensor<1>, steps: usize) -> f32 {
+    values(per_segment).iter().sum::<f32>() / steps.max(1) as f32
 }
 
 fn mean(v: &[f32]) -> f32 {
