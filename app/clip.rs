@@ -99,7 +99,7 @@ pub fn rollout_frames(record: &Record, scale: u32) -> anyhow::Result<Vec<RgbImag
                     h.task_sentence
                 ),
             };
-            captioned(&picture, &h.instruction, &status, caption_size)
+            captioned(&picture, record.instruction_at(t), &status, caption_size)
         })
         .collect();
     Ok(pad_to_tallest(frames))

@@ -31,6 +31,15 @@ pub fn write(record: &Record, path: &Path) -> anyhow::Result<()> {
 }
 
 fn log(rec: &rerun::RecordingStream, record: &Record) -> anyhow::Result<()> {
+    log_header(rec, record)?;
+    for t in 0..record.frames.len() {
+        log_observation(rec, record, t)?;
+    }
+    Ok(())
+}
+
+/// What stays fixed through the rollout, as static data.
+pub fn log_header(rec: &rerun::RecordingStream, record: &Record) -> anyhow::Result<()> {
     let h = &record.header;
     let about = format!(
         "policy: {}\ninstruction: {}\ntask ({}): {}\nseed: {}",
@@ -41,30 +50,43 @@ fn log(rec: &rerun::RecordingStream, record: &Record) -> anyhow::Result<()> {
         rec.log_static("z/mu", &rerun::BarChart::new(mu.as_slice()))?;
         rec.log_static("z/log_var", &rerun::BarChart::new(log_var.as_slice()))?;
     }
-    for (t, frame) in record.frames.iter().enumerate() {
-        rec.set_time_sequence(TIMELINE, t as i64);
-        rec.log(
-            "observation",
-            &rerun::Image::from_rgb24(frame.rgb.clone(), [frame.width, frame.height]),
-        )?;
-        let Some(step) = record.steps.get(t) else {
-            continue;
-        };
-        for (axis, name) in ["x", "y"].iter().enumerate() {
-            rec.log(
-                format!("action/{name}"),
-                &rerun::Scalars::single(step.action[axis] as f64),
-            )?;
-            rec.log(
-                format!("action_probs/{name}"),
-                &rerun::BarChart::new(step.probs[axis].as_slice()),
-            )?;
-        }
-        rec.log(
-            "success",
-            &rerun::Scalars::single(f64::from(u8::from(step.success))),
-        )?;
-        rec.log("distance", &rerun::Scalars::single(step.distance as f64))?;
+    Ok(())
+}
+
+/// Observation `t` on the step timeline: the frame, a steer that starts there, and the
+/// step taken at it (action, its distribution, success, distance).
+pub fn log_observation(
+    rec: &rerun::RecordingStream,
+    record: &Record,
+    t: usize,
+) -> anyhow::Result<()> {
+    rec.set_time_sequence(TIMELINE, t as i64);
+    let frame = &record.frames[t];
+    rec.log(
+        "observation",
+        &rerun::Image::from_rgb24(frame.rgb.clone(), [frame.width, frame.height]),
+    )?;
+    if let Some(steer) = record.steers.iter().find(|s| s.from == t) {
+        rec.log("steer", &rerun::TextLog::new(steer.said.as_str()))?;
+        rec.log("z/steered", &rerun::BarChart::new(steer.z.as_slice()))?;
     }
+    let Some(step) = record.steps.get(t) else {
+        return Ok(());
+    };
+    for (axis, name) in ["x", "y"].iter().enumerate() {
+        rec.log(
+            format!("action/{name}"),
+            &rerun::Scalars::single(step.action[axis] as f64),
+        )?;
+        rec.log(
+            format!("action_probs/{name}"),
+            &rerun::BarChart::new(step.probs[axis].as_slice()),
+        )?;
+    }
+    rec.log(
+        "success",
+        &rerun::Scalars::single(f64::from(u8::from(step.success))),
+    )?;
+    rec.log("distance", &rerun::Scalars::single(step.distance as f64))?;
     Ok(())
 }

@@ -8,12 +8,15 @@ use groot_core::env::tabletop::physics::SimState;
 use groot_core::env::tabletop::render::Renderer;
 use groot_core::env::tabletop::scene::Scene;
 use groot_core::env::tabletop::tasks::{Family, Objective, Task};
-use groot_core::env::tabletop::{Tabletop, TabletopConfig, TaskSpec};
+use groot_core::env::tabletop::{Tabletop, TabletopConfig, TabletopState, TaskSpec};
 use groot_core::env::{Environment, Frame};
 use groot_core::eval::{eval_seed, reference_video};
 use groot_core::model::Agent;
 use groot_core::model::action::{AXES, Bins};
+use groot_core::model::agent::Latent;
 use groot_core::seed::mix;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 use crate::video::Video;
 
@@ -84,6 +87,30 @@ pub struct Header {
     pub bins: Bins,
 }
 
+/// A change of the agent's latent in the middle of an episode: from observation `from` on
+/// it acts on `z`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Steer {
+    /// The first observation acted on with `z`.
+    pub from: usize,
+    /// What z is, in words ("40% text: ... + 60% video: ...").
+    pub said: String,
+    /// The latent acted on.
+    pub z: Vec<f32>,
+}
+
+/// What a steer moves the latent towards.
+#[derive(Clone, Debug)]
+pub struct Blend {
+    /// The second instruction (the first is the episode's own).
+    pub towards: Instruction,
+    /// 0 keeps the episode's instruction, 1 is `towards` alone.
+    pub alpha: f32,
+    /// Draw z from the mixture (1 - alpha) e(z|first) + alpha e(z|towards) with this seed,
+    /// instead of taking the blend of the two means.
+    pub sample: Option<u64>,
+}
+
 /// A rollout so far: `frames[t]` and `states[t]` are observation t, `steps[t]` what was
 /// done at it, so there is one more frame than steps.
 #[derive(Clone, Debug)]
@@ -98,9 +125,32 @@ pub struct Record {
     pub steps: Vec<StepRecord>,
     /// The episode is over (solved, or out of steps).
     pub done: bool,
+    /// Latent changes in the order of their steps (empty: the header's z throughout).
+    pub steers: Vec<Steer>,
 }
 
 impl Record {
+    /// The steer in force at observation `t`, if any.
+    pub fn steer_at(&self, t: usize) -> Option<&Steer> {
+        self.steers.iter().rev().find(|s| s.from <= t)
+    }
+
+    /// What the policy was acting on at observation `t`, in words.
+    pub fn instruction_at(&self, t: usize) -> &str {
+        self.steer_at(t)
+            .map_or(self.header.instruction.as_str(), |s| s.said.as_str())
+    }
+
+    /// Drops everything after observation `t`: its frames, states and steps, and the steers
+    /// that start later.
+    pub fn truncate(&mut self, t: usize) {
+        self.frames.truncate(t + 1);
+        self.states.truncate(t + 1);
+        self.steps.truncate(t);
+        self.steers.retain(|s| s.from < t);
+        self.done = false;
+    }
+
     /// Distance to the goal at observation `t`.
     pub fn distance(&self, t: usize) -> f32 {
         match t {
@@ -137,6 +187,10 @@ pub struct Session {
     env: Tabletop,
     policy: Policy,
     record: Record,
+    /// The environment at every observation, to go back to for a steer.
+    saves: Vec<TabletopState>,
+    /// The episode's seed (references and samples derive from it).
+    seed: u64,
 }
 
 /// Default binning for the oracle when no checkpoint says otherwise.
@@ -194,12 +248,61 @@ impl Session {
             frames: vec![first],
             steps: Vec::new(),
             done: false,
+            steers: Vec::new(),
         };
         Ok(Self {
+            saves: vec![env.save()],
             env,
             policy,
             record,
+            seed,
         })
+    }
+
+    /// Goes back to observation `at` (dropping the steps after it) and acts from there on
+    /// z blended from the episode's instruction towards `blend.towards`. The agent's memory
+    /// is rebuilt by reading observations `0..at` again under the new z.
+    pub fn steer(&mut self, at: usize, blend: &Blend) -> anyhow::Result<&Steer> {
+        let Policy::Agent(agent) = &mut self.policy else {
+            anyhow::bail!("the oracle acts on the task, not on a latent: steer the agent")
+        };
+        anyhow::ensure!(
+            at < self.record.frames.len(),
+            "observation {at} is not reached yet ({} so far)",
+            self.record.frames.len()
+        );
+        anyhow::ensure!(
+            (0.0..=1.0).contains(&blend.alpha),
+            "the blend {} is outside 0..=1",
+            blend.alpha
+        );
+        let (towards, b) = encode(agent, &self.env, &blend.towards, self.seed)?;
+        let (mu, log_var) = self.record.header.z.clone().expect("an agent acts on z");
+        let a = Latent { mu, log_var };
+        let z = match blend.sample {
+            None => mean_blend(&a, &b, blend.alpha),
+            Some(seed) => mixture_sample(&a, &b, blend.alpha, seed),
+        };
+        let kind = if blend.sample.is_some() {
+            "a sample of "
+        } else {
+            ""
+        };
+        let said = format!(
+            "{kind}{:.0}% {} + {:.0}% {towards}",
+            100.0 * (1.0 - blend.alpha),
+            self.record.header.instruction,
+            100.0 * blend.alpha
+        );
+        agent.reset(&z)?;
+        for frame in &self.record.frames[..at] {
+            agent.step(frame)?;
+        }
+        self.env.restore(&self.saves[at]);
+        self.saves.truncate(at + 1);
+        self.record.truncate(at);
+        self.record.steers.push(Steer { from: at, said, z });
+        Ok(self.record.steers.last().expect("just pushed"))
     }
 
     /// The rollout so far.
@@ -225,6 +328,7 @@ impl Session {
             }
         };
         let transition = self.env.step(&action);
+        self.saves.push(self.env.save());
         self.record.frames.push(transition.observation);
         self.record.states.push(self.env.save().sim);
         self.record.done = transition.outcome.done;
@@ -273,6 +377,26 @@ fn encode(
             (said, agent.encode_video(&frames)?)
         }
     })
+}
+
+/// (1 - alpha) mu_a + alpha mu_b.
+pub fn mean_blend(a: &Latent, b: &Latent, alpha: f32) -> Vec<f32> {
+    a.mu.iter()
+        .zip(&b.mu)
+        .map(|(x, y)| (1.0 - alpha) * x + alpha * y)
+        .collect()
+}
+
+/// One draw from the mixture (1 - alpha) N(a) + alpha N(b): the component by its weight,
+/// then z = mu + sigma * eps.
+pub fn mixture_sample(a: &Latent, b: &Latent, alpha: f32, seed: u64) -> Vec<f32> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let pick = if rng.random::<f32>() < alpha { b } else { a };
+    pick.mu
+        .iter()
+        .zip(&pick.log_var)
+        .map(|(m, lv)| m + (0.5 * lv).exp() * groot_core::train::batch::normal(&mut rng))
+        .collect()
 }
 
 fn one_hot(bins: Bins, value: f32) -> Vec<f32> {

@@ -389,3 +389,45 @@ fn save_map_writes_the_map_as_png_and_its_points_as_csv() {
     );
     assert_eq!(png.get_pixel(0, 0).0, [12, 12, 12], "the margin is empty");
 }
+
+#[test]
+fn steering_from_the_window_changes_z_mid_rollout_and_marks_it_on_the_map() {
+    let mut h = harness(&demo_paths());
+    h.state_mut().tab = Tab::Explorer;
+    h.step();
+    headless::settle(&mut h).unwrap();
+    h.state_mut().tab = Tab::Rollout;
+    h.state_mut().rollout.seek(6);
+    headless::settle(&mut h).unwrap();
+    h.state_mut().rollout.alpha = 1.0;
+    h.step();
+    h.get_by_label("Steer from step 6").click();
+    h.step();
+    headless::settle(&mut h).unwrap();
+    let text = h.state().rollout.steer_text.clone();
+    let record = h.state().rollout.record().expect("a rollout");
+    assert_eq!(record.steers.len(), 1);
+    assert_eq!(record.steers[0].from, 6);
+    assert!(
+        record.steers[0]
+            .said
+            .ends_with(&format!("100% text: {text}"))
+    );
+    let mark = h
+        .state()
+        .explorer
+        .rollout_mark()
+        .expect("the steered z is marked");
+    assert!(mark.name.contains(&text));
+    // The panel keeps stepping from the steer with the new z, and a sample differs from it.
+    h.state_mut().rollout.seek(9);
+    headless::settle(&mut h).unwrap();
+    assert!(h.state().rollout.record().unwrap().steps.len() >= 9);
+    h.get_by_label("Sample z").click();
+    h.step();
+    headless::settle(&mut h).unwrap();
+    let record = h.state().rollout.record().unwrap();
+    assert_eq!(record.steers.len(), 2);
+    assert!(record.steers[1].said.starts_with("a sample of "));
+    assert_ne!(record.steers[1].z, record.steers[0].z);
+}

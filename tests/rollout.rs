@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use groot::session::{Instruction, Session, Setup};
+use groot::session::{Blend, Instruction, Session, Setup, mean_blend, mixture_sample};
 use groot_core::env::tabletop::tasks::Family;
 use groot_core::model::Agent;
 use rerun::external::re_log_encoding::DecoderApp;
@@ -231,6 +231,124 @@ fn a_session_records_one_more_frame_than_steps_and_normalised_distributions() {
     again.run(|r| r.steps.len() < 12).unwrap();
     assert_eq!(again.record().steps, r.steps);
     assert_eq!(again.record().frames, r.frames);
+}
+
+fn blend(towards: Instruction, alpha: f32, sample: Option<u64>) -> Blend {
+    Blend {
+        towards,
+        alpha,
+        sample,
+    }
+}
+
+#[test]
+fn steering_goes_back_to_the_step_and_acts_on_the_blended_latent_from_there() {
+    let agent = Agent::load(&demo_run()).unwrap();
+    let start = |i| Session::start(Some(&agent), &setup(i, false)).unwrap();
+    let other = "push the blue cube to the top left corner".to_string();
+    let mut plain = start(Instruction::TaskSentence);
+    plain.run(|r| r.steps.len() < 12).unwrap();
+    // Steering with none of the other instruction changes nothing: the steps after the
+    // steer are recomputed from the restored table and come out the same.
+    let mut session = start(Instruction::TaskSentence);
+    session.run(|r| r.steps.len() < 12).unwrap();
+    let steer = session
+        .steer(5, &blend(Instruction::Text(other.clone()), 0.0, None))
+        .unwrap();
+    assert_eq!(
+        (steer.from, steer.z.clone()),
+        (5, plain.record().header.z.clone().unwrap().0)
+    );
+    assert_eq!(
+        session.record().steps.len(),
+        5,
+        "the steps after the steer are dropped"
+    );
+    assert_eq!(session.record().frames.len(), 6);
+    session.run(|r| r.steps.len() < 12).unwrap();
+    assert_eq!(session.record().steps, plain.record().steps);
+    assert_eq!(session.record().frames, plain.record().frames);
+    // All the way to another sentence from the first step is that sentence's rollout.
+    let mut typed = start(Instruction::Text(other.clone()));
+    typed.run(|r| r.steps.len() < 12).unwrap();
+    let mut steered = start(Instruction::TaskSentence);
+    steered.run(|r| r.steps.len() < 3).unwrap();
+    steered
+        .steer(0, &blend(Instruction::Text(other.clone()), 1.0, None))
+        .unwrap();
+    steered.run(|r| r.steps.len() < 12).unwrap();
+    assert_eq!(steered.record().steps, typed.record().steps);
+    assert_eq!(
+        steered.record().instruction_at(7),
+        steered.record().steers[0].said
+    );
+    assert!(steered.record().instruction_at(7).contains(&other));
+    // Halfway: the mean of the two means, in force from the steer on, said so.
+    let a = agent
+        .encode_text(&plain.record().header.task_sentence)
+        .unwrap();
+    let b = agent.encode_text(&other).unwrap();
+    let mut half = start(Instruction::TaskSentence);
+    half.run(|r| r.steps.len() < 4).unwrap();
+    let steer = half
+        .steer(4, &blend(Instruction::Text(other.clone()), 0.5, None))
+        .unwrap()
+        .clone();
+    for k in 0..a.mu.len() {
+        assert!((steer.z[k] - (a.mu[k] + b.mu[k]) / 2.0).abs() < 1e-6);
+    }
+    assert!(
+        steer.said.starts_with("50% text: ") && steer.said.contains(&format!("50% text: {other}"))
+    );
+    assert_eq!(
+        half.record().instruction_at(3),
+        half.record().header.instruction
+    );
+    // Steps not reached yet, and blends outside 0..=1, are refused.
+    assert!(
+        half.steer(9, &blend(Instruction::TaskSentence, 0.5, None))
+            .is_err()
+    );
+    assert!(
+        half.steer(2, &blend(Instruction::TaskSentence, 1.5, None))
+            .is_err()
+    );
+}
+
+#[test]
+fn blends_and_mixture_samples_come_from_the_two_latents() {
+    use groot_core::model::agent::Latent;
+    let a = Latent {
+        mu: vec![0.0, 10.0],
+        log_var: vec![-8.0, -8.0],
+    };
+    let b = Latent {
+        mu: vec![4.0, -2.0],
+        log_var: vec![-8.0, -8.0],
+    };
+    assert_eq!(mean_blend(&a, &b, 0.25), vec![1.0, 7.0]);
+    let near = |z: &[f32], l: &Latent| z.iter().zip(&l.mu).all(|(x, m)| (x - m).abs() < 0.1);
+    let draws: Vec<Vec<f32>> = (0..200)
+        .map(|seed| mixture_sample(&a, &b, 0.25, seed))
+        .collect();
+    assert!(
+        draws.iter().all(|z| near(z, &a) || near(z, &b)),
+        "each draw is from one component"
+    );
+    let from_b = draws.iter().filter(|z| near(z, &b)).count();
+    assert!(
+        (30..=70).contains(&from_b),
+        "{from_b} of 200 draws from the weight-0.25 component"
+    );
+    assert!(
+        draws.iter().all(|z| z != &a.mu && z != &b.mu),
+        "draws are not the means"
+    );
+    assert_eq!(
+        mixture_sample(&a, &b, 0.25, 7),
+        mixture_sample(&a, &b, 0.25, 7)
+    );
+    assert!((0..50).all(|seed| near(&mixture_sample(&a, &b, 0.0, seed), &a)));
 }
 
 #[test]

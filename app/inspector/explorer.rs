@@ -62,6 +62,8 @@ pub struct Explorer {
     rerun: Option<Job<(Vec<[f32; 2]>, f32, f32)>>,
     probes: Vec<Probe>,
     probe_job: Option<Job<Probe>>,
+    /// Where the rollout's latent is now, after a steer.
+    steered: Option<Probe>,
     /// Where "Save map" writes (`.png` and `.csv` are put on it).
     pub export_stem: String,
     export_job: Option<Job<String>>,
@@ -89,6 +91,7 @@ impl Default for Explorer {
             rerun: None,
             probes: Vec::new(),
             probe_job: None,
+            steered: None,
             export_stem: "latent-map".into(),
             export_job: None,
             exported: None,
@@ -251,6 +254,7 @@ impl Explorer {
                     };
                     self.embedding = Some(Arc::new(e));
                     self.probes.clear();
+                    self.steered = None;
                 }
                 (Err(e), _) => self.error = Some(format!("t-SNE: {e:#}")),
                 _ => {}
@@ -274,6 +278,21 @@ impl Explorer {
                 Err(e) => self.error = Some(format!("save map: {e:#}")),
             }
         }
+    }
+
+    /// Marks where the rollout's steered latent `z` lands on the map (replacing the last
+    /// mark), or forgets the mark when there is no map.
+    pub fn mark_rollout_z(&mut self, said: &str, z: &[f32]) {
+        self.steered = self.embedding.as_ref().map(|e| Probe {
+            name: format!("rollout z: {said}"),
+            xy: place(e, z),
+            video: false,
+        });
+    }
+
+    /// The rollout's steered latent on the map, if one is marked.
+    pub fn rollout_mark(&self) -> Option<&Probe> {
+        self.steered.as_ref()
     }
 
     /// Writes the map as it is coloured now to `<stem>.png` and its points to `<stem>.csv`,
@@ -434,6 +453,10 @@ impl Explorer {
             .iter()
             .map(|p| (p.name.clone(), [p.xy[0].into(), p.xy[1].into()], p.video))
             .collect();
+        let steered = self
+            .steered
+            .as_ref()
+            .map(|p| (p.name.clone(), [f64::from(p.xy[0]), f64::from(p.xy[1])]));
         legend(ui, &groups);
         let response = Plot::new("latent map")
             .width(side)
@@ -484,6 +507,15 @@ impl Explorer {
                             .shape(shape)
                             .radius(10.0)
                             .color(Color32::from_rgb(230, 0, 120)),
+                    );
+                }
+                if let Some((name, at)) = &steered {
+                    plot.add(
+                        Points::new(name.as_str(), vec![*at])
+                            .shape(MarkerShape::Square)
+                            .radius(7.0)
+                            .filled(false)
+                            .color(Color32::from_rgb(255, 215, 0)),
                     );
                 }
                 plot.pointer_coordinate().map(|p| plot.screen_from_plot(p))
@@ -576,6 +608,11 @@ impl Explorer {
         ui.weak(format!("Pink stars (videos) and crosses (sentences) are yours, placed at the weighted mean position of their {NEIGHBOURS} nearest latents in z (t-SNE is not re-run)."));
         for p in &self.probes {
             ui.label(format!("• {}", p.name));
+        }
+        if let Some(p) = &self.steered {
+            ui.label(
+                egui::RichText::new(format!("□ {}", p.name)).color(Color32::from_rgb(255, 215, 0)),
+            );
         }
         ui.separator();
         let Some(i) = self.selected else {

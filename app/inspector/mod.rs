@@ -240,6 +240,9 @@ impl Inspector {
         self.explorer.poll();
         self.spectrum.poll();
         self.rollout.poll();
+        if let Some(steer) = self.rollout.take_steered() {
+            self.explorer.mark_rollout_z(&steer.said, &steer.z);
+        }
         self.browser.poll();
         self.take_dropped_files(ui.ctx());
         let mut actions = Vec::new();

@@ -18,9 +18,9 @@ use super::paint::{CachedTexture, color_image, ramp};
 use super::rollout_views::{
     caption, current_distribution, distance_plot, heat_image, latent_strip,
 };
-use super::runner::{Event, Runner};
+use super::runner::{Command, Event, Runner};
 use super::{Action, Checkpoint, Shared};
-use crate::session::{Instruction, Record, Setup};
+use crate::session::{Blend, Instruction, Record, Setup, Steer};
 use crate::video::Video;
 use crate::{clip, rrd};
 
@@ -82,6 +82,17 @@ pub struct RolloutPanel {
     pub speed: f32,
     /// The observation shown.
     pub cursor: usize,
+    /// What a steer blends the episode's instruction with.
+    pub steer_towards: Source,
+    /// The sentence a steer blends towards, when `steer_towards` is typed text.
+    pub steer_text: String,
+    /// How far a steer goes: 0 the episode's instruction, 1 the other alone.
+    pub alpha: f32,
+    samples: u64,
+    /// A steer was sent and has not come back.
+    steering: bool,
+    /// The latest steer, until the explorer has marked it.
+    steered: Option<Steer>,
     record: Option<Record>,
     runner: Option<Runner>,
     requested: usize,
@@ -112,6 +123,12 @@ impl Default for RolloutPanel {
             playing: false,
             speed: 10.0,
             cursor: 0,
+            steer_towards: Source::Typed,
+            steer_text: "push the blue cube to the top left corner".into(),
+            alpha: 0.5,
+            samples: 0,
+            steering: false,
+            steered: None,
             record: None,
             runner: None,
             requested: 0,
@@ -138,7 +155,7 @@ impl RolloutPanel {
                 None => self.error.is_none(),
                 Some(r) => !r.done && r.steps.len() < self.requested,
             };
-        stepping || self.export.is_some()
+        stepping || self.steering || self.export.is_some()
     }
 
     /// The rollout so far.
@@ -190,17 +207,12 @@ impl RolloutPanel {
 
     /// Starts the episode of the current settings from its first observation.
     pub fn reset(&mut self) {
-        let instruction = match self.source {
-            Source::TaskSentence => Instruction::TaskSentence,
-            Source::Typed => Instruction::Text(self.typed.clone()),
-            Source::Video => match &self.video {
-                Some(v) => Instruction::Video(v.clone()),
-                None => {
-                    self.error = Some("no reference video yet: pick one in the explorer or the dataset browser, or drop a GIF on the window".into());
-                    return;
-                }
-            },
-            Source::Demonstration => Instruction::Demonstration,
+        let instruction = match self.instruction(self.source, &self.typed) {
+            Ok(i) => i,
+            Err(e) => {
+                self.error = Some(e);
+                return;
+            }
         };
         let setup = Setup {
             seed: self.seed,
@@ -219,6 +231,49 @@ impl RolloutPanel {
         self.requested = 0;
         self.playing = false;
         self.generation += 1;
+    }
+
+    /// The instruction `source` names now (`typed` for typed text).
+    fn instruction(&self, source: Source, typed: &str) -> Result<Instruction, String> {
+        Ok(match source {
+            Source::TaskSentence => Instruction::TaskSentence,
+            Source::Typed => Instruction::Text(typed.to_string()),
+            Source::Video => match &self.video {
+                Some(v) => Instruction::Video(v.clone()),
+                None => return Err("no reference video yet: pick one in the explorer or the dataset browser, or drop a GIF on the window".into()),
+            },
+            Source::Demonstration => Instruction::Demonstration,
+        })
+    }
+
+    /// From the observation shown on, acts on the episode's latent blended `alpha` of the
+    /// way towards `steer_towards` (its mean, or with `sample` a draw from the mixture);
+    /// the steps after it are dropped and recomputed.
+    pub fn steer(&mut self, sample: bool) {
+        let towards = match self.instruction(self.steer_towards, &self.steer_text) {
+            Ok(i) => i,
+            Err(e) => {
+                self.error = Some(e);
+                return;
+            }
+        };
+        let Some(runner) = &self.runner else { return };
+        self.samples += u64::from(sample);
+        let blend = Blend {
+            towards,
+            alpha: self.alpha,
+            sample: sample.then(|| groot_core::seed::derive(self.seed, 0x57ee, self.samples)),
+        };
+        self.steering = runner
+            .target
+            .send(Command::Steer(self.shown(), blend))
+            .is_ok();
+        self.error = None;
+    }
+
+    /// The latest steer, once: for the explorer to mark where z went.
+    pub fn take_steered(&mut self) -> Option<Steer> {
+        self.steered.take()
     }
 
     /// Moves the cursor to observation `t`, asking the runner for the steps it needs; the
@@ -240,7 +295,7 @@ impl RolloutPanel {
             && let Some(runner) = &self.runner
         {
             self.requested = steps;
-            let _ = runner.target.send(steps);
+            let _ = runner.target.send(Command::StepTo(steps));
         }
     }
 
@@ -267,9 +322,23 @@ impl RolloutPanel {
                         r.done = done;
                     }
                 }
+                Event::Steered(steer) => {
+                    if let Some(r) = &mut self.record {
+                        r.truncate(steer.from);
+                        r.steers.push(steer.clone());
+                    }
+                    self.cursor = steer.from;
+                    self.generation += 1;
+                    self.steering = false;
+                    self.steered = Some(steer);
+                }
                 Event::Failed(e) => {
                     self.error = Some(e);
                     self.playing = false;
+                }
+                Event::SteerFailed(e) => {
+                    self.error = Some(e);
+                    self.steering = false;
                 }
             }
         }
@@ -294,6 +363,9 @@ impl RolloutPanel {
         self.play(ui);
         self.setup_row(ui, shared);
         self.transport_row(ui);
+        if !self.oracle && self.record.is_some() {
+            self.steer_row(ui);
+        }
         if let Some(e) = &self.error {
             ui.colored_label(ui.visuals().warn_fg_color, e);
         }
@@ -441,6 +513,45 @@ impl RolloutPanel {
         });
         if reset {
             self.reset();
+        }
+    }
+
+    fn steer_row(&mut self, ui: &mut egui::Ui) {
+        let mut apply = false;
+        let mut sample = false;
+        ui.horizontal_wrapped(|ui| {
+            let name = ui.label("Steer: blend with").id;
+            egui::ComboBox::from_id_salt("steer towards")
+                .selected_text(self.steer_towards.title())
+                .show_ui(ui, |ui| {
+                    for s in Source::ALL {
+                        ui.selectable_value(&mut self.steer_towards, s, s.title());
+                    }
+                })
+                .response
+                .labelled_by(name);
+            if self.steer_towards == Source::Typed {
+                ui.add(
+                    egui::TextEdit::singleline(&mut self.steer_text)
+                        .desired_width(220.0)
+                        .hint_text("the other sentence"),
+                );
+            }
+            let slider = ui
+                .add(egui::Slider::new(&mut self.alpha, 0.0..=1.0).text("of the way"))
+                .on_hover_text("0: the episode's instruction; 1: the other alone. Releasing the slider steers from this step.");
+            apply |= slider.drag_stopped();
+            apply |= ui
+                .button(format!("Steer from step {}", self.shown()))
+                .on_hover_text("go back to this step and act on the blend of the two means from here")
+                .clicked();
+            sample |= ui
+                .button("Sample z")
+                .on_hover_text("act on a draw from the mixture of the two instructions' Gaussians instead of the mean")
+                .clicked();
+        });
+        if apply || sample {
+            self.steer(sample);
         }
     }
 

@@ -21,7 +21,7 @@ pub fn heat_image(record: &Record, axis: usize) -> ColorImage {
 
 pub fn caption(ui: &mut egui::Ui, record: &Record, t: usize) {
     let h = &record.header;
-    ui.label(egui::RichText::new(&h.instruction).strong());
+    ui.label(egui::RichText::new(record.instruction_at(t)).strong());
     ui.label(format!("task ({}): {}", h.family, h.task_sentence));
     let status = match t.checked_sub(1).map(|s| &record.steps[s]) {
         Some(s) => format!(

@@ -8,7 +8,7 @@ use groot_core::env::Frame;
 use groot_core::env::tabletop::physics::SimState;
 use groot_core::model::Agent;
 
-use crate::session::{Record, Session, Setup, StepRecord};
+use crate::session::{Blend, Record, Session, Setup, Steer, StepRecord};
 
 /// What the runner reports.
 pub enum Event {
@@ -16,14 +16,26 @@ pub enum Event {
     Started(Box<Record>),
     /// One more step: the new observation and its state, the step, and whether the episode is over.
     Step(Frame, SimState, StepRecord, bool),
+    /// The episode went back to `Steer::from` and acts on the steer's z from there.
+    Steered(Steer),
     /// Starting or stepping failed.
     Failed(String),
+    /// A steer failed; the episode goes on as it was.
+    SteerFailed(String),
+}
+
+/// What the panel asks of the runner.
+pub enum Command {
+    /// Have taken this many steps (the runner keeps the largest it has been sent).
+    StepTo(usize),
+    /// Go back to this observation and act on a blended latent from there.
+    Steer(usize, Blend),
 }
 
 /// The episode's thread: told how many steps to have taken, it steps until it has.
 pub struct Runner {
-    /// Steps wanted (the runner takes the largest it has been sent).
-    pub target: Sender<usize>,
+    /// What the panel asks, in order.
+    pub target: Sender<Command>,
     /// What it did.
     pub events: Receiver<Event>,
 }
@@ -31,7 +43,7 @@ pub struct Runner {
 impl Runner {
     /// Starts `setup` on a new thread; `repaint` is woken at every event.
     pub fn spawn(agent: Option<Agent>, setup: Setup, repaint: Option<egui::Context>) -> Self {
-        let (target, targets) = channel::<usize>();
+        let (target, commands) = channel::<Command>();
         let (send, events) = channel();
         std::thread::spawn(move || {
             let wake = || {
@@ -53,8 +65,24 @@ impl Runner {
                 return;
             }
             wake();
-            while let Ok(first) = targets.recv() {
-                let goal = targets.try_iter().fold(first, usize::max);
+            let mut goal = 0;
+            while let Ok(first) = commands.recv() {
+                for command in std::iter::once(first).chain(commands.try_iter()) {
+                    let event = match command {
+                        Command::StepTo(steps) => {
+                            goal = goal.max(steps);
+                            continue;
+                        }
+                        Command::Steer(at, blend) => match session.steer(at, &blend) {
+                            Ok(steer) => Event::Steered(steer.clone()),
+                            Err(e) => Event::SteerFailed(format!("steer: {e:#}")),
+                        },
+                    };
+                    if send.send(event).is_err() {
+                        return;
+                    }
+                    wake();
+                }
                 while session.record().steps.len() < goal && !session.record().done {
                     let step = match session.step() {
                         Ok(Some(step)) => step.clone(),
