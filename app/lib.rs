@@ -10,5 +10,6 @@ pub mod profile;
 pub mod progress;
 pub mod rrd;
 pub mod session;
+pub mod stream;
 pub mod text;
 pub mod video;

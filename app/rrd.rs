@@ -53,13 +53,19 @@ pub fn log_header(rec: &rerun::RecordingStream, record: &Record) -> anyhow::Resu
     Ok(())
 }
 
-/// Observation `t` on the step timeline: the frame, a steer that starts there, and the
-/// step taken at it (action, its distribution, success, distance).
+/// Observation `t` on the step timeline: the frame and a steer that starts there, then the
+/// step taken at it when there is one.
 pub fn log_observation(
     rec: &rerun::RecordingStream,
     record: &Record,
     t: usize,
 ) -> anyhow::Result<()> {
+    log_frame(rec, record, t)?;
+    log_step(rec, record, t)
+}
+
+/// Observation `t`'s frame, and the steer that starts at it.
+pub fn log_frame(rec: &rerun::RecordingStream, record: &Record, t: usize) -> anyhow::Result<()> {
     rec.set_time_sequence(TIMELINE, t as i64);
     let frame = &record.frames[t];
     rec.log(
@@ -70,9 +76,16 @@ pub fn log_observation(
         rec.log("steer", &rerun::TextLog::new(steer.said.as_str()))?;
         rec.log("z/steered", &rerun::BarChart::new(steer.z.as_slice()))?;
     }
+    Ok(())
+}
+
+/// The step taken at observation `t` (action, its distribution, success, distance), if
+/// it has been taken.
+pub fn log_step(rec: &rerun::RecordingStream, record: &Record, t: usize) -> anyhow::Result<()> {
     let Some(step) = record.steps.get(t) else {
         return Ok(());
     };
+    rec.set_time_sequence(TIMELINE, t as i64);
     for (axis, name) in ["x", "y"].iter().enumerate() {
         rec.log(
             format!("action/{name}"),

@@ -8,6 +8,8 @@ use egui_kittest::kittest::Queryable;
 use egui_kittest::{Harness, SnapshotOptions, try_image_snapshot_options};
 use groot::inspector::{Inspector, Tab, demo_paths, headless};
 
+mod common;
+
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
@@ -430,4 +432,50 @@ fn steering_from_the_window_changes_z_mid_rollout_and_marks_it_on_the_map() {
     assert_eq!(record.steers.len(), 2);
     assert!(record.steers[1].said.starts_with("a sample of "));
     assert_ne!(record.steers[1].z, record.steers[0].z);
+}
+
+#[test]
+fn stream_to_rerun_sends_each_step_to_a_running_viewer_and_an_absent_one_is_an_error() {
+    let viewer = common::viewer();
+    let mut h = harness(&demo_paths());
+    h.state_mut().tab = Tab::Rollout;
+    h.state_mut().rollout.seek(3);
+    headless::settle(&mut h).unwrap();
+    h.state_mut().rollout.stream_addr = viewer.addr.to_string();
+    h.get_by_label("Stream to Rerun").click();
+    h.step();
+    headless::settle(&mut h).unwrap();
+    assert!(h.state().rollout.streaming(), "connected");
+    // What was there before streaming began arrives, and so does every step after.
+    h.state_mut().rollout.seek(8);
+    headless::settle(&mut h).unwrap();
+    let got = viewer.entities(|e| e.get("distance").is_some_and(|d| d.steps.contains(&7)));
+    for t in 0..=8 {
+        assert!(
+            got["observation"].steps.contains(&t),
+            "observation {t}: {:?}",
+            got["observation"].steps
+        );
+    }
+    assert!(got["instruction"].texts[0].contains("policy: agent"));
+    // Nothing listens on this port: a message in the window, and the rollout goes on.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    h.get_by_label("Stream to Rerun").click();
+    h.step();
+    h.state_mut().rollout.stream_addr = format!("127.0.0.1:{port}");
+    h.step();
+    h.get_by_label("Stream to Rerun").click();
+    h.step();
+    headless::settle(&mut h).unwrap();
+    assert!(!h.state().rollout.streaming());
+    h.get_by_label(&format!(
+        "Stream to Rerun: no Rerun viewer at 127.0.0.1:{port} (start one with `rerun`, or give another address): Connection refused (os error 111)"
+    ));
+    h.state_mut().rollout.seek(10);
+    headless::settle(&mut h).unwrap();
+    assert!(h.state().rollout.record().unwrap().steps.len() >= 10);
 }

@@ -1,15 +1,15 @@
 //! `groot rollout`, the rollout session behind it and the panel, and the Rerun recordings:
 //! what a recording holds is read back with the rerun crate.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use groot::session::{Blend, Instruction, Session, Setup, mean_blend, mixture_sample};
 use groot_core::env::tabletop::tasks::Family;
 use groot_core::model::Agent;
-use rerun::external::re_log_encoding::DecoderApp;
-use rerun::log::{Chunk, LogMsg};
+
+mod common;
+use common::{read_rrd, viewer};
 
 fn groot() -> Command {
     Command::new(env!("CARGO_BIN_EXE_groot"))
@@ -28,54 +28,6 @@ fn run_ok(command: &mut Command) -> String {
 
 fn demo_run() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo/run")
-}
-
-/// Per entity: the chunks' rows on the step timeline (static rows under -1), and the
-/// scalar values logged, in step order.
-#[derive(Default, Debug)]
-struct Entity {
-    steps: Vec<i64>,
-    scalars: Vec<f64>,
-    texts: Vec<String>,
-}
-
-fn read_rrd(path: &Path) -> BTreeMap<String, Entity> {
-    let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
-    let mut entities: BTreeMap<String, Entity> = BTreeMap::new();
-    for msg in DecoderApp::decode_lazy(file) {
-        let LogMsg::ArrowMsg(_, arrow) = msg.unwrap() else {
-            continue;
-        };
-        let chunk = Chunk::from_arrow_msg(&arrow).unwrap();
-        let name = chunk
-            .entity_path()
-            .to_string()
-            .trim_start_matches('/')
-            .to_string();
-        if name.starts_with("__") {
-            continue;
-        }
-        let entity = entities.entry(name).or_default();
-        let steps: Vec<i64> = match chunk.timelines().get(&"step".into()) {
-            Some(column) => column.times_raw().to_vec(),
-            None => vec![-1; chunk.num_rows()],
-        };
-        entity.steps.extend(&steps);
-        for d in chunk.component_descriptors() {
-            let id = d.component.as_str();
-            if id.ends_with(":scalars") {
-                for s in chunk.iter_slices::<f64>(d.component) {
-                    entity.scalars.extend_from_slice(s);
-                }
-            }
-            if id.ends_with(":text") {
-                for s in chunk.iter_slices::<String>(d.component) {
-                    entity.texts.extend(s.iter().map(|t| t.to_string()));
-                }
-            }
-        }
-    }
-    entities
 }
 
 #[test]
@@ -349,6 +301,94 @@ fn blends_and_mixture_samples_come_from_the_two_latents() {
         mixture_sample(&a, &b, 0.25, 7)
     );
     assert!((0..50).all(|seed| near(&mixture_sample(&a, &b, 0.0, seed), &a)));
+}
+
+#[test]
+fn rollout_connect_streams_every_step_to_a_running_viewer() {
+    let viewer = viewer();
+    let gif = tempfile::tempdir().unwrap();
+    let out = run_ok(groot().args([
+        "rollout",
+        "--policy",
+        "oracle",
+        "--family",
+        "separate",
+        "--seed",
+        "2",
+        "--connect",
+        &viewer.addr.to_string(),
+        "--gif",
+        &gif.path().join("a.gif").display().to_string(),
+    ]));
+    let steps: usize = out
+        .split(" after ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let got = viewer.entities(|e| e.get("distance").is_some_and(|d| d.steps.len() >= steps));
+    assert_eq!(
+        got["observation"].steps,
+        (0..=steps as i64).collect::<Vec<_>>()
+    );
+    assert_eq!(got["distance"].steps, (0..steps as i64).collect::<Vec<_>>());
+    assert_eq!(got["action/x"].scalars.len(), steps);
+    assert_eq!(
+        *got["success"].scalars.last().unwrap(),
+        1.0,
+        "the oracle solves it: {out}"
+    );
+    assert!(got["instruction"].texts[0].contains("policy: oracle"));
+    // The file export of the same episode has the same entities.
+    let file = gif.path().join("a.rrd");
+    run_ok(groot().args([
+        "rollout",
+        "--policy",
+        "oracle",
+        "--family",
+        "separate",
+        "--seed",
+        "2",
+        "--rrd",
+        &file.display().to_string(),
+    ]));
+    let written = read_rrd(&file);
+    assert_eq!(
+        written.keys().collect::<Vec<_>>(),
+        got.keys().collect::<Vec<_>>()
+    );
+    assert_eq!(written["distance"].scalars, got["distance"].scalars);
+}
+
+#[test]
+fn an_unreachable_viewer_is_a_one_line_error_at_once() {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let start = std::time::Instant::now();
+    let out = groot()
+        .args([
+            "rollout",
+            "--policy",
+            "oracle",
+            "--connect",
+            &format!("127.0.0.1:{port}"),
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--connect") && err.contains("no Rerun viewer at 127.0.0.1"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(start.elapsed().as_secs() < 10);
 }
 
 #[test]

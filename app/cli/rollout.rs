@@ -8,6 +8,7 @@ use groot_core::env::tabletop::tasks::Family;
 use groot_core::model::Agent;
 
 use crate::session::{Instruction, Session, Setup};
+use crate::stream::{Stream, Update};
 use crate::{clip, rrd, video};
 
 #[derive(Args, Debug)]
@@ -39,6 +40,10 @@ pub struct RolloutArgs {
     /// Write a GIF here.
     #[arg(long)]
     gif: Option<PathBuf>,
+    /// Stream every step, as it is computed, to a running Rerun viewer (`rerun`) at this
+    /// address (default 127.0.0.1:9876).
+    #[arg(long, num_args = 0..=1, default_missing_value = crate::stream::DEFAULT_ADDR, value_name = "ADDR")]
+    connect: Option<String>,
     /// Enlarge the GIF's frames this many times.
     #[arg(long, default_value_t = 4)]
     scale: u32,
@@ -52,8 +57,8 @@ enum PolicyArg {
 
 pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
     anyhow::ensure!(
-        args.rrd.is_some() || args.gif.is_some(),
-        "nothing to write: give --rrd and/or --gif"
+        args.rrd.is_some() || args.gif.is_some() || args.connect.is_some(),
+        "nothing to write: give --rrd, --gif and/or --connect"
     );
     anyhow::ensure!((1..=16).contains(&args.scale), "--scale must be 1 to 16");
     let family = Family::from_name(&args.family).map_err(|e| anyhow::anyhow!("--family: {e}"))?;
@@ -77,8 +82,29 @@ pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
         instruction,
         oracle,
     };
+    let stream = match &args.connect {
+        Some(addr) => Some(Stream::connect(addr).map_err(|e| anyhow::anyhow!("--connect: {e:#}"))?),
+        None => None,
+    };
     let mut session = Session::start(agent.as_ref(), &setup)?;
-    session.run(|_| true)?;
+    if let Some(stream) = &stream {
+        stream.send(Update::Record(Box::new(session.record().clone())));
+    }
+    while let Some(step) = session.step()? {
+        let step = step.clone();
+        if let Some(stream) = &stream {
+            let r = session.record();
+            let (frame, state) = (r.frames.last(), r.states.last());
+            let (frame, state) = (
+                frame.expect("a frame per step"),
+                state.expect("a state per step"),
+            );
+            stream.send(Update::Step(frame.clone(), state.clone(), step, r.done));
+        }
+    }
+    if let Some(stream) = stream {
+        stream.finish();
+    }
     let record = session.record();
     if let Some(path) = &args.rrd {
         rrd::write(record, path)?;

@@ -21,6 +21,7 @@ use super::rollout_views::{
 use super::runner::{Command, Event, Runner};
 use super::{Action, Checkpoint, Shared};
 use crate::session::{Blend, Instruction, Record, Setup, Steer};
+use crate::stream::{DEFAULT_ADDR, Stream, Update};
 use crate::video::Video;
 use crate::{clip, rrd};
 
@@ -105,6 +106,11 @@ pub struct RolloutPanel {
     /// Where "Export to Rerun" writes (empty: a name from the family and seed).
     pub export_path: String,
     export: Option<Job<PathBuf>>,
+    /// Where "Stream to Rerun" connects (a running `rerun` viewer).
+    pub stream_addr: String,
+    /// The viewer every step is streamed to, while streaming.
+    stream: Option<Stream>,
+    connecting: Option<Job<Stream>>,
     repaint: Option<egui::Context>,
     agent: Option<Agent>,
     acting: Option<Arc<Checkpoint>>,
@@ -140,6 +146,9 @@ impl Default for RolloutPanel {
             heat: Default::default(),
             export_path: String::new(),
             export: None,
+            stream_addr: DEFAULT_ADDR.into(),
+            stream: None,
+            connecting: None,
             repaint: None,
             agent: None,
             acting: None,
@@ -155,7 +164,7 @@ impl RolloutPanel {
                 None => self.error.is_none(),
                 Some(r) => !r.done && r.steps.len() < self.requested,
             };
-        stepping || self.steering || self.export.is_some()
+        stepping || self.steering || self.export.is_some() || self.connecting.is_some()
     }
 
     /// The rollout so far.
@@ -271,6 +280,49 @@ impl RolloutPanel {
         self.error = None;
     }
 
+    /// Whether every step goes to a Rerun viewer as it is computed.
+    pub fn streaming(&self) -> bool {
+        self.stream.is_some()
+    }
+
+    /// Starts streaming to the viewer at `stream_addr` (on a worker: connecting may take
+    /// a moment), or stops.
+    pub fn set_streaming(&mut self, on: bool) {
+        if !on {
+            self.stream = None;
+            self.connecting = None;
+            return;
+        }
+        if self.stream.is_some() || self.connecting.is_some() {
+            return;
+        }
+        let addr = self.stream_addr.clone();
+        self.connecting = Some(Job::spawn(
+            "connect to Rerun",
+            self.repaint.clone(),
+            move |w| {
+                w.stage(&format!("connecting to {addr}"), 0);
+                Stream::connect(&addr)
+            },
+        ));
+    }
+
+    /// Passes what the runner did on to the viewer being streamed to.
+    fn forward(&self, event: &Event) {
+        let Some(stream) = &self.stream else { return };
+        match event {
+            Event::Started(record) => stream.send(Update::Record(record.clone())),
+            Event::Step(frame, state, step, done) => stream.send(Update::Step(
+                frame.clone(),
+                state.clone(),
+                step.clone(),
+                *done,
+            )),
+            Event::Steered(steer) => stream.send(Update::Steered(steer.clone())),
+            Event::Failed(_) | Event::SteerFailed(_) => {}
+        }
+    }
+
     /// The latest steer, once: for the explorer to mark where z went.
     pub fn take_steered(&mut self) -> Option<Steer> {
         self.steered.take()
@@ -311,7 +363,9 @@ impl RolloutPanel {
     /// Takes what worker threads finished (every frame, whichever panel is shown).
     pub fn poll(&mut self) {
         let Some(runner) = &self.runner else { return };
-        for event in runner.events.try_iter() {
+        let events: Vec<Event> = runner.events.try_iter().collect();
+        for event in events {
+            self.forward(&event);
             match event {
                 Event::Started(record) => self.record = Some(*record),
                 Event::Step(frame, state, step, done) => {
@@ -340,6 +394,24 @@ impl RolloutPanel {
                     self.error = Some(e);
                     self.steering = false;
                 }
+            }
+        }
+        if let Some(job) = &mut self.connecting
+            && let Some(result) = job.poll()
+        {
+            self.connecting = None;
+            match result {
+                Ok(stream) => {
+                    if let Some(r) = &self.record {
+                        stream.send(Update::Record(Box::new(r.clone())));
+                    }
+                    self.error = Some(format!(
+                        "streaming every step to the Rerun viewer at {}",
+                        stream.addr
+                    ));
+                    self.stream = Some(stream);
+                }
+                Err(e) => self.error = Some(format!("Stream to Rerun: {e:#}")),
             }
         }
         if let Some(job) = &mut self.export
@@ -603,6 +675,23 @@ impl RolloutPanel {
     }
 
     fn export_ui(&mut self, ui: &mut egui::Ui) {
+        if let Some(job) = &self.connecting
+            && progress_ui(ui, job)
+        {
+            self.connecting = None;
+        }
+        let mut on = self.stream.is_some() || self.connecting.is_some();
+        if ui
+            .checkbox(&mut on, "Stream to Rerun")
+            .on_hover_text("send every step, as it is computed, to a running Rerun viewer (`rerun`) at this address")
+            .changed()
+        {
+            self.set_streaming(on);
+        }
+        ui.add_enabled(
+            self.stream.is_none(),
+            egui::TextEdit::singleline(&mut self.stream_addr).desired_width(120.0),
+        );
         if let Some(job) = &self.export {
             if progress_ui(ui, job) {
                 self.export = None;

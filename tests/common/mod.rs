@@ -1,0 +1,126 @@
+//! What the rollout and inspector tests share: reading Rerun recordings, and an in-process
+//! Rerun gRPC server to stream to.
+#![allow(dead_code)]
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use rerun::external::re_log_encoding::DecoderApp;
+use rerun::log::{Chunk, LogMsg};
+
+/// Per entity: the chunks' rows on the step timeline (static rows under -1), and the
+/// scalar values logged, in step order.
+#[derive(Default, Debug)]
+pub struct Entity {
+    pub steps: Vec<i64>,
+    pub scalars: Vec<f64>,
+    pub texts: Vec<String>,
+}
+
+pub fn read_rrd(path: &Path) -> BTreeMap<String, Entity> {
+    let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
+    let mut entities: BTreeMap<String, Entity> = BTreeMap::new();
+    for msg in DecoderApp::decode_lazy(file) {
+        add(&mut entities, msg.unwrap());
+    }
+    entities
+}
+
+/// Adds what one message logs to `entities`.
+fn add(entities: &mut BTreeMap<String, Entity>, msg: LogMsg) {
+    let LogMsg::ArrowMsg(_, arrow) = msg else {
+        return;
+    };
+    let chunk = Chunk::from_arrow_msg(&arrow).unwrap();
+    let name = chunk
+        .entity_path()
+        .to_string()
+        .trim_start_matches('/')
+        .to_string();
+    if name.starts_with("__") {
+        return;
+    }
+    let entity = entities.entry(name).or_default();
+    let steps: Vec<i64> = match chunk.timelines().get(&"step".into()) {
+        Some(column) => column.times_raw().to_vec(),
+        None => vec![-1; chunk.num_rows()],
+    };
+    entity.steps.extend(&steps);
+    for d in chunk.component_descriptors() {
+        let id = d.component.as_str();
+        if id.ends_with(":scalars") {
+            for s in chunk.iter_slices::<f64>(d.component) {
+                entity.scalars.extend_from_slice(s);
+            }
+        }
+        if id.ends_with(":text") {
+            for s in chunk.iter_slices::<String>(d.component) {
+                entity.texts.extend(s.iter().map(|t| t.to_string()));
+            }
+        }
+    }
+}
+
+/// A Rerun gRPC server on a free loopback port, in this process: what the `rerun` viewer
+/// runs to receive streams. Keep the runtime and handle alive while it is used.
+pub struct Viewer {
+    pub addr: std::net::SocketAddr,
+    received: re_log_channel::LogReceiver,
+    _handle: re_grpc_server::MessageProxyHandle,
+    _runtime: tokio::runtime::Runtime,
+}
+
+pub fn viewer() -> Viewer {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let addr: std::net::SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    let (received, handle) = runtime.block_on(async {
+        re_grpc_server::spawn_with_recv(
+            addr,
+            re_grpc_server::ServerOptions::default(),
+            re_grpc_server::shutdown::never(),
+        )
+    });
+    let start = std::time::Instant::now();
+    while std::net::TcpStream::connect(addr).is_err() {
+        assert!(start.elapsed().as_secs() < 10, "the server never listened");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    Viewer {
+        addr,
+        received,
+        _handle: handle,
+        _runtime: runtime,
+    }
+}
+
+impl Viewer {
+    /// What has arrived, waiting until `enough` says it is all there (or 20 s pass).
+    pub fn entities(
+        &self,
+        enough: impl Fn(&BTreeMap<String, Entity>) -> bool,
+    ) -> BTreeMap<String, Entity> {
+        let mut entities = BTreeMap::new();
+        let start = std::time::Instant::now();
+        while !enough(&entities) && start.elapsed().as_secs() < 20 {
+            let Ok(msg) = self
+                .received
+                .recv_timeout(std::time::Duration::from_millis(200))
+            else {
+                continue;
+            };
+            if let Some(re_log_channel::DataSourceMessage::LogMsg(msg)) = msg.data() {
+                add(&mut entities, msg.clone());
+            }
+        }
+        entities
+    }
+}
