@@ -1,4 +1,5 @@
-//! Clips a person can watch: an episode's frames, enlarged, with the instruction below.
+//! Clips a person can watch: an episode's frames, enlarged, with the instruction below (and
+//! a rollout's reference video beside its frames).
 
 use crate::session::Record;
 use crate::text;
@@ -81,9 +82,21 @@ pub fn rollout_frames(record: &Record, scale: u32) -> anyhow::Result<Vec<RgbImag
         h.tabletop.height * scale,
     )?;
     let caption_size = (width as f32 / 18.0).clamp(10.0, 18.0);
+    let blocks = h.tabletop.block_set.blocks();
+    let mut beside = Renderer::new(blocks, width, h.tabletop.height * scale)?;
     let frames = (0..record.frames.len())
         .map(|t| {
-            let picture = record.picture(t, &mut renderer, true).to_image();
+            let mut picture = record.picture(t, &mut renderer, true).to_image();
+            if let Some(reference) = &h.reference {
+                let frame = reference.picture(t, &mut beside, blocks).to_image();
+                let frame = imageops::resize(
+                    &frame,
+                    width,
+                    picture.height(),
+                    imageops::FilterType::Nearest,
+                );
+                picture = side_by_side(&picture, &frame);
+            }
             let status = match t.checked_sub(1).and_then(|s| record.steps.get(s)) {
                 Some(s) => format!(
                     "{} | step {t}/{} | {:.3} m to goal{}",
@@ -136,6 +149,19 @@ fn pad_to_tallest(frames: Vec<RgbImage>) -> Vec<RgbImage> {
 }
 
 /// `top` above `bottom`, both the same width.
+/// `left` and `right` (of one height) in one picture, a 4-pixel dark gap between them.
+fn side_by_side(left: &RgbImage, right: &RgbImage) -> RgbImage {
+    const GAP: u32 = 4;
+    let mut out = RgbImage::from_pixel(
+        left.width() + GAP + right.width(),
+        left.height().max(right.height()),
+        image::Rgb([20, 20, 20]),
+    );
+    imageops::replace(&mut out, left, 0, 0);
+    imageops::replace(&mut out, right, i64::from(left.width() + GAP), 0);
+    out
+}
+
 fn stack(top: &RgbImage, bottom: &RgbImage) -> RgbImage {
     let mut out = RgbImage::new(top.width(), top.height() + bottom.height());
     imageops::replace(&mut out, top, 0, 0);

@@ -64,7 +64,8 @@ pub fn log_observation(
     log_step(rec, record, t)
 }
 
-/// Observation `t`'s frame, and the steer that starts at it.
+/// Observation `t`'s frame, the reference video's frame beside it (when the agent was
+/// shown one), and the steer that starts at it.
 pub fn log_frame(rec: &rerun::RecordingStream, record: &Record, t: usize) -> anyhow::Result<()> {
     rec.set_time_sequence(TIMELINE, t as i64);
     let frame = &record.frames[t];
@@ -72,6 +73,13 @@ pub fn log_frame(rec: &rerun::RecordingStream, record: &Record, t: usize) -> any
         "observation",
         &rerun::Image::from_rgb24(frame.rgb.clone(), [frame.width, frame.height]),
     )?;
+    if let Some(reference) = &record.header.reference {
+        let frame = &reference.frames[reference.index_at(t)];
+        rec.log(
+            "reference",
+            &rerun::Image::from_rgb24(frame.rgb.clone(), [frame.width, frame.height]),
+        )?;
+    }
     if let Some(steer) = record.steers.iter().find(|s| s.from == t) {
         rec.log("steer", &rerun::TextLog::new(steer.said.as_str()))?;
         rec.log("z/steered", &rerun::BarChart::new(steer.z.as_slice()))?;

@@ -3,6 +3,7 @@
 //! step recorded. The inspector's rollout panel and `groot rollout` both drive this.
 
 use anyhow::Context;
+use groot_core::env::tabletop::blocks::Block;
 use groot_core::env::tabletop::oracle::{Oracle, OracleConfig};
 use groot_core::env::tabletop::physics::SimState;
 use groot_core::env::tabletop::render::Renderer;
@@ -10,7 +11,7 @@ use groot_core::env::tabletop::scene::Scene;
 use groot_core::env::tabletop::tasks::{Family, Objective, Task};
 use groot_core::env::tabletop::{Tabletop, TabletopConfig, TabletopState, TaskSpec};
 use groot_core::env::{Environment, Frame};
-use groot_core::eval::{eval_seed, reference_video};
+use groot_core::eval::{eval_seed, reference_demonstration};
 use groot_core::model::Agent;
 use groot_core::model::action::{AXES, Bins};
 use groot_core::model::agent::Latent;
@@ -85,6 +86,40 @@ pub struct Header {
     pub start_distance: f32,
     /// The action binning (for drawing the distribution).
     pub bins: Bins,
+    /// The reference video the agent was shown, when its instruction is one.
+    pub reference: Option<Reference>,
+}
+
+/// A reference video as the rollout shows it beside its own frames.
+#[derive(Clone, Debug)]
+pub struct Reference {
+    /// Its frames, as the agent saw them.
+    pub frames: Vec<Frame>,
+    /// Its task and the state of every frame, when known (an oracle demonstration), to
+    /// redraw it large with its own goal region.
+    pub staged: Option<(Task, Vec<SimState>)>,
+}
+
+impl Reference {
+    /// The reference frame shown beside rollout observation `t`: the same step, held at
+    /// its last frame once the reference has ended.
+    pub fn index_at(&self, t: usize) -> usize {
+        t.min(self.frames.len() - 1)
+    }
+
+    /// Reference frame [`Self::index_at`]`(t)`, redrawn by `renderer` (for `blocks`) with
+    /// its task's goal region when it is staged, else as the agent saw it.
+    pub fn picture(&self, t: usize, renderer: &mut Renderer, blocks: &[Block]) -> Frame {
+        let k = self.index_at(t);
+        let Some((task, states)) = &self.staged else {
+            return self.frames[k].clone();
+        };
+        let (now, start) = (
+            Scene::new(blocks, &states[k]),
+            Scene::new(blocks, &states[0]),
+        );
+        renderer.render_annotated(&now, &task.region(&now, &start))
+    }
 }
 
 /// A change of the agent's latent in the middle of an episode: from observation `from` on
@@ -212,21 +247,21 @@ impl Session {
         let mut env = Tabletop::new(tabletop.clone())?;
         let seed = eval_seed(setup.seed, setup.family, 0);
         let first = env.reset(seed, TaskSpec::Family(setup.family))?;
-        let (policy, instruction, z, bins) = match (setup.oracle, agent) {
+        let (policy, instruction, z, bins, reference) = match (setup.oracle, agent) {
             (true, agent) => {
                 let bins = agent.map_or(ORACLE_BINS, |a| Bins::of(a.config()));
                 let oracle = Oracle::new(OracleConfig::default(), mix(seed));
                 let said = format!("oracle, acting on the task itself: {}", env.instruction());
-                (Policy::Oracle(oracle), said, None, bins)
+                (Policy::Oracle(oracle), said, None, bins, None)
             }
             (false, None) => anyhow::bail!("the agent needs a checkpoint (or use the oracle)"),
             (false, Some(agent)) => {
-                let (said, latent) = encode(agent, &env, &setup.instruction, seed)?;
+                let (said, latent, reference) = encode(agent, &env, &setup.instruction, seed)?;
                 let bins = Bins::of(agent.config());
                 let mut agent = Box::new(agent.clone());
                 agent.reset(&latent.mu)?;
                 let z = Some((latent.mu, latent.log_var));
-                (Policy::Agent(agent), said, z, bins)
+                (Policy::Agent(agent), said, z, bins, reference)
             }
         };
         let header = Header {
@@ -241,6 +276,7 @@ impl Session {
             start: env.save().start,
             start_distance: env.distance_to_goal(),
             bins,
+            reference,
         };
         let record = Record {
             header,
@@ -276,7 +312,7 @@ impl Session {
             "the blend {} is outside 0..=1",
             blend.alpha
         );
-        let (towards, b) = encode(agent, &self.env, &blend.towards, self.seed)?;
+        let (towards, b, _) = encode(agent, &self.env, &blend.towards, self.seed)?;
         let (mu, log_var) = self.record.header.z.clone().expect("an agent acts on z");
         let a = Latent { mu, log_var };
         let z = match blend.sample {
@@ -350,31 +386,41 @@ impl Session {
     }
 }
 
-/// The instruction in words, and its latent.
+/// The instruction in words, its latent, and the reference video when it is one.
 fn encode(
     agent: &Agent,
     env: &Tabletop,
     instruction: &Instruction,
     seed: u64,
-) -> anyhow::Result<(String, groot_core::model::agent::Latent)> {
+) -> anyhow::Result<(String, Latent, Option<Reference>)> {
     Ok(match instruction {
         Instruction::TaskSentence => {
             let text = env.instruction();
-            (format!("text: {text}"), agent.encode_text(text)?)
+            (format!("text: {text}"), agent.encode_text(text)?, None)
         }
-        Instruction::Text(text) => (format!("text: {text}"), agent.encode_text(text)?),
-        Instruction::Video(video) => (
-            format!("video: {} ({} frames)", video.name, video.frames.len()),
-            agent
+        Instruction::Text(text) => (format!("text: {text}"), agent.encode_text(text)?, None),
+        Instruction::Video(video) => {
+            let latent = agent
                 .encode_video(&video.frames)
-                .with_context(|| format!("encoding {}", video.name))?,
-        ),
+                .with_context(|| format!("encoding {}", video.name))?;
+            let said = format!("video: {} ({} frames)", video.name, video.frames.len());
+            let reference = Reference {
+                frames: video.frames.clone(),
+                staged: None,
+            };
+            (said, latent, Some(reference))
+        }
         Instruction::Demonstration => {
-            let mut reference = Tabletop::new(env.config().clone())?;
-            let frames =
-                reference_video(&mut reference, TaskSpec::Exact(env.task().clone()), seed)?;
-            let said = format!("video: oracle demonstration ({} frames)", frames.len());
-            (said, agent.encode_video(&frames)?)
+            let mut stage = Tabletop::new(env.config().clone())?;
+            let demo =
+                reference_demonstration(&mut stage, TaskSpec::Exact(env.task().clone()), seed)?;
+            let said = format!("video: oracle demonstration ({} frames)", demo.frames.len());
+            let latent = agent.encode_video(&demo.frames)?;
+            let reference = Reference {
+                frames: demo.frames,
+                staged: Some((demo.task, demo.states)),
+            };
+            (said, latent, Some(reference))
         }
     })
 }

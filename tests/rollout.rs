@@ -392,6 +392,56 @@ fn an_unreachable_viewer_is_a_one_line_error_at_once() {
 }
 
 #[test]
+fn a_demonstration_is_kept_as_the_reference_beside_the_rollout_with_its_goal() {
+    let agent = Agent::load(&demo_run()).unwrap();
+    let mut session =
+        Session::start(Some(&agent), &setup(Instruction::Demonstration, false)).unwrap();
+    session.run(|r| r.steps.len() < 80).unwrap();
+    let r = session.record();
+    let reference = r
+        .header
+        .reference
+        .as_ref()
+        .expect("a video instruction has a reference");
+    let n = reference.frames.len();
+    assert!(r.header.instruction.contains(&format!("({n} frames)")));
+    let (task, states) = reference
+        .staged
+        .as_ref()
+        .expect("a demonstration is staged");
+    assert_eq!(states.len(), n);
+    assert_eq!(task.family(), r.header.family);
+    assert_eq!(
+        (reference.index_at(3), reference.index_at(n + 50)),
+        (3, n - 1)
+    );
+    // Its picture is the demonstration's own frame redrawn, with its goal region.
+    let blocks = r.header.tabletop.block_set.blocks();
+    let size = reference.frames[0].width;
+    let mut renderer =
+        groot_core::env::tabletop::render::Renderer::new(blocks, size, size).unwrap();
+    let plain = renderer.render(&groot_core::env::tabletop::scene::Scene::new(
+        blocks, &states[3],
+    ));
+    assert_eq!(plain, reference.frames[3], "the states are the frames'");
+    assert_ne!(
+        reference.picture(3, &mut renderer, blocks),
+        plain,
+        "the goal region is drawn"
+    );
+    // The GIF shows the reference beside every frame, and the recording logs it.
+    let frames = groot::clip::rollout_frames(r, 2).unwrap();
+    assert_eq!(frames[0].width(), 2 * 2 * size + 4);
+    let dir = tempfile::tempdir().unwrap();
+    groot::rrd::write(r, &dir.path().join("r.rrd")).unwrap();
+    let logged = read_rrd(&dir.path().join("r.rrd"));
+    assert_eq!(logged["reference"].steps.len(), r.frames.len());
+    // Text instructions have none.
+    let text = Session::start(Some(&agent), &setup(Instruction::TaskSentence, false)).unwrap();
+    assert!(text.record().header.reference.is_none());
+}
+
+#[test]
 fn the_oracle_needs_no_checkpoint_and_its_distribution_is_one_hot_at_its_action() {
     let mut session = Session::start(None, &setup(Instruction::TaskSentence, true)).unwrap();
     session.run(|_| true).unwrap();

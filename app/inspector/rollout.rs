@@ -27,6 +27,8 @@ use crate::{clip, rrd};
 
 /// Side of the large frame, pixels.
 const PICTURE: u32 = 512;
+/// Side of the reference video's frame beside it, pixels.
+const REFERENCE: u32 = 256;
 /// Steps the runner computes ahead of the cursor while playing.
 const LOOKAHEAD: usize = 8;
 
@@ -102,6 +104,8 @@ pub struct RolloutPanel {
     generation: u64,
     renderer: Option<Renderer>,
     picture: CachedTexture<(u64, usize, bool)>,
+    reference_renderer: Option<Renderer>,
+    reference_picture: CachedTexture<(u64, usize)>,
     heat: [CachedTexture<(u64, usize)>; 2],
     /// Where "Export to Rerun" writes (empty: a name from the family and seed).
     pub export_path: String,
@@ -143,6 +147,8 @@ impl Default for RolloutPanel {
             generation: 0,
             renderer: None,
             picture: CachedTexture::default(),
+            reference_renderer: None,
+            reference_picture: CachedTexture::default(),
             heat: Default::default(),
             export_path: String::new(),
             export: None,
@@ -736,6 +742,13 @@ impl RolloutPanel {
         self.clamp_cursor();
         ui.horizontal_top(|ui| {
             ui.vertical(|ui| self.picture(ui));
+            if self
+                .record
+                .as_ref()
+                .is_some_and(|r| r.header.reference.is_some())
+            {
+                ui.vertical(|ui| self.reference(ui));
+            }
             ui.vertical(|ui| {
                 for axis in 0..2 {
                     self.heat_map(ui, axis);
@@ -767,6 +780,36 @@ impl RolloutPanel {
         let side = (ui.available_height() - 70.0).clamp(200.0, PICTURE as f32);
         ui.image((texture.id(), Vec2::splat(side)));
         caption(ui, record, t);
+    }
+
+    /// The reference video beside the rollout, at the same step (held at its last frame),
+    /// with its own task's goal region when it is an oracle demonstration.
+    fn reference(&mut self, ui: &mut egui::Ui) {
+        let record = self.record.as_ref().expect("checked by show");
+        let reference = record.header.reference.as_ref().expect("checked by body");
+        let t = self.shown();
+        let blocks = record.header.tabletop.block_set.blocks();
+        let renderer = self.reference_renderer.get_or_insert_with(|| {
+            Renderer::new(blocks, REFERENCE, REFERENCE).expect("a valid size")
+        });
+        let key = (self.generation, reference.index_at(t));
+        let texture = self
+            .reference_picture
+            .get(ui.ctx(), "reference frame", &key, || {
+                color_image(&reference.picture(t, renderer, blocks))
+            });
+        ui.image((texture.id(), Vec2::splat(REFERENCE as f32)));
+        ui.label(egui::RichText::new("reference").strong());
+        ui.label(format!(
+            "frame {}/{}{}",
+            reference.index_at(t),
+            reference.frames.len() - 1,
+            if reference.staged.is_some() {
+                ", its goal drawn"
+            } else {
+                ""
+            }
+        ));
     }
 
     fn heat_map(&mut self, ui: &mut egui::Ui, axis: usize) {

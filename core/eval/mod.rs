@@ -16,7 +16,9 @@ use crate::model::agent::Latent;
 use crate::seed::derive;
 use rayon::prelude::*;
 
-pub use references::{Curated, References, reference_video};
+pub use references::{
+    Curated, Demonstration, References, reference_demonstration, reference_video,
+};
 pub use rollout::{Rollout, Step, rollout, rollout_lanes};
 
 /// Most episodes that step together in one batched policy forward.

@@ -31,7 +31,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::tabletop::blocks::BlockSet;
 use crate::env::tabletop::oracle::{Oracle, OracleConfig};
-use crate::env::tabletop::physics::Physics;
+use crate::env::tabletop::physics::{Physics, SimState};
 use crate::env::tabletop::reset::sample_layout;
 use crate::env::tabletop::scene::Scene;
 use crate::env::tabletop::tasks::{Family, Objective, Separate, Task};
@@ -112,6 +112,8 @@ fn touches_group(task: &Separate, scene: &Scene) -> bool {
 pub struct Demonstration {
     /// Every frame, the first layout's included.
     pub frames: Vec<Frame>,
+    /// The simulator state of every frame (the first is the start).
+    pub states: Vec<SimState>,
     /// The task demonstrated.
     pub task: Task,
     /// Whether the oracle solved it within the step limit.
@@ -188,10 +190,12 @@ fn demonstrate_plainly(
 fn demonstrate(env: &mut Tabletop, first: Frame, seed: u64) -> Demonstration {
     let start = env.save();
     let mut frames = vec![first];
+    let mut states = vec![start.sim.clone()];
     let mut oracle = Oracle::new(OracleConfig::default(), seed);
     let success = loop {
         let transition = env.step(&oracle.act(env));
         frames.push(transition.observation);
+        states.push(env.save().sim);
         if transition.outcome.done {
             break transition.outcome.success;
         }
@@ -208,6 +212,7 @@ fn demonstrate(env: &mut Tabletop, first: Frame, seed: u64) -> Demonstration {
             .map(|b| moved(*b))
             .fold(0.0, f32::max),
         frames,
+        states,
         task,
         success,
     }
@@ -220,10 +225,19 @@ pub fn reference_video(
     spec: TaskSpec,
     seed: u64,
 ) -> anyhow::Result<Vec<Frame>> {
+    Ok(reference_demonstration(env, spec, seed)?.frames)
+}
+
+/// The demonstration [`reference_video`] shows, with its states and task.
+pub fn reference_demonstration(
+    env: &mut Tabletop,
+    spec: TaskSpec,
+    seed: u64,
+) -> anyhow::Result<Demonstration> {
     for attempt in 0..REFERENCE_ATTEMPTS {
         let layout = derive(seed, STREAM_REFERENCE, attempt);
         if let Some(demo) = demonstrate_plainly(env, &spec, layout, 0..DRAWS_PER_SEED) {
-            return Ok(demo.frames);
+            return Ok(demo);
         }
     }
     anyhow::bail!("the oracle could not demonstrate {spec:?} in {REFERENCE_ATTEMPTS} layouts")
