@@ -11,11 +11,12 @@ use std::sync::Arc;
 use egui::{Color32, TextureHandle, Vec2};
 use egui_plot::{Arrows, MarkerShape, Plot, PlotPoint, Points};
 use groot_core::data::Dataset;
+use groot_core::env::tabletop::tasks::Family;
 use groot_core::model::Agent;
 
 use super::job::{Job, progress_ui};
 use super::latent_map::{Embedding, MapPoint, NEIGHBOURS, embed, map, place, write_csv, write_png};
-use super::paint::{block_colour, color_image, family_colour, label_colour};
+use super::paint::{block_colour, color_image, family_colour, label_colour, ramp};
 use super::{Action, Shared};
 use crate::video::Video;
 
@@ -251,6 +252,8 @@ impl Explorer {
                         clips: old.clips.clone(),
                         perplexity,
                         tsne_seconds: seconds,
+                        retrieval: old.retrieval.clone(),
+                        alignment: old.alignment.clone(),
                     };
                     self.embedding = Some(Arc::new(e));
                     self.probes.clear();
@@ -615,6 +618,8 @@ impl Explorer {
             );
         }
         ui.separator();
+        alignment_view(ui, e);
+        ui.separator();
         let Some(i) = self.selected else {
             return;
         };
@@ -675,20 +680,86 @@ type Group = (String, Color32, bool, Vec<[f64; 2]>);
 fn legend(ui: &mut egui::Ui, groups: &[Group]) {
     ui.horizontal_wrapped(|ui| {
         for (name, colour, video, at) in groups {
-            let (rect, _) = ui.allocate_exact_size(egui::vec2(10.0, 10.0), egui::Sense::hover());
-            let c = rect.center();
-            if *video {
-                ui.painter().circle_filled(c, 4.0, *colour);
-            } else {
-                let r = 4.5;
-                let corners = [(0.0, -r), (r, 0.0), (0.0, r), (-r, 0.0)];
-                let points = corners.iter().map(|&(x, y)| c + egui::vec2(x, y)).collect();
-                ui.painter().add(egui::Shape::closed_line(
-                    points,
-                    egui::Stroke::new(1.5, *colour),
-                ));
-            }
-            ui.label(egui::RichText::new(format!("{name} ({})", at.len())).small());
+            // A swatch and its name wrap as one.
+            ui.horizontal(|ui| {
+                let (rect, _) =
+                    ui.allocate_exact_size(egui::vec2(10.0, 10.0), egui::Sense::hover());
+                let c = rect.center();
+                if *video {
+                    ui.painter().circle_filled(c, 4.0, *colour);
+                } else {
+                    let r = 4.5;
+                    let corners = [(0.0, -r), (r, 0.0), (0.0, r), (-r, 0.0)];
+                    let points = corners.iter().map(|&(x, y)| c + egui::vec2(x, y)).collect();
+                    ui.painter().add(egui::Shape::closed_line(
+                        points,
+                        egui::Stroke::new(1.5, *colour),
+                    ));
+                }
+                ui.label(egui::RichText::new(format!("{name} ({})", at.len())).small());
+            });
         }
     });
+}
+
+/// Whether video latents land among their own family's sentences: retrieval with chance
+/// beside it, the confusion of video families by nearest-sentence family, and per family
+/// the distance from a video to its own sentence against the other sentences.
+fn alignment_view(ui: &mut egui::Ui, e: &Embedding) {
+    let r = &e.retrieval;
+    ui.label(egui::RichText::new("Does a video land on its sentence?").strong());
+    ui.label(format!(
+        "nearest sentence of the video's family: {:.0}% (chance {:.0}%); its own sentence nearest {:.1}%, in the 5 nearest {:.1}% (chance {:.1}% / {:.1}%, {} sentences)",
+        100.0 * r.family_top1,
+        100.0 * r.family_chance,
+        100.0 * r.own_top1,
+        100.0 * r.own_top5,
+        100.0 * r.own_chance.0,
+        100.0 * r.own_chance.1,
+        r.sentences
+    ));
+    let a = &e.alignment;
+    egui::Grid::new("alignment")
+        .striped(true)
+        .spacing([6.0, 2.0])
+        .show(ui, |ui| {
+            ui.weak("video \\ nearest sentence");
+            for f in Family::ALL {
+                ui.weak(short(f));
+            }
+            ui.weak("own");
+            ui.weak("others");
+            ui.end_row();
+            for (v, f) in Family::ALL.iter().enumerate() {
+                ui.label(short(*f));
+                let total = a.confusion[v].iter().sum::<usize>().max(1) as f32;
+                for (s, &count) in a.confusion[v].iter().enumerate() {
+                    let share = count as f32 / total;
+                    let text = egui::RichText::new(format!("{count:>3}"))
+                        .monospace()
+                        .background_color(ramp(share).gamma_multiply(0.8))
+                        .color(if v == s {
+                            Color32::WHITE
+                        } else {
+                            Color32::LIGHT_GRAY
+                        });
+                    ui.label(text);
+                }
+                ui.monospace(format!("{:.2}", a.own_distance[v]));
+                ui.monospace(format!("{:.2}", a.other_distance[v]));
+                ui.end_row();
+            }
+        });
+    ui.weak("rows: videos by family; columns: the family of their nearest sentence in z; own / others: mean distance to the video's own sentence and to the other sentences");
+}
+
+/// A family's name in a few letters, for table headings.
+fn short(f: Family) -> &'static str {
+    match f {
+        Family::BlockToBlock => "b2b",
+        Family::BlockToAbsoluteLocation => "abs",
+        Family::BlockToRelativeLocation => "rel",
+        Family::BlockToBlockRelativeLocation => "b2b-rel",
+        Family::Separate => "sep",
+    }
 }

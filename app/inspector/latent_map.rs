@@ -7,6 +7,7 @@ use groot_core::data::Dataset;
 use groot_core::env::Frame;
 use groot_core::env::tabletop::blocks::Block;
 use groot_core::env::tabletop::tasks::{Family, Objective};
+use groot_core::latent::embed::{Alignment, Retrieval, alignment, retrieval};
 use groot_core::latent::{TsneOptions, embed_dataset, tsne};
 use groot_core::model::Agent;
 use groot_core::train::batch::Corpus;
@@ -47,6 +48,10 @@ pub struct Embedding {
     pub perplexity: f32,
     /// Seconds spent in t-SNE.
     pub tsne_seconds: f32,
+    /// Retrieval from each video to the sentences, in z.
+    pub retrieval: Retrieval,
+    /// The confusion of video families by nearest sentence, and own-against-other distances.
+    pub alignment: Alignment,
 }
 
 /// Embeds the first `n` episodes and maps them.
@@ -68,6 +73,7 @@ pub fn embed(
         w.abort_if_cancelled();
         w.tick();
     })?;
+    let (retrieval, alignment) = (retrieval(&latents), alignment(&latents));
     let points: Vec<MapPoint> = latents
         .into_iter()
         .map(|l| {
@@ -99,6 +105,8 @@ pub fn embed(
         clips,
         perplexity,
         tsne_seconds,
+        retrieval,
+        alignment,
     })
 }
 

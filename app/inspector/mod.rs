@@ -23,6 +23,7 @@ use groot_core::model::Agent;
 use groot_core::model::checkpoint::{Run, read_state};
 use groot_core::model::config::Config;
 use groot_core::train::run::{StepMetrics, read_metrics};
+use groot_core::train::validate::{ValidationLine, read_validation};
 
 use crate::video::{self, Source, Video};
 use job::Job;
@@ -39,6 +40,8 @@ pub struct Checkpoint {
     pub step: usize,
     /// metrics.jsonl, one entry per step.
     pub metrics: Vec<StepMetrics>,
+    /// validation.jsonl: held-out (and training-probe) scores every `val_every` steps.
+    pub validation: Vec<ValidationLine>,
 }
 
 impl Checkpoint {
@@ -54,6 +57,7 @@ impl Checkpoint {
             config: run.config,
             step,
             metrics,
+            validation: read_validation(dir),
         })
     }
 

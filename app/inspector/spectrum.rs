@@ -208,6 +208,8 @@ impl SpectrumPanel {
                 ui.separator();
             }
             self.curves(ui);
+            ui.separator();
+            self.validation(ui);
         });
     }
 
@@ -220,6 +222,29 @@ impl SpectrumPanel {
                 histogram(ui, s, lo, hi);
                 ui.label("BC (nats, summed over the segment) against KL");
                 scatter(ui, s);
+                ui.label("What z is worth: BC gain per action of the posterior over the prior's z and over another episode's, against R");
+                gain(ui, s);
+            }
+        });
+    }
+
+    /// Held-out BC per action under each z, against the training probe, as the runs logged
+    /// them (validation.jsonl), one plot per checkpoint.
+    fn validation(&self, ui: &mut egui::Ui) {
+        ui.strong("Held-out BC per action under each z (validation.jsonl; dashed: the same scores on training episodes)");
+        let runs: Vec<&Arc<Checkpoint>> = self
+            .checkpoints
+            .iter()
+            .filter(|c| !c.validation.is_empty())
+            .collect();
+        if runs.is_empty() {
+            ui.weak("no validation.jsonl in the open runs");
+            return;
+        }
+        ui.columns(runs.len(), |columns| {
+            for (ui, c) in columns.iter_mut().zip(&runs) {
+                ui.label(c.label());
+                validation_plot(ui, c);
             }
         });
     }
@@ -423,6 +448,81 @@ fn scatter(ui: &mut egui::Ui, s: &Scores) {
                         .color(label_colour(labeled))
                         .radius(2.5),
                 );
+            }
+        });
+}
+
+/// Per segment: (BC under the prior's z - BC under the posterior) / steps and the same
+/// against a shuffled posterior, at the segment's R.
+fn gain(ui: &mut egui::Ui, s: &Scores) {
+    Plot::new(format!("gain {}", s.label))
+        .height(180.0)
+        .legend(Legend::default())
+        .x_axis_label("R")
+        .y_axis_label("nats per action")
+        .allow_scroll(false)
+        .show(ui, |plot| {
+            let per_action =
+                |p: &SegmentPoint, other: f32| f64::from((other - p.bc) / p.len.max(1) as f32);
+            let over_prior: Vec<[f64; 2]> = s
+                .points
+                .iter()
+                .map(|p| [f64::from(p.r), per_action(p, p.bc_prior)])
+                .collect();
+            let over_shuffled: Vec<[f64; 2]> = s
+                .points
+                .iter()
+                .map(|p| [f64::from(p.r), per_action(p, p.bc_shuffled)])
+                .collect();
+            plot.add(
+                Points::new("over the prior", over_prior)
+                    .color(PALETTE[0])
+                    .radius(2.5),
+            );
+            plot.add(
+                Points::new("over a shuffled posterior", over_shuffled)
+                    .color(PALETTE[1])
+                    .shape(egui_plot::MarkerShape::Diamond)
+                    .radius(2.5),
+            );
+            plot.hline(egui_plot::HLine::new("no gain", 0.0).color(egui::Color32::GRAY));
+        });
+}
+
+/// The validation curves of one run: posterior, prior, shuffled posterior, sentence and
+/// another sentence on held-out episodes (solid) and on the training probe (dashed).
+fn validation_plot(ui: &mut egui::Ui, c: &Checkpoint) {
+    type Pick = fn(&groot_core::latent::SpectrumSummary) -> f32;
+    let series: [(&str, Pick); 5] = [
+        ("posterior", |s| s.bc),
+        ("prior", |s| s.bc_prior),
+        ("shuffled posterior", |s| s.bc_shuffled),
+        ("sentence", |s| s.bc_text),
+        ("another sentence", |s| s.bc_text_shuffled),
+    ];
+    Plot::new(format!("validation {}", c.label()))
+        .height(200.0)
+        .legend(Legend::default())
+        .x_axis_label("step")
+        .y_axis_label("BC per action")
+        .allow_scroll(false)
+        .show(ui, |plot| {
+            for (k, (name, pick)) in series.iter().enumerate() {
+                for split in ["validation", "training"] {
+                    let at: Vec<[f64; 2]> = c
+                        .validation
+                        .iter()
+                        .filter(|l| l.split == split)
+                        .map(|l| [(l.step + 1) as f64, f64::from(pick(&l.all))])
+                        .collect();
+                    let line = Line::new(format!("{name} ({split})"), at)
+                        .color(PALETTE[k % PALETTE.len()]);
+                    plot.line(if split == "training" {
+                        line.style(egui_plot::LineStyle::dashed_dense())
+                    } else {
+                        line
+                    });
+                }
             }
         });
 }

@@ -127,3 +127,56 @@ pub fn retrieval(points: &[LatentPoint]) -> Retrieval {
 fn distance(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum()
 }
+
+/// How video latents sit among sentence latents, per family (the [`Family::ALL`] order).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Alignment {
+    /// `confusion[v][s]`: videos of family `v` whose nearest sentence is of family `s`.
+    pub confusion: Vec<Vec<usize>>,
+    /// Per family: the mean distance in z from a video's latent to its own sentence's.
+    pub own_distance: Vec<f64>,
+    /// Per family: the mean distance from a video's latent to the other sentences' (each
+    /// video's mean over every distinct sentence but its own).
+    pub other_distance: Vec<f64>,
+}
+
+/// The retrieval confusion matrix and the own-against-other sentence distances of the
+/// videos in `points` (families without videos have zero rows and NaN distances).
+pub fn alignment(points: &[LatentPoint]) -> Alignment {
+    let mut texts: Vec<&LatentPoint> = points.iter().filter(|p| p.modality == "text").collect();
+    texts.sort_by(|a, b| a.instruction.cmp(&b.instruction));
+    texts.dedup_by(|a, b| a.instruction == b.instruction);
+    let n = Family::ALL.len();
+    let index = |f: Family| Family::ALL.iter().position(|g| *g == f).expect("a family");
+    let mut confusion = vec![vec![0usize; n]; n];
+    let (mut own, mut other, mut count) = (vec![0.0; n], vec![0.0; n], vec![0usize; n]);
+    for v in points.iter().filter(|p| p.modality == "video") {
+        let d: Vec<f64> = texts
+            .iter()
+            .map(|t| f64::from(distance(&t.mu, &v.mu)).sqrt())
+            .collect();
+        let Some(nearest) = (0..texts.len()).min_by(|&a, &b| d[a].total_cmp(&d[b])) else {
+            continue;
+        };
+        let Some(mine) = texts.iter().position(|t| t.instruction == v.instruction) else {
+            continue;
+        };
+        let f = index(v.family);
+        confusion[f][index(texts[nearest].family)] += 1;
+        own[f] += d[mine];
+        let others = texts.len() - 1;
+        other[f] += (d.iter().sum::<f64>() - d[mine]) / others.max(1) as f64;
+        count[f] += 1;
+    }
+    let mean = |sum: Vec<f64>| -> Vec<f64> {
+        sum.iter()
+            .zip(&count)
+            .map(|(s, &c)| if c == 0 { f64::NAN } else { s / c as f64 })
+            .collect()
+    };
+    Alignment {
+        confusion,
+        own_distance: mean(own),
+        other_distance: mean(other),
+    }
+}

@@ -1,6 +1,7 @@
 //! t-SNE of latents keeps well-separated groups apart.
 
-use groot_core::latent::{TsneOptions, knn_preservation, tsne};
+use groot_core::env::tabletop::tasks::Family;
+use groot_core::latent::{LatentPoint, TsneOptions, knn_preservation, tsne};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -102,4 +103,60 @@ fn the_map_keeps_clusters_and_neighbourhoods() {
     );
     let kept = knn_preservation(&points, &map, 10).unwrap();
     assert!(kept > 0.3, "kNN preservation {kept}");
+}
+
+fn point(
+    episode: usize,
+    family: Family,
+    instruction: &str,
+    video: bool,
+    mu: [f32; 2],
+) -> LatentPoint {
+    LatentPoint {
+        episode,
+        family,
+        instruction: instruction.into(),
+        labeled: true,
+        modality: if video { "video" } else { "text" }.into(),
+        mu: mu.to_vec(),
+    }
+}
+
+#[test]
+fn alignment_counts_nearest_families_and_measures_own_against_other_sentences() {
+    use groot_core::env::tabletop::tasks::Family::{BlockToBlock as B2b, Separate as Sep};
+    let points = vec![
+        // Video 0 sits on its own sentence; video 1 (a separate) sits nearest the
+        // block-to-block sentence, 1 from it and 3 from its own.
+        point(0, B2b, "push a to b", true, [0.0, 0.0]),
+        point(1, Sep, "pull c apart", true, [10.0, 1.0]),
+        point(0, B2b, "push a to b", false, [0.0, 0.0]),
+        point(1, Sep, "pull c apart", false, [10.0, 4.0]),
+        point(2, B2b, "push d to e", false, [10.0, 0.0]),
+    ];
+    let a = groot_core::latent::embed::alignment(&points);
+    let (b2b, sep) = (
+        Family::ALL.iter().position(|f| *f == B2b).unwrap(),
+        Family::ALL.iter().position(|f| *f == Sep).unwrap(),
+    );
+    assert_eq!(a.confusion[b2b][b2b], 1);
+    assert_eq!(
+        a.confusion[sep][b2b], 1,
+        "the separate video's nearest sentence"
+    );
+    assert_eq!(a.confusion.iter().flatten().sum::<usize>(), 2);
+    assert_eq!(a.own_distance[b2b], 0.0);
+    assert_eq!(a.own_distance[sep], 3.0);
+    // Video 0's others: 116^0.5 and 10, averaged; video 1's: 101^0.5 and 1.
+    assert!((a.other_distance[b2b] - (116f64.sqrt() + 10.0) / 2.0).abs() < 1e-5);
+    assert!((a.other_distance[sep] - (101f64.sqrt() + 1.0) / 2.0).abs() < 1e-5);
+    let empty = Family::ALL
+        .iter()
+        .position(|f| *f != B2b && *f != Sep)
+        .unwrap();
+    assert!(a.own_distance[empty].is_nan());
+    // The retrieval summary agrees: one of two videos finds a sentence of its family and its own.
+    let r = groot_core::latent::embed::retrieval(&points);
+    assert_eq!((r.family_top1, r.own_top1, r.own_top5), (0.5, 0.5, 1.0));
+    assert_eq!(r.sentences, 3);
 }
