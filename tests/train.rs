@@ -271,6 +271,43 @@ fn an_exported_half_precision_run_loads_and_a_slice_keeps_labels() {
         summary.contains("labeled") && summary.contains("nats per action"),
         "{summary}"
     );
+
+    // A slice of held-out and trained-on episodes remembers which is which.
+    let held = groot_core::train::HeldOut::read(&run).unwrap().unwrap();
+    assert!(!held.validation.is_empty());
+    let mixed = small.with_file_name("mixed");
+    ok(groot(&[
+        "data",
+        "slice",
+        p(&data),
+        "--episodes",
+        "1",
+        "--held-out-of",
+        p(&run),
+        "--trained-episodes",
+        "2",
+        "--out",
+        p(&mixed),
+    ]));
+    let mixed = groot_core::data::Dataset::open(&mixed).unwrap();
+    let source = mixed.manifest().source.clone().unwrap();
+    assert_eq!(source.episodes[0], held.validation[0]);
+    let trained: Vec<Option<bool>> = (0..3).map(|k| held.trained_on(&mixed, k)).collect();
+    assert_eq!(trained, [Some(false), Some(true), Some(true)]);
+    assert_eq!(held.trained_on(&big, held.validation[0]), Some(false));
+    assert_eq!(
+        held.trained_on(&cut, 0),
+        Some(!held.validation.contains(&0)),
+        "a plain slice"
+    );
+    let other = small.with_file_name("other-data");
+    gen_tiny(&other, "3", "5");
+    let other = groot_core::data::Dataset::open(&other).unwrap();
+    assert_eq!(
+        held.trained_on(&other, 0),
+        None,
+        "another dataset says nothing"
+    );
 }
 
 fn log_lines(path: &Path) -> Vec<serde_json::Value> {

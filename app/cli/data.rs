@@ -32,6 +32,10 @@ pub struct SliceArgs {
     /// instead of the dataset's leading episodes.
     #[arg(long, value_name = "RUN")]
     held_out_of: Option<PathBuf>,
+    /// With --held-out-of: also copy this many leading episodes the run trained on, after
+    /// the held-out ones (the manifest's source says which are which).
+    #[arg(long, default_value_t = 0, requires = "held_out_of")]
+    trained_episodes: usize,
     /// Output directory (must not exist, unless --force).
     #[arg(long)]
     out: PathBuf,
@@ -106,7 +110,10 @@ fn slice(args: SliceArgs) -> anyhow::Result<()> {
                 held.validation.len(),
                 args.episodes
             );
-            held.validation[..args.episodes].to_vec()
+            let mut indices = held.validation[..args.episodes].to_vec();
+            let trained = (0..dataset.len()).filter(|i| !held.validation.contains(i));
+            indices.extend(trained.take(args.trained_episodes));
+            indices
         }
     };
     let manifest = groot_core::data::slice::slice(&dataset, &indices, &args.out, args.force)?;

@@ -13,6 +13,7 @@ use egui_plot::{Arrows, MarkerShape, Plot, PlotPoint, Points};
 use groot_core::data::Dataset;
 use groot_core::env::tabletop::tasks::Family;
 use groot_core::model::Agent;
+use groot_core::train::validate::HeldOut;
 
 use super::job::{Job, progress_ui};
 use super::latent_map::{Embedding, MapPoint, NEIGHBOURS, embed, map, place, write_csv, write_png};
@@ -44,6 +45,8 @@ pub enum Colouring {
     Block,
     /// Labeled or not.
     Label,
+    /// Trained on by the checkpoint, or held out of its training.
+    Split,
 }
 
 /// The explorer's state.
@@ -76,7 +79,7 @@ pub struct Explorer {
     thumbs: HashMap<usize, Vec<TextureHandle>>,
     error: Option<String>,
     repaint: Option<egui::Context>,
-    source: Option<(Agent, Arc<Dataset>, usize)>,
+    source: Option<(Agent, Option<Arc<HeldOut>>, Arc<Dataset>, usize)>,
 }
 
 impl Default for Explorer {
@@ -147,7 +150,12 @@ impl Explorer {
     pub fn refresh(&mut self, shared: &Shared, repaint: Option<egui::Context>) {
         self.repaint = repaint;
         self.source = match (shared.checkpoint(), &shared.data) {
-            (Some(c), Some(d)) => Some((c.agent.clone(), d.clone(), c.config.train.segment)),
+            (Some(c), Some(d)) => Some((
+                c.agent.clone(),
+                c.held_out.clone(),
+                d.clone(),
+                c.config.train.segment,
+            )),
             _ => None,
         };
         self.compute();
@@ -155,7 +163,7 @@ impl Explorer {
 
     /// Embeds and maps the first `episodes` episodes.
     pub fn compute(&mut self) {
-        let Some((agent, data, segment)) = self.source.clone() else {
+        let Some((agent, held_out, data, segment)) = self.source.clone() else {
             return;
         };
         if let Some(job) = &self.job {
@@ -169,7 +177,15 @@ impl Explorer {
         self.thumbs.clear();
         self.error = None;
         self.job = Some(Job::spawn("latents", self.repaint.clone(), move |w| {
-            embed(&agent, &data, n, segment, perplexity, w)
+            embed(
+                &agent,
+                held_out.as_deref(),
+                &data,
+                n,
+                segment,
+                perplexity,
+                w,
+            )
         }));
     }
 
@@ -397,6 +413,8 @@ impl Explorer {
             ui.selectable_value(&mut self.colouring, Colouring::Family, "family");
             ui.selectable_value(&mut self.colouring, Colouring::Block, "block");
             ui.selectable_value(&mut self.colouring, Colouring::Label, "label");
+            ui.selectable_value(&mut self.colouring, Colouring::Split, "held out")
+                .on_hover_text("whether the checkpoint trained on the episode (known for its own dataset and slices of it)");
             ui.checkbox(&mut self.join, "join video ↔ own text");
         });
         ui.horizontal(|ui| {
@@ -419,6 +437,7 @@ impl Explorer {
             Colouring::Family => family_colour(p.family),
             Colouring::Block => block_colour(p.block),
             Colouring::Label => label_colour(p.labeled),
+            Colouring::Split => split_colour(p.trained),
         }
     }
 
@@ -431,6 +450,7 @@ impl Explorer {
                 "{kind}: {}",
                 if p.labeled { "labeled" } else { "unlabeled" }
             ),
+            Colouring::Split => format!("{kind}: {}", split_name(p.trained)),
         }
     }
 
@@ -627,10 +647,11 @@ impl Explorer {
         ui.heading(format!("episode {}", p.episode));
         ui.label(&p.instruction);
         ui.label(format!(
-            "{} · moves the {} · {} · {}",
+            "{} · moves the {} · {} · {} · {}",
             p.family,
             p.block.full_name(),
             if p.labeled { "labeled" } else { "label hidden" },
+            split_name(p.trained),
             if p.video {
                 "video latent"
             } else {
@@ -751,6 +772,23 @@ fn alignment_view(ui: &mut egui::Ui, e: &Embedding) {
             }
         });
     ui.weak("rows: videos by family; columns: the family of their nearest sentence in z; own / others: mean distance to the video's own sentence and to the other sentences");
+}
+
+/// Where an episode stands for the checkpoint, in words.
+fn split_name(trained: Option<bool>) -> &'static str {
+    match trained {
+        Some(true) => "trained on",
+        Some(false) => "held out",
+        None => "not known",
+    }
+}
+
+fn split_colour(trained: Option<bool>) -> Color32 {
+    match trained {
+        Some(true) => Color32::from_rgb(150, 150, 150),
+        Some(false) => Color32::from_rgb(0, 200, 170),
+        None => Color32::from_rgb(200, 60, 200),
+    }
 }
 
 /// A family's name in a few letters, for table headings.

@@ -11,6 +11,7 @@ use groot_core::latent::embed::{Alignment, Retrieval, alignment, retrieval};
 use groot_core::latent::{TsneOptions, embed_dataset, tsne};
 use groot_core::model::Agent;
 use groot_core::train::batch::Corpus;
+use groot_core::train::validate::HeldOut;
 
 use super::job::Worker;
 
@@ -34,6 +35,8 @@ pub struct MapPoint {
     pub instruction: String,
     /// The latent's mean.
     pub mu: Vec<f32>,
+    /// Whether the checkpoint trained on its episode (None: not known for this dataset).
+    pub trained: Option<bool>,
 }
 
 /// Everything the map shows.
@@ -54,9 +57,11 @@ pub struct Embedding {
     pub alignment: Alignment,
 }
 
-/// Embeds the first `n` episodes and maps them.
+/// Embeds the first `n` episodes and maps them; `held_out` (the checkpoint's split) marks
+/// which episodes it trained on.
 pub fn embed(
     agent: &Agent,
+    held_out: Option<&HeldOut>,
     data: &Dataset,
     n: usize,
     segment: usize,
@@ -86,6 +91,7 @@ pub fn embed(
                 video: l.modality == "video",
                 instruction: l.instruction,
                 mu: l.mu,
+                trained: held_out.and_then(|h| h.trained_on(data, indices[l.episode])),
             }
         })
         .collect();

@@ -23,7 +23,7 @@ use groot_core::model::Agent;
 use groot_core::model::checkpoint::{Run, read_state};
 use groot_core::model::config::Config;
 use groot_core::train::run::{StepMetrics, read_metrics};
-use groot_core::train::validate::{ValidationLine, read_validation};
+use groot_core::train::validate::{HeldOut, ValidationLine, read_validation};
 
 use crate::video::{self, Source, Video};
 use job::Job;
@@ -42,6 +42,8 @@ pub struct Checkpoint {
     pub metrics: Vec<StepMetrics>,
     /// validation.jsonl: held-out (and training-probe) scores every `val_every` steps.
     pub validation: Vec<ValidationLine>,
+    /// The episodes the run held out of training (validation.json), when it wrote them.
+    pub held_out: Option<Arc<HeldOut>>,
 }
 
 impl Checkpoint {
@@ -58,6 +60,7 @@ impl Checkpoint {
             step,
             metrics,
             validation: read_validation(dir),
+            held_out: HeldOut::read(dir).ok().flatten().map(Arc::new),
         })
     }
 

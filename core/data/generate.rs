@@ -241,6 +241,7 @@ pub fn generate(
         state,
         shards,
         episodes,
+        source: None,
     };
     manifest.validate().context("the generated manifest")?;
     let json = serde_json::to_vec_pretty(&manifest).context("serialising the manifest")?;

@@ -174,6 +174,19 @@ pub struct Manifest {
     pub shards: Vec<ShardRecord>,
     /// Episodes, in order.
     pub episodes: Vec<EpisodeRecord>,
+    /// Where a sliced dataset's episodes come from (`groot data slice`); absent for a
+    /// generated one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source: Option<SliceSource>,
+}
+
+/// The dataset a slice was cut from.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SliceSource {
+    /// Its directory's name.
+    pub dataset: String,
+    /// Per episode of the slice, its index there.
+    pub episodes: Vec<usize>,
 }
 
 impl Manifest {

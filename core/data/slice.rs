@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{Context, ensure};
 
 use super::dataset::Dataset;
-use super::manifest::{MANIFEST, Manifest, ShardRecord};
+use super::manifest::{MANIFEST, Manifest, ShardRecord, SliceSource};
 use super::shard::Rows;
 use super::write::PendingDir;
 
@@ -52,8 +52,26 @@ pub fn slice(
         rows: rows.len(),
     }];
     manifest.episodes = episodes;
+    manifest.source = Some(match &dataset.manifest().source {
+        // A slice of a slice points at the first dataset.
+        Some(s) => SliceSource {
+            dataset: s.dataset.clone(),
+            episodes: indices.iter().map(|&i| s.episodes[i]).collect(),
+        },
+        None => SliceSource {
+            dataset: dir_name(dataset.dir()),
+            episodes: indices.to_vec(),
+        },
+    });
     manifest.validate().context("the sliced manifest")?;
     pending.write_file(MANIFEST, &serde_json::to_vec_pretty(&manifest)?)?;
     pending.commit()?;
     Ok(manifest)
+}
+
+/// A directory's last component ("data100k" for "/work/data100k/"), or the path itself.
+pub fn dir_name(dir: &Path) -> String {
+    dir.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| dir.display().to_string())
 }

@@ -57,6 +57,18 @@ impl HeldOut {
         write_atomic(&run.join(HELD_OUT_FILE), &serde_json::to_vec_pretty(self)?)
     }
 
+    /// Whether the run trained on episode `index` of `dataset`: known when `dataset` is the
+    /// run's own dataset (by directory name) or a slice of it (`groot data slice`), else None.
+    pub fn trained_on(&self, dataset: &Dataset, index: usize) -> Option<bool> {
+        let own = crate::data::slice::dir_name(Path::new(&self.dataset));
+        let original = match &dataset.manifest().source {
+            Some(s) if s.dataset == own => *s.episodes.get(index)?,
+            None if crate::data::slice::dir_name(dataset.dir()) == own => index,
+            _ => return None,
+        };
+        Some(!self.validation.contains(&original))
+    }
+
     /// The held-out episodes of a run, or None for a run trained before validation existed.
     pub fn read(run: &Path) -> anyhow::Result<Option<Self>> {
         let path = run.join(HELD_OUT_FILE);
