@@ -5,6 +5,7 @@
 pub mod cli;
 pub mod clip;
 pub mod inspector;
+pub mod mp4;
 pub mod plot;
 pub mod profile;
 pub mod progress;

@@ -1,4 +1,5 @@
-//! Reference videos from files: a GIF, a folder of PNG frames, or a dataset episode
+//! Reference videos from files: a GIF, an MP4 (H.264, sampled at the control rate), a
+//! folder of PNG frames, or a dataset episode
 //! (`DATASET_DIR#INDEX`), each resized to the model's frame size; and what a dropped or
 //! opened path is.
 
@@ -6,6 +7,7 @@ use anyhow::{Context, bail, ensure};
 use groot_core::data::Dataset;
 use groot_core::data::manifest::MANIFEST;
 use groot_core::env::Frame;
+use groot_core::env::tabletop::physics::CONTROL_HZ;
 use image::imageops::{self, FilterType};
 use image::{AnimationDecoder, ImageDecoder, Limits, RgbImage};
 use std::path::{Path, PathBuf};
@@ -66,11 +68,11 @@ pub fn classify(path: &Path) -> anyhow::Result<Source> {
             path.display()
         );
     }
-    if has_extension(path, "gif") {
+    if has_extension(path, "gif") || has_extension(path, "mp4") {
         return Ok(Source::Video(path.to_path_buf()));
     }
     bail!(
-        "{}: not something the inspector opens (a run or dataset directory, a .gif, a folder of PNGs, or DATASET#EPISODE)",
+        "{}: not something the inspector opens (a run or dataset directory, a .gif or .mp4, a folder of PNGs, or DATASET#EPISODE)",
         path.display()
     )
 }
@@ -108,9 +110,15 @@ pub fn load(path: &Path, size: u32) -> anyhow::Result<Video> {
         }
     } else if has_extension(path, "gif") {
         gif_images(path, &mut keep)?;
+    } else if has_extension(path, "mp4") {
+        // Bounded before decoding starts (crate::mp4); sampled at the control rate.
+        crate::mp4::images(path, f64::from(CONTROL_HZ), MAX_FRAMES, &mut |image| {
+            frames.push(resized(image, size));
+            Ok(())
+        })?;
     } else {
         bail!(
-            "{}: a reference video is a .gif, a folder of PNGs, or DATASET#EPISODE",
+            "{}: a reference video is a .gif, an .mp4 (H.264), a folder of PNGs, or DATASET#EPISODE",
             path.display()
         );
     }

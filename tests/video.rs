@@ -166,3 +166,129 @@ fn a_png_larger_than_a_reference_frame_may_be_is_refused_naming_its_size() {
         "{err}"
     );
 }
+
+/// An H.264 MP4 (64 x 64, made by openh264 and muxed by muxide) of frames shown at
+/// `times` seconds: frame k is dark with a bright 16 x 16 square at column `square(k)`.
+fn mp4(times: &[f64], fps: f64) -> Vec<u8> {
+    use openh264::encoder::{Encoder, EncoderConfig, FrameRate, FrameType};
+    use openh264::formats::{RgbSliceU8, YUVBuffer};
+    let config = EncoderConfig::new()
+        .skip_frames(false)
+        .max_frame_rate(FrameRate::from_hz(fps as f32));
+    let mut encoder =
+        Encoder::with_api_config(openh264::OpenH264API::from_source(), config).unwrap();
+    let mut muxer = muxide::api::MuxerBuilder::new(Vec::<u8>::new())
+        .video(muxide::api::VideoCodec::H264, 64, 64, fps)
+        .build()
+        .unwrap();
+    for (k, &t) in times.iter().enumerate() {
+        let mut rgb = vec![20u8; 64 * 64 * 3];
+        for y in 24..40 {
+            for x in square(k)..square(k) + 16 {
+                rgb[(y * 64 + x) * 3..(y * 64 + x) * 3 + 3].copy_from_slice(&[250, 250, 250]);
+            }
+        }
+        let yuv = YUVBuffer::from_rgb8_source(RgbSliceU8::new(&rgb, (64, 64)));
+        let bits = encoder.encode(&yuv).unwrap();
+        let key = matches!(bits.frame_type(), FrameType::IDR | FrameType::I);
+        muxer.write_video(t, &bits.to_vec(), key).unwrap();
+    }
+    muxer.finish_in_place().unwrap();
+    muxer.into_writer()
+}
+
+fn square(k: usize) -> usize {
+    (k * 4) % 48
+}
+
+/// The column where a frame's bright square starts (its brightest columns' left edge).
+fn square_at(frame: &groot_core::env::Frame) -> usize {
+    let w = frame.width as usize;
+    let bright = |x: usize| {
+        (0..frame.height as usize)
+            .filter(|&y| frame.rgb[(y * w + x) * 3] > 128)
+            .count()
+    };
+    (0..w)
+        .find(|&x| bright(x) > frame.height as usize / 8)
+        .expect("a square")
+}
+
+#[test]
+fn an_mp4_is_decoded_and_sampled_at_the_control_rate() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("clip.mp4");
+    let times: Vec<f64> = (0..30).map(|k| k as f64 / 30.0).collect();
+    std::fs::write(&path, mp4(&times, 30.0)).unwrap();
+    assert_eq!(classify(&path).unwrap(), Source::Video(path.clone()));
+    let video = load(&path, 64).unwrap();
+    // 1 s at 30 frames/s sampled at 10 Hz: the frames shown at 0, 0.1, ... 0.9 s.
+    assert_eq!(video.frames.len(), 10);
+    for (j, frame) in video.frames.iter().enumerate() {
+        let want = square(3 * j);
+        let got = square_at(frame);
+        assert!(
+            got.abs_diff(want) <= 2,
+            "frame {j}: square at {got}, shown at {want}"
+        );
+    }
+    // Slower than the rate: a frame is repeated for every sampling time it is shown at.
+    let slow = dir.path().join("slow.mp4");
+    let times: Vec<f64> = (0..5).map(|k| k as f64 / 5.0).collect();
+    std::fs::write(&slow, mp4(&times, 5.0)).unwrap();
+    let video = load(&slow, 64).unwrap();
+    let at: Vec<usize> = video.frames.iter().map(square_at).collect();
+    assert_eq!(at.len(), 9, "0, 0.1, ... 0.8 s: {at:?}");
+    assert!(
+        at.chunks(2)
+            .all(|pair| pair.iter().all(|&x| x.abs_diff(pair[0]) <= 2))
+    );
+}
+
+#[test]
+fn bad_mp4s_are_one_line_errors_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let good: Vec<u8> = mp4(&(0..30).map(|k| k as f64 / 30.0).collect::<Vec<_>>(), 30.0);
+    let write = |name: &str, bytes: &[u8]| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, bytes).unwrap();
+        path
+    };
+    let error = |path: &Path| {
+        let start = std::time::Instant::now();
+        let e = format!("{:#}", load(path, 64).unwrap_err());
+        assert!(start.elapsed().as_secs() < 5, "{e}");
+        assert!(
+            e.contains(&path.display().to_string()) && !e.contains('\n'),
+            "{e}"
+        );
+        e
+    };
+    for cut in [good.len() / 2, good.len() - 10, 40] {
+        let e = error(&write("cut.mp4", &good[..cut]));
+        assert!(
+            e.contains("truncated") || e.contains("not a readable MP4"),
+            "cut at {cut}: {e}"
+        );
+    }
+    let e = error(&write(
+        "text.mp4",
+        b"this is not a video at all, only some words",
+    ));
+    assert!(e.contains("not a readable MP4"), "{e}");
+    let mut audio = muxide::api::MuxerBuilder::new(Vec::<u8>::new())
+        .audio(muxide::api::AudioCodec::Opus, 48_000, 2)
+        .build()
+        .unwrap();
+    for k in 0..10 {
+        audio
+            .write_audio(k as f64 * 0.02, &[0xFC, 0xFF, 0xFE])
+            .unwrap();
+    }
+    audio.finish_in_place().unwrap();
+    let e = error(&write("audio.mp4", &audio.into_writer()));
+    assert!(e.contains("no video track"), "{e}");
+    // Half an hour long: refused before anything is decoded.
+    let e = error(&write("long.mp4", &mp4(&[0.0, 900.0, 1800.0], 30.0)));
+    assert!(e.contains("1800.0 s long"), "{e}");
+}
