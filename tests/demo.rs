@@ -43,3 +43,16 @@ fn the_bundled_demo_dataset_replays_exactly() {
             && data.manifest().episodes.iter().any(|e| !e.labeled)
     );
 }
+
+#[test]
+fn the_bundled_demo_data_is_episodes_its_run_held_out_and_some_it_trained_on() {
+    let data = Dataset::open(&demo().join("data")).unwrap();
+    let held = groot_core::train::HeldOut::read(&demo().join("run"))
+        .unwrap()
+        .unwrap();
+    let split: Vec<Option<bool>> = (0..data.len()).map(|k| held.trained_on(&data, k)).collect();
+    let count = |v: Option<bool>| split.iter().filter(|s| **s == v).count();
+    assert!(count(Some(false)) >= 200, "{} held out", count(Some(false)));
+    assert!(count(Some(true)) >= 1, "none trained on");
+    assert_eq!(count(None), 0);
+}

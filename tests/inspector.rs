@@ -182,7 +182,7 @@ fn a_typed_sentence_is_embedded_and_marked_on_the_map() {
         .expect("the map")
         .points
         .len();
-    assert_eq!(points, 40, "20 videos and their 20 texts");
+    assert_eq!(points, 600, "the demo's 300 videos and their 300 texts");
     h.get_by_label("Embed sentence").click();
     h.step();
     headless::settle(&mut h).unwrap();
@@ -213,7 +213,11 @@ fn every_open_checkpoint_gets_a_spectrum_side_by_side() {
     assert_eq!(h.state().shared.checkpoints.len(), 3);
     assert_eq!(scores.len(), 2, "the same run opened twice is scored once");
     for s in scores {
-        assert_eq!(s.points.len(), 20);
+        assert_eq!(
+            s.points.len(),
+            200,
+            "the first segments of the first 200 episodes"
+        );
         assert!(s.points.iter().all(|p| p.r > 0.0 && p.r <= 1.0));
     }
     // The copy holds the same weights, so the same numbers.
@@ -250,7 +254,7 @@ fn file_open_loads_a_typed_path() {
     h.step();
     headless::settle(&mut h).unwrap();
     let data = h.state().shared.data.as_ref().expect("the dataset opened");
-    assert_eq!(data.len(), 20);
+    assert_eq!(data.len(), 300);
 }
 
 #[test]

@@ -12,6 +12,7 @@ use groot_core::model::Agent;
 use groot_core::train::batch::{Corpus, normal};
 use rand::SeedableRng;
 
+use crate::inspector::rollout::Source;
 use crate::inspector::{Tab, demo_paths, headless};
 
 #[derive(Subcommand, Debug)]
@@ -76,9 +77,37 @@ fn inspector(args: InspectorArgs) -> anyhow::Result<()> {
     app.rollout.speed = 60.0;
     app.rollout.reset();
     headless::settle(&mut h)?;
+    play(&mut h, args.frames, "while the rollout plays")?;
+    // A video instruction (its reference drawn beside the frame) while the explorer embeds
+    // and maps every demo episode again on a worker.
+    let app = h.state_mut();
+    app.rollout.source = Source::Demonstration;
+    app.rollout.reset();
+    headless::settle(&mut h)?;
+    h.state_mut().explorer.compute();
+    play(
+        &mut h,
+        args.frames,
+        "while a demonstration-instructed rollout plays beside its reference and t-SNE runs",
+    )?;
+    let mapping = if h.state().explorer.busy() {
+        "still running"
+    } else {
+        "finished"
+    };
+    println!("  (the explorer's embedding and t-SNE {mapping} by the end)");
+    Ok(())
+}
+
+/// Plays the rollout for `frames` frames, timing each UI pass and render.
+fn play(
+    h: &mut egui_kittest::Harness<'static, crate::inspector::Inspector>,
+    frames: usize,
+    what: &str,
+) -> anyhow::Result<()> {
     h.key_press(egui::Key::Space);
     let (mut ui, mut render) = (Vec::new(), Vec::new());
-    for _ in 0..args.frames {
+    for _ in 0..frames {
         let t = Instant::now();
         h.step();
         ui.push(ms(t.elapsed()));
@@ -86,10 +115,10 @@ fn inspector(args: InspectorArgs) -> anyhow::Result<()> {
         h.render().map_err(|e| anyhow::anyhow!("rendering: {e}"))?;
         render.push(ms(t.elapsed()));
     }
+    h.key_press(egui::Key::Space);
     let r = h.state().rollout.record().map_or(0, |r| r.steps.len());
     println!(
-        "while the rollout plays ({} frames, the episode reached step {r}, cursor {}):",
-        args.frames,
+        "{what} ({frames} frames, the episode reached step {r}, cursor {}):",
         h.state().rollout.cursor
     );
     println!("  UI pass:            {}", summary(&mut ui));

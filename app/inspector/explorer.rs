@@ -85,7 +85,7 @@ pub struct Explorer {
 impl Default for Explorer {
     fn default() -> Self {
         Self {
-            episodes: 200,
+            episodes: 300,
             perplexity: 30.0,
             colouring: Colouring::Family,
             join: false,
