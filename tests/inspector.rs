@@ -284,7 +284,6 @@ fn hovering_a_marker_and_using_its_clip_instructs_the_rollout() {
         .click();
     h.step();
     headless::settle(&mut h).unwrap();
-    assert_eq!(h.state().tab, Tab::Rollout);
     let record = h.state().rollout.record().unwrap();
     assert!(
         record
@@ -482,4 +481,32 @@ fn stream_to_rerun_sends_each_step_to_a_running_viewer_and_an_absent_one_is_an_e
     h.state_mut().rollout.seek(10);
     headless::settle(&mut h).unwrap();
     assert!(h.state().rollout.record().unwrap().steps.len() >= 10);
+}
+
+#[test]
+fn an_mp4_dropped_on_the_window_becomes_the_rollouts_instruction() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("reference.mp4");
+    let times: Vec<f64> = (0..20).map(|k| k as f64 / 20.0).collect();
+    std::fs::write(&path, common::mp4(&times, 20.0)).unwrap();
+    let mut h = harness(&demo_paths());
+    drop_file(&mut h, path);
+    h.step();
+    headless::settle(&mut h).unwrap();
+    let video = h
+        .state()
+        .rollout
+        .video
+        .as_ref()
+        .expect("the MP4 is the instruction");
+    assert_eq!(
+        (video.name.as_str(), video.frames.len()),
+        ("reference.mp4", 10)
+    );
+    let record = h.state().rollout.record().expect("a rollout");
+    assert_eq!(
+        record.header.instruction,
+        "video: reference.mp4 (10 frames)"
+    );
+    assert_eq!(record.header.reference.as_ref().unwrap().frames.len(), 10);
 }

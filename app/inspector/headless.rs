@@ -46,10 +46,15 @@ pub fn settle(harness: &mut Harness<'_, Inspector>) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Shows `tab` in the state its screenshot documents: the rollout 40 steps in, the
-/// dataset browser 20 frames into its first episode, the explorer with video and text
-/// joined and the pointer on the first video (its clip in the tooltip), which is selected.
+/// Shows `tab` in the state its screenshot documents: the rollout instructed by an oracle
+/// demonstration (its reference beside the frame), steered halfway to a typed sentence at
+/// step 20 and shown at step 40; the dataset browser 20 frames into its first episode; the
+/// explorer with video and text joined and the pointer on the first video (its clip in the
+/// tooltip), which is selected.
 pub fn stage(harness: &mut Harness<'_, Inspector>, tab: Tab) -> anyhow::Result<()> {
+    if tab == Tab::Rollout {
+        steered_rollout(harness)?;
+    }
     let app = harness.state_mut();
     app.tab = tab;
     match tab {
@@ -79,6 +84,20 @@ pub fn stage(harness: &mut Harness<'_, Inspector>, tab: Tab) -> anyhow::Result<(
         errors.join("; ")
     );
     Ok(())
+}
+
+/// The rollout of [`stage`]'s screenshot, up to its steer at step 20.
+fn steered_rollout(harness: &mut Harness<'_, Inspector>) -> anyhow::Result<()> {
+    let rollout = &mut harness.state_mut().rollout;
+    rollout.source = super::rollout::Source::Demonstration;
+    rollout.reset();
+    settle(harness)?;
+    harness.state_mut().rollout.seek(20);
+    settle(harness)?;
+    let rollout = &mut harness.state_mut().rollout;
+    rollout.alpha = 0.5;
+    rollout.steer(false);
+    settle(harness)
 }
 
 /// Moves the pointer onto the explorer's marker `i`.

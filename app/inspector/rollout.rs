@@ -755,8 +755,10 @@ impl RolloutPanel {
                 }
                 let record = self.record.as_ref().expect("checked by show");
                 distance_plot(ui, record, self.shown());
-                if let Some((mu, _)) = &record.header.z {
-                    latent_strip(ui, mu);
+                // The z acting at the shown step: a steer's, or the instruction's mean.
+                let steered = record.steer_at(self.shown()).map(|s| &s.z);
+                if let Some(z) = steered.or(record.header.z.as_ref().map(|(mu, _)| mu)) {
+                    latent_strip(ui, z);
                 }
                 let t = self.shown().min(record.steps.len().saturating_sub(1));
                 if let Some(step) = record.steps.get(t) {

@@ -127,7 +127,7 @@ pub fn current_distribution(ui: &mut egui::Ui, record: &Record, t: usize, step: 
 
 pub fn latent_strip(ui: &mut egui::Ui, mu: &[f32]) {
     ui.label(format!(
-        "z (mean, {} numbers; colour: value in [-2, 2])",
+        "z acting at this step ({} numbers; colour: value in [-2, 2])",
         mu.len()
     ));
     let width = ui.available_width().clamp(200.0, 640.0);

@@ -124,3 +124,37 @@ impl Viewer {
         entities
     }
 }
+
+/// An H.264 MP4 (64 x 64, made by openh264 and muxed by muxide) of frames shown at
+/// `times` seconds: frame k is dark with a bright 16 x 16 square at column `square(k)`.
+pub fn mp4(times: &[f64], fps: f64) -> Vec<u8> {
+    use openh264::encoder::{Encoder, EncoderConfig, FrameRate, FrameType};
+    use openh264::formats::{RgbSliceU8, YUVBuffer};
+    let config = EncoderConfig::new()
+        .skip_frames(false)
+        .max_frame_rate(FrameRate::from_hz(fps as f32));
+    let mut encoder =
+        Encoder::with_api_config(openh264::OpenH264API::from_source(), config).unwrap();
+    let mut muxer = muxide::api::MuxerBuilder::new(Vec::<u8>::new())
+        .video(muxide::api::VideoCodec::H264, 64, 64, fps)
+        .build()
+        .unwrap();
+    for (k, &t) in times.iter().enumerate() {
+        let mut rgb = vec![20u8; 64 * 64 * 3];
+        for y in 24..40 {
+            for x in square(k)..square(k) + 16 {
+                rgb[(y * 64 + x) * 3..(y * 64 + x) * 3 + 3].copy_from_slice(&[250, 250, 250]);
+            }
+        }
+        let yuv = YUVBuffer::from_rgb8_source(RgbSliceU8::new(&rgb, (64, 64)));
+        let bits = encoder.encode(&yuv).unwrap();
+        let key = matches!(bits.frame_type(), FrameType::IDR | FrameType::I);
+        muxer.write_video(t, &bits.to_vec(), key).unwrap();
+    }
+    muxer.finish_in_place().unwrap();
+    muxer.into_writer()
+}
+
+pub fn square(k: usize) -> usize {
+    (k * 4) % 48
+}
