@@ -307,14 +307,10 @@ fn blends_and_mixture_samples_come_from_the_two_latents() {
 fn rollout_connect_streams_every_step_to_a_running_viewer() {
     let viewer = viewer();
     let gif = tempfile::tempdir().unwrap();
-    let out = run_ok(groot().args([
-        "rollout",
-        "--policy",
-        "oracle",
-        "--family",
-        "separate",
-        "--seed",
-        "2",
+    let episode = [
+        "rollout", "--policy", "oracle", "--family", "separate", "--seed", "2",
+    ];
+    let out = run_ok(groot().args(episode).args([
         "--connect",
         &viewer.addr.to_string(),
         "--gif",
@@ -344,17 +340,11 @@ fn rollout_connect_streams_every_step_to_a_running_viewer() {
     assert!(got["instruction"].texts[0].contains("policy: oracle"));
     // The file export of the same episode has the same entities.
     let file = gif.path().join("a.rrd");
-    run_ok(groot().args([
-        "rollout",
-        "--policy",
-        "oracle",
-        "--family",
-        "separate",
-        "--seed",
-        "2",
-        "--rrd",
-        &file.display().to_string(),
-    ]));
+    run_ok(
+        groot()
+            .args(episode)
+            .args(["--rrd", &file.display().to_string()]),
+    );
     let written = read_rrd(&file);
     assert_eq!(
         written.keys().collect::<Vec<_>>(),

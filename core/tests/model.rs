@@ -696,12 +696,8 @@ fn without_memory_each_step_sees_only_its_own_frame() {
     );
 }
 
-#[test]
-fn state_targets_are_normalised_board_positions_that_mirror_with_the_segment() {
-    let mut config = tiny();
-    config.model.state_targets = 18;
-    let device = Device::flex();
-    let corpus = corpus(&config);
+/// Steps 1 and 2 of episode 0 as one plain and one mirrored segment.
+fn plain_and_mirrored(config: &Config, corpus: &Corpus) -> groot_core::train::Batch {
     let segment = |mirror| Segment {
         episode: 0,
         start: 1,
@@ -710,7 +706,15 @@ fn state_targets_are_normalised_board_positions_that_mirror_with_the_segment() {
     };
     let eps = vec![0.0; 2 * config.model.z_dim];
     let segments = vec![segment(false), segment(true)];
-    let batch = corpus.batch(segments, 0, &eps, 2, &config.model, &device);
+    corpus.batch(segments, 0, &eps, 2, &config.model, &Device::flex())
+}
+
+#[test]
+fn state_targets_are_normalised_board_positions_that_mirror_with_the_segment() {
+    let mut config = tiny();
+    config.model.state_targets = 18;
+    let corpus = corpus(&config);
+    let batch = plain_and_mirrored(&config, &corpus);
     let t = values(batch.state_targets.unwrap()); // [2 segments * 2 steps, 18]
     assert_eq!(t.len(), 4 * 18);
     let s = corpus.episode(0).state(1).unwrap();
@@ -800,23 +804,8 @@ fn the_moved_block_is_the_one_each_solved_episode_was_asked_to_move() {
 fn goal_targets_are_the_moved_block_now_and_at_the_end_and_mirror_with_the_segment() {
     let mut config = tiny();
     config.model.goal_head = true;
-    let device = Device::flex();
     let corpus = corpus(&config);
-    let segment = |mirror| Segment {
-        episode: 0,
-        start: 1,
-        len: 2,
-        mirror,
-    };
-    let eps = vec![0.0; 2 * config.model.z_dim];
-    let batch = corpus.batch(
-        vec![segment(false), segment(true)],
-        0,
-        &eps,
-        2,
-        &config.model,
-        &device,
-    );
+    let batch = plain_and_mirrored(&config, &corpus);
     let t = values(batch.goal_targets.unwrap()); // [2 segments * 2 steps, 4]
     assert_eq!(t.len(), 4 * 4);
     let e = corpus.episode(0);
