@@ -701,24 +701,18 @@ type Group = (String, Color32, bool, Vec<[f64; 2]>);
 fn legend(ui: &mut egui::Ui, groups: &[Group]) {
     ui.horizontal_wrapped(|ui| {
         for (name, colour, video, at) in groups {
-            // A swatch and its name wrap as one.
-            ui.horizontal(|ui| {
-                let (rect, _) =
-                    ui.allocate_exact_size(egui::vec2(10.0, 10.0), egui::Sense::hover());
-                let c = rect.center();
-                if *video {
-                    ui.painter().circle_filled(c, 4.0, *colour);
-                } else {
-                    let r = 4.5;
-                    let corners = [(0.0, -r), (r, 0.0), (0.0, r), (-r, 0.0)];
-                    let points = corners.iter().map(|&(x, y)| c + egui::vec2(x, y)).collect();
-                    ui.painter().add(egui::Shape::closed_line(
-                        points,
-                        egui::Stroke::new(1.5, *colour),
-                    ));
-                }
-                ui.label(egui::RichText::new(format!("{name} ({})", at.len())).small());
-            });
+            // The marker's glyph in its colour and the name, one label that wraps whole.
+            let mut job = egui::text::LayoutJob::default();
+            let font = egui::FontId::proportional(11.0);
+            let glyph = if *video { "● " } else { "◇ " };
+            job.append(glyph, 0.0, egui::TextFormat::simple(font.clone(), *colour));
+            let grey = ui.visuals().text_color();
+            job.append(
+                &format!("{name} ({})", at.len()),
+                0.0,
+                egui::TextFormat::simple(font, grey),
+            );
+            ui.add(egui::Label::new(job).wrap_mode(egui::TextWrapMode::Extend));
         }
     });
 }
