@@ -179,6 +179,7 @@ mod tests {
             video: true,
             instruction: String::new(),
             mu,
+            trained: None,
         }
     }
 
@@ -197,6 +198,8 @@ mod tests {
             clips: HashMap::new(),
             perplexity: 1.0,
             tsne_seconds: 0.0,
+            retrieval: Retrieval::default(),
+            alignment: Alignment::default(),
         }
     }
 
