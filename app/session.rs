@@ -19,7 +19,7 @@ use groot_core::seed::mix;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::video::Video;
+use crate::video::{Staging, Video};
 
 /// How the agent is told what to do.
 #[derive(Clone, Debug)]
@@ -95,9 +95,9 @@ pub struct Header {
 pub struct Reference {
     /// Its frames, as the agent saw them.
     pub frames: Vec<Frame>,
-    /// Its task and the state of every frame, when known (an oracle demonstration), to
-    /// redraw it large with its own goal region.
-    pub staged: Option<(Task, Vec<SimState>)>,
+    /// Its task and the state of every frame, when known (an oracle demonstration, a
+    /// dataset episode), to redraw it large with its own goal region.
+    pub staged: Option<Staging>,
 }
 
 impl Reference {
@@ -111,14 +111,14 @@ impl Reference {
     /// its task's goal region when it is staged, else as the agent saw it.
     pub fn picture(&self, t: usize, renderer: &mut Renderer, blocks: &[Block]) -> Frame {
         let k = self.index_at(t);
-        let Some((task, states)) = &self.staged else {
+        let Some(s) = &self.staged else {
             return self.frames[k].clone();
         };
         let (now, start) = (
-            Scene::new(blocks, &states[k]),
-            Scene::new(blocks, &states[0]),
+            Scene::new(blocks, &s.states[k]),
+            Scene::new(blocks, &s.start),
         );
-        renderer.render_annotated(&now, &task.region(&now, &start))
+        renderer.render_annotated(&now, &s.task.region(&now, &start))
     }
 }
 
@@ -406,7 +406,7 @@ fn encode(
             let said = format!("video: {} ({} frames)", video.name, video.frames.len());
             let reference = Reference {
                 frames: video.frames.clone(),
-                staged: None,
+                staged: video.staging.clone(),
             };
             (said, latent, Some(reference))
         }
@@ -418,7 +418,11 @@ fn encode(
             let latent = agent.encode_video(&demo.frames)?;
             let reference = Reference {
                 frames: demo.frames,
-                staged: Some((demo.task, demo.states)),
+                staged: Some(Staging {
+                    task: demo.task,
+                    start: demo.states[0].clone(),
+                    states: demo.states,
+                }),
             };
             (said, latent, Some(reference))
         }

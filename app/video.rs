@@ -23,6 +23,34 @@ pub const MAX_PIXELS: u64 = 1 << 27;
 /// The most bytes a decoder may allocate for one image: one RGBA screen of `MAX_SIDE`.
 const MAX_ALLOC: u64 = (MAX_SIDE as u64) * (MAX_SIDE as u64) * 4;
 
+/// Where a reference video's frames were recorded, when that is known (a dataset episode or
+/// an oracle demonstration): its task, the episode's first state, and each frame's state.
+#[derive(Clone, Debug)]
+pub struct Staging {
+    /// The task the frames show being done.
+    pub task: groot_core::env::tabletop::tasks::Task,
+    /// The episode's first state (goal regions may be relative to it).
+    pub start: groot_core::env::tabletop::physics::SimState,
+    /// The state of every frame.
+    pub states: Vec<groot_core::env::tabletop::physics::SimState>,
+}
+
+impl Staging {
+    /// Steps `range` of a dataset episode (observations `range.start..=range.end`).
+    pub fn of_episode(
+        episode: &groot_core::data::Episode,
+        range: std::ops::RangeInclusive<usize>,
+    ) -> anyhow::Result<Self> {
+        Ok(Self {
+            task: episode.record.task.clone(),
+            start: episode.state(0)?,
+            states: range
+                .map(|t| episode.state(t))
+                .collect::<anyhow::Result<_>>()?,
+        })
+    }
+}
+
 /// A reference video and where it came from.
 #[derive(Clone, Debug)]
 pub struct Video {
@@ -30,6 +58,8 @@ pub struct Video {
     pub name: String,
     /// Its frames, at the size they were asked for.
     pub frames: Vec<Frame>,
+    /// Its task and states, when it is a dataset episode.
+    pub staging: Option<Staging>,
 }
 
 /// What a path given to the inspector holds.
@@ -85,13 +115,14 @@ pub fn load(path: &Path, size: u32) -> anyhow::Result<Video> {
         .unwrap_or_else(|| path.display().to_string());
     let mut budget = Budget::new(path);
     let mut frames = Vec::new();
+    let mut staging = None;
     let mut keep = |image: &RgbImage| -> anyhow::Result<()> {
         budget.take(image.width(), image.height())?;
         frames.push(resized(image, size));
         Ok(())
     };
     if let Some((dir, index)) = episode_ref(path) {
-        episode_images(&dir, index, &mut keep)?;
+        staging = Some(episode_images(&dir, index, &mut keep)?);
     } else if path.is_dir() {
         let files = png_frames(path)?;
         ensure!(
@@ -127,7 +158,11 @@ pub fn load(path: &Path, size: u32) -> anyhow::Result<Video> {
         "{}: the video has no frames",
         path.display()
     );
-    Ok(Video { name, frames })
+    Ok(Video {
+        name,
+        frames,
+        staging,
+    })
 }
 
 /// What a video has decoded so far, against the bounds on frames and pixels.
@@ -189,12 +224,12 @@ fn episode_images(
     dir: &Path,
     index: usize,
     keep: &mut impl FnMut(&RgbImage) -> anyhow::Result<()>,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<Staging> {
     let episode = Dataset::open(dir)?.episode(index)?;
     for t in 0..=episode.length() {
         keep(&episode.frame(t).to_image())?;
     }
-    Ok(())
+    Staging::of_episode(&episode, 0..=episode.length())
 }
 
 /// The folder's .png files, in name order.

@@ -395,10 +395,11 @@ fn a_demonstration_is_kept_as_the_reference_beside_the_rollout_with_its_goal() {
         .expect("a video instruction has a reference");
     let n = reference.frames.len();
     assert!(r.header.instruction.contains(&format!("({n} frames)")));
-    let (task, states) = reference
+    let staged = reference
         .staged
         .as_ref()
         .expect("a demonstration is staged");
+    let (task, states) = (&staged.task, &staged.states);
     assert_eq!(states.len(), n);
     assert_eq!(task.family(), r.header.family);
     assert_eq!(
@@ -429,6 +430,23 @@ fn a_demonstration_is_kept_as_the_reference_beside_the_rollout_with_its_goal() {
     // Text instructions have none.
     let text = Session::start(Some(&agent), &setup(Instruction::TaskSentence, false)).unwrap();
     assert!(text.record().header.reference.is_none());
+}
+
+#[test]
+fn a_dataset_episode_as_the_reference_keeps_its_task_and_states() {
+    let agent = Agent::load(&demo_run()).unwrap();
+    let data = demo_run().with_file_name("data");
+    let video = groot::video::load(&PathBuf::from(format!("{}#3", data.display())), 64).unwrap();
+    let episode = groot_core::data::Dataset::open(&data)
+        .unwrap()
+        .episode(3)
+        .unwrap();
+    let staging = video.staging.clone().expect("a dataset episode is staged");
+    assert_eq!(staging.task, episode.record.task);
+    assert_eq!(staging.states.len(), video.frames.len());
+    let session = Session::start(Some(&agent), &setup(Instruction::Video(video), false)).unwrap();
+    let reference = session.record().header.reference.clone().unwrap();
+    assert_eq!(reference.staged.unwrap().task, episode.record.task);
 }
 
 #[test]

@@ -13,7 +13,7 @@ use groot_core::env::tabletop::tasks::{Family, Objective};
 use super::job::{Job, progress_ui};
 use super::paint::{CachedTexture, color_image, label_colour};
 use super::{Action, Shared};
-use crate::video::Video;
+use crate::video::{Staging, Video};
 
 /// Side of the large frame, pixels.
 const PICTURE: u32 = 320;
@@ -367,12 +367,14 @@ impl Browser {
                 actions.push(Action::UseVideo(Video {
                     name: format!("episode {index} [{current}, {end})"),
                     frames: (current..=end).map(|t| episode.frame(t)).collect(),
+                    staging: Staging::of_episode(episode, current..=end).ok(),
                 }));
             }
             if ui.button("Use the whole episode").clicked() {
                 actions.push(Action::UseVideo(Video {
                     name: format!("episode {index}"),
                     frames: (0..=length).map(|t| episode.frame(t)).collect(),
+                    staging: Staging::of_episode(episode, 0..=length).ok(),
                 }));
             }
             if ui.button("Use its sentence").clicked() {

@@ -19,7 +19,7 @@ use super::job::{Job, progress_ui};
 use super::latent_map::{Embedding, MapPoint, NEIGHBOURS, embed, map, place, write_csv, write_png};
 use super::paint::{block_colour, color_image, family_colour, label_colour, ramp};
 use super::{Action, Shared};
-use crate::video::Video;
+use crate::video::{Staging, Video};
 
 /// Frames kept per clip for the hover preview.
 const THUMBS: usize = 6;
@@ -613,7 +613,13 @@ impl Explorer {
         ));
         ui.weak("Hover a marker to see its clip; click to select it.");
         ui.horizontal(|ui| {
-            ui.add(egui::TextEdit::singleline(&mut self.export_stem).desired_width(160.0));
+            let name = ui.label("save as").id;
+            ui.add(
+                egui::TextEdit::singleline(&mut self.export_stem)
+                    .desired_width(160.0)
+                    .hint_text("path without extension"),
+            )
+            .labelled_by(name);
             let idle = self.export_job.is_none();
             if ui
                 .add_enabled(idle, egui::Button::new("Save map (PNG + CSV)"))
@@ -666,9 +672,14 @@ impl Explorer {
             .clicked()
             && let Some(frames) = e.clips.get(&p.episode)
         {
+            let staging = self.source.as_ref().and_then(|(_, _, data, _)| {
+                let episode = data.episode(p.episode).ok()?;
+                Staging::of_episode(&episode, 0..=frames.len() - 1).ok()
+            });
             actions.push(Action::UseVideo(Video {
                 name: format!("episode {} (first segment)", p.episode),
                 frames: frames.clone(),
+                staging,
             }));
         }
         if ui

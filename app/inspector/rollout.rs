@@ -694,10 +694,14 @@ impl RolloutPanel {
         {
             self.set_streaming(on);
         }
+        let at = ui.label("at").id;
         ui.add_enabled(
             self.stream.is_none(),
-            egui::TextEdit::singleline(&mut self.stream_addr).desired_width(120.0),
-        );
+            egui::TextEdit::singleline(&mut self.stream_addr)
+                .desired_width(120.0)
+                .hint_text("host:port of a `rerun` viewer"),
+        )
+        .labelled_by(at);
         if let Some(job) = &self.export {
             if progress_ui(ui, job) {
                 self.export = None;
