@@ -23,6 +23,20 @@ pub enum BenchCommand {
     Tsne(TsneArgs),
     /// Training segments/s by phase, optionally profiled by operation and beside PyTorch.
     Train(super::bench_train::TrainBenchArgs),
+    /// Reading a reference video (GIF, MP4, PNG folder, DATASET#EPISODE) as the rollout does.
+    Video(VideoArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct VideoArgs {
+    /// The video.
+    path: PathBuf,
+    /// The model's frame size it is resized to.
+    #[arg(long, default_value_t = 64)]
+    size: u32,
+    /// Times to read it (the median is printed).
+    #[arg(long, default_value_t = 3)]
+    rounds: usize,
 }
 
 #[derive(Args, Debug)]
@@ -53,7 +67,27 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Inspector(args) => inspector(args),
         BenchCommand::Tsne(args) => tsne_times(args),
         BenchCommand::Train(args) => super::bench_train::run(args),
+        BenchCommand::Video(args) => video_times(args),
     }
+}
+
+fn video_times(args: VideoArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.rounds >= 1, "--rounds must be at least 1");
+    let mut times = Vec::new();
+    let mut frames = 0;
+    for _ in 0..args.rounds {
+        let t = Instant::now();
+        frames = crate::video::load(&args.path, args.size)?.frames.len();
+        times.push(ms(t.elapsed()));
+    }
+    println!(
+        "{}: {frames} frames kept at {}x{}; read in {}",
+        args.path.display(),
+        args.size,
+        args.size,
+        summary(&mut times)
+    );
+    Ok(())
 }
 
 fn inspector(args: InspectorArgs) -> anyhow::Result<()> {
