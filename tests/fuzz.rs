@@ -6,6 +6,7 @@
 //!
 //! `GROOT_FUZZ_CASES=N` sets the cases per reader (default 200); README gives the long run.
 
+mod common;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
@@ -244,6 +245,7 @@ struct Fixtures {
     run: PathBuf,
     gif: PathBuf,
     pngs: PathBuf,
+    mp4: PathBuf,
 }
 
 fn fixtures() -> Fixtures {
@@ -289,6 +291,10 @@ fn fixtures() -> Fixtures {
     for (i, image) in images[..3].iter().enumerate() {
         image.save(pngs.join(format!("{i:03}.png"))).unwrap();
     }
+    let mp4 = tmp.path().join("mp4");
+    std::fs::create_dir(&mp4).unwrap();
+    let times: Vec<f64> = (0..12).map(|k| k as f64 / 30.0).collect();
+    std::fs::write(mp4.join("clip.mp4"), common::mp4(&times, 30.0)).unwrap();
     Fixtures {
         _tmp: tmp,
         stored,
@@ -296,6 +302,7 @@ fn fixtures() -> Fixtures {
         run,
         gif,
         pngs,
+        mp4,
     }
 }
 
@@ -362,6 +369,13 @@ fn targets(f: &Fixtures) -> Vec<Target> {
             file: "clip.gif",
             mutate: mutate_bytes,
             read: |dir| read_video(&dir.join("clip.gif")),
+        },
+        Target {
+            name: "MP4",
+            fixture: f.mp4.clone(),
+            file: "clip.mp4",
+            mutate: mutate_bytes,
+            read: |dir| read_video(&dir.join("clip.mp4")),
         },
         Target {
             name: "PNG folder",
