@@ -416,77 +416,66 @@ fn histogram(ui: &mut egui::Ui, s: &Scores, lo: f32, hi: f32) {
         let name = if labeled { "labeled" } else { "unlabeled" };
         BarChart::new(name, bars).color(label_colour(labeled))
     };
-    Plot::new(format!("r histogram {}", s.label))
-        .height(180.0)
-        .legend(Legend::default())
-        .x_axis_label("R")
-        .allow_scroll(false)
-        .show(ui, |plot| {
-            plot.add(chart(true));
-            plot.add(chart(false));
-        });
+    small_plot(format!("r histogram {}", s.label), 180.0, "R", None).show(ui, |plot| {
+        plot.add(chart(true));
+        plot.add(chart(false));
+    });
 }
 
 fn scatter(ui: &mut egui::Ui, s: &Scores) {
-    Plot::new(format!("bc kl {}", s.label))
-        .height(180.0)
-        .legend(Legend::default())
-        .x_axis_label("KL")
-        .y_axis_label("BC")
-        .allow_scroll(false)
-        .show(ui, |plot| {
-            for labeled in [true, false] {
-                let at: Vec<[f64; 2]> = s
-                    .points
-                    .iter()
-                    .filter(|p| p.labeled == labeled)
-                    .map(|p| [f64::from(p.kl), f64::from(p.bc)])
-                    .collect();
-                let name = if labeled { "labeled" } else { "unlabeled" };
-                plot.add(
-                    Points::new(name, at)
-                        .color(label_colour(labeled))
-                        .radius(2.5),
-                );
-            }
-        });
+    small_plot(format!("bc kl {}", s.label), 180.0, "KL", Some("BC")).show(ui, |plot| {
+        for labeled in [true, false] {
+            let at: Vec<[f64; 2]> = s
+                .points
+                .iter()
+                .filter(|p| p.labeled == labeled)
+                .map(|p| [f64::from(p.kl), f64::from(p.bc)])
+                .collect();
+            let name = if labeled { "labeled" } else { "unlabeled" };
+            plot.add(
+                Points::new(name, at)
+                    .color(label_colour(labeled))
+                    .radius(2.5),
+            );
+        }
+    });
 }
 
 /// Per segment: (BC under the prior's z - BC under the posterior) / steps and the same
 /// against a shuffled posterior, at the segment's R.
 fn gain(ui: &mut egui::Ui, s: &Scores) {
-    Plot::new(format!("gain {}", s.label))
-        .height(180.0)
-        .legend(Legend::default())
-        .x_axis_label("R")
-        .y_axis_label("nats per action")
-        .allow_scroll(false)
-        .show(ui, |plot| {
-            let per_action =
-                |p: &SegmentPoint, other: f32| f64::from((other - p.bc) / p.len.max(1) as f32);
-            let over_prior: Vec<[f64; 2]> = s
-                .points
-                .iter()
-                .map(|p| [f64::from(p.r), per_action(p, p.bc_prior)])
-                .collect();
-            let over_shuffled: Vec<[f64; 2]> = s
-                .points
-                .iter()
-                .map(|p| [f64::from(p.r), per_action(p, p.bc_shuffled)])
-                .collect();
-            plot.add(
-                Points::new("over the prior", over_prior)
-                    .color(PALETTE[0])
-                    .radius(2.5),
-            );
-            plot.add(
-                Points::new("over a shuffled posterior", over_shuffled)
-                    .color(PALETTE[1])
-                    .shape(egui_plot::MarkerShape::Diamond)
-                    .radius(2.5),
-            );
-            plot.hline(egui_plot::HLine::new("no gain", 0.0).color(egui::Color32::GRAY));
-        });
+    small_plot(
+        format!("gain {}", s.label),
+        180.0,
+        "R",
+        Some("nats per action"),
+    )
+    .show(ui, |plot| {
+        let per_action =
+            |p: &SegmentPoint, other: f32| f64::from((other - p.bc) / p.len.max(1) as f32);
+        let over_prior: Vec<[f64; 2]> = s
+            .points
+            .iter()
+            .map(|p| [f64::from(p.r), per_action(p, p.bc_prior)])
+            .collect();
+        let over_shuffled: Vec<[f64; 2]> = s
+            .points
+            .iter()
+            .map(|p| [f64::from(p.r), per_action(p, p.bc_shuffled)])
+            .collect();
+        plot.add(
+            Points::new("over the prior", over_prior)
+                .color(PALETTE[0])
+                .radius(2.5),
+        );
+        plot.add(
+            Points::new("over a shuffled posterior", over_shuffled)
+                .color(PALETTE[1])
+                .shape(egui_plot::MarkerShape::Diamond)
+                .radius(2.5),
+        );
+        plot.hline(egui_plot::HLine::new("no gain", 0.0).color(egui::Color32::GRAY));
+    });
 }
 
 /// The validation curves of one run: posterior, prior, shuffled posterior, sentence and
@@ -500,31 +489,45 @@ fn validation_plot(ui: &mut egui::Ui, c: &Checkpoint) {
         ("sentence", |s| s.bc_text),
         ("another sentence", |s| s.bc_text_shuffled),
     ];
-    Plot::new(format!("validation {}", c.label()))
-        .height(200.0)
-        .legend(Legend::default())
-        .x_axis_label("step")
-        .y_axis_label("BC per action")
-        .allow_scroll(false)
-        .show(ui, |plot| {
-            for (k, (name, pick)) in series.iter().enumerate() {
-                for split in ["validation", "training"] {
-                    let at: Vec<[f64; 2]> = c
-                        .validation
-                        .iter()
-                        .filter(|l| l.split == split)
-                        .map(|l| [(l.step + 1) as f64, f64::from(pick(&l.all))])
-                        .collect();
-                    let line = Line::new(format!("{name} ({split})"), at)
-                        .color(PALETTE[k % PALETTE.len()]);
-                    plot.line(if split == "training" {
-                        line.style(egui_plot::LineStyle::dashed_dense())
-                    } else {
-                        line
-                    });
-                }
+    small_plot(
+        format!("validation {}", c.label()),
+        200.0,
+        "step",
+        Some("BC per action"),
+    )
+    .show(ui, |plot| {
+        for (k, (name, pick)) in series.iter().enumerate() {
+            for split in ["validation", "training"] {
+                let at: Vec<[f64; 2]> = c
+                    .validation
+                    .iter()
+                    .filter(|l| l.split == split)
+                    .map(|l| [(l.step + 1) as f64, f64::from(pick(&l.all))])
+                    .collect();
+                let line =
+                    Line::new(format!("{name} ({split})"), at).color(PALETTE[k % PALETTE.len()]);
+                plot.line(if split == "training" {
+                    line.style(egui_plot::LineStyle::dashed_dense())
+                } else {
+                    line
+                });
             }
-        });
+        }
+    });
+}
+
+/// A per-checkpoint plot of the panel: its height, axis labels and a legend; the page
+/// scrolls, not the plot.
+fn small_plot(id: String, height: f32, x: &str, y: Option<&str>) -> Plot<'static> {
+    let plot = Plot::new(id)
+        .height(height)
+        .legend(Legend::default())
+        .x_axis_label(x)
+        .allow_scroll(false);
+    match y {
+        Some(y) => plot.y_axis_label(y),
+        None => plot,
+    }
 }
 
 /// A moving average of `curve` over `window` logged steps.
