@@ -1,5 +1,7 @@
 //! The command line: one subcommand per job, each a thin layer over `groot-core`.
 
+#[cfg(feature = "atari")]
+mod atari;
 mod bench;
 mod bench_train;
 mod data;
@@ -59,6 +61,10 @@ enum Command {
     Bench(bench::BenchCommand),
     /// Render every inspector panel headlessly (offscreen wgpu) to PNG files.
     Screenshot(screenshot::ScreenshotArgs),
+    /// Atari through ALE (the `atari` feature): fetch the ROMs, play graded demonstrators.
+    #[cfg(feature = "atari")]
+    #[command(subcommand)]
+    Atari(atari::AtariCommand),
 }
 
 /// Runs the parsed command.
@@ -80,5 +86,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Inspect(args) => inspect::run(args),
         Command::Screenshot(args) => screenshot::run(args),
         Command::Bench(command) => bench::run(command),
+        #[cfg(feature = "atari")]
+        Command::Atari(command) => atari::run(command),
     }
 }

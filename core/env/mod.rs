@@ -1,5 +1,7 @@
 //! Simulated benchmarks behind one [`Environment`] trait.
 
+#[cfg(feature = "atari")]
+pub mod atari;
 pub mod frame;
 pub mod tabletop;
 

@@ -1,0 +1,117 @@
+//! `groot atari`: the ROMs, and the graded players that will demonstrate the games.
+
+use crate::clip::write_gif;
+use clap::{Args, Subcommand};
+use groot_core::env::Environment;
+use groot_core::env::atari::{Atari, AtariConfig, Game, RomDir, players, roms};
+use std::path::PathBuf;
+
+#[derive(Subcommand, Debug)]
+pub enum AtariCommand {
+    /// Download the ale-py wheel from PyPI with pip and unpack its ROMs (never committed).
+    Roms(RomsArgs),
+    /// Play episodes with a graded player and print their returns.
+    Play(PlayArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct RomsArgs {
+    /// Where to put the ROMs (default: $GROOT_ROM_DIR, else ~/.cache/groot/roms).
+    #[arg(long)]
+    dir: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct PlayArgs {
+    /// breakout, pong, demon_attack, name_this_game (players for hero and seaquest are the
+    /// generic lookahead, which plays them near randomly).
+    #[arg(long)]
+    game: String,
+    /// In [0, 1]: 0 plays uniformly at random, 1 as well as the player can.
+    #[arg(long, default_value_t = 1.0)]
+    skill: f32,
+    /// Episodes, seeded seed, seed + 1, ...
+    #[arg(long, default_value_t = 3)]
+    episodes: u64,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Agent steps (4 emulator frames each) after which an episode is cut.
+    #[arg(long, default_value_t = 2000)]
+    max_steps: usize,
+    /// Probability per frame that the previous action repeats (d4rl-atari's data: 0.25).
+    #[arg(long, default_value_t = 0.25)]
+    sticky: f32,
+    /// A folder of ROMs (default: as `groot atari roms` puts them).
+    #[arg(long)]
+    rom_dir: Option<PathBuf>,
+    /// Write the first episode's observations (84 x 84 grayscale, 15 fps) to this GIF.
+    #[arg(long)]
+    gif: Option<PathBuf>,
+}
+
+pub fn run(command: AtariCommand) -> anyhow::Result<()> {
+    match command {
+        AtariCommand::Roms(args) => fetch(args),
+        AtariCommand::Play(args) => play(args),
+    }
+}
+
+fn fetch(args: RomsArgs) -> anyhow::Result<()> {
+    let dir = RomDir::resolve(args.dir.as_deref())?;
+    let written = roms::fetch(dir.path())?;
+    println!("unpacked {} ROMs into {}", written.len(), dir.path().display());
+    for game in Game::ALL {
+        match dir.rom(game) {
+            Ok(_) => println!("  {:<15} ok (md5 {})", game.name(), game.md5()),
+            Err(e) => println!("  {:<15} {e:#}", game.name()),
+        }
+    }
+    Ok(())
+}
+
+fn play(args: PlayArgs) -> anyhow::Result<()> {
+    let game = Game::parse(&args.game).map_err(|e| anyhow::anyhow!("--game: {e}"))?;
+    anyhow::ensure!(
+        (0.0..=1.0).contains(&args.skill),
+        "--skill must be in [0, 1], got {}",
+        args.skill
+    );
+    anyhow::ensure!(
+        (0.0..=1.0).contains(&args.sticky),
+        "--sticky must be in [0, 1], got {}",
+        args.sticky
+    );
+    anyhow::ensure!(args.max_steps > 0, "--max-steps must be positive");
+    let roms = RomDir::resolve(args.rom_dir.as_deref())?;
+    let mut env = Atari::new(AtariConfig {
+        sticky: args.sticky,
+        max_steps: args.max_steps,
+        ..AtariConfig::data(roms)
+    });
+    let mut returns = Vec::new();
+    for seed in args.seed..args.seed + args.episodes {
+        let first = env.reset(seed, game)?;
+        let mut frames = vec![first.to_image()];
+        let mut player = players::player(game, args.skill, seed);
+        let mut total = 0.0;
+        loop {
+            let action = player.act(&mut env);
+            let step = env.step(&action);
+            total += step.outcome.reward;
+            if args.gif.is_some() && seed == args.seed {
+                frames.push(step.observation.to_image());
+            }
+            if step.outcome.done {
+                break;
+            }
+        }
+        println!("seed {seed}: return {total} in {} steps", env.steps());
+        if let (Some(path), true) = (&args.gif, seed == args.seed) {
+            write_gif(&frames, 15.0, path)?;
+        }
+        returns.push(total);
+    }
+    let mean = returns.iter().sum::<f32>() / returns.len().max(1) as f32;
+    println!("{} at skill {}: mean return {mean:.1} over {} episodes", game.name(), args.skill, returns.len());
+    Ok(())
+}

@@ -1,0 +1,204 @@
+//! Demonstrators of graded skill: a knob in [0, 1] moves the episode return from a random
+//! player's to a strong one's, so that returns can label demonstrations (d4rl-atari's
+//! mixed / medium / expert data, here from players instead of a DQN's replay).
+//!
+//! - Breakout and Pong: RAM-tracking scripts that put the paddle under (beside) the ball.
+//! - Any game: a lookahead player that tries each action ahead on a cloned emulator and
+//!   keeps the one that loses no life and scores most.
+//!
+//! Skill sets the chance of a uniformly random action, `(1 - skill)`, and the lookahead's
+//! depth; skill 0 is the random player in both.
+
+use super::{Atari, Game};
+use crate::env::Environment;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Chooses an action (an index into the minimal set) for the environment's current state,
+/// leaving that state as it found it.
+pub trait Player: Send {
+    /// The next action.
+    fn act(&mut self, env: &mut Atari) -> usize;
+}
+
+/// The player groot uses for `game` at `skill`, seeded.
+pub fn player(game: Game, skill: f32, seed: u64) -> Box<dyn Player> {
+    let skill = skill.clamp(0.0, 1.0);
+    let rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15);
+    match game {
+        Game::Breakout => Box::new(Tracker::new(Track::Breakout, skill, rng)),
+        Game::Pong => Box::new(Tracker::new(Track::Pong, skill, rng)),
+        _ => Box::new(Lookahead::new(skill, rng)),
+    }
+}
+
+/// d4rl-atari's mixed : medium : expert = 2 : 5 : 3, as skill bands: the skill of
+/// demonstration `index` of a game, drawn from its band.
+pub fn mixed_skill(rng: &mut ChaCha8Rng) -> f32 {
+    let band = rng.random_range(0..10);
+    let (low, high) = match band {
+        0..=1 => (0.0, 0.35),
+        2..=6 => (0.35, 0.75),
+        _ => (0.75, 1.0),
+    };
+    rng.random_range(low..=high)
+}
+
+// ALE action numbers.
+const NOOP: i32 = 0;
+const FIRE: i32 = 1;
+const RIGHT: i32 = 3;
+const LEFT: i32 = 4;
+
+#[derive(Clone, Copy, Debug)]
+enum Track {
+    Breakout,
+    Pong,
+}
+
+/// Moves the paddle towards where the ball is, read off the RAM.
+struct Tracker {
+    track: Track,
+    noise: f32,
+    rng: ChaCha8Rng,
+}
+
+impl Tracker {
+    fn new(track: Track, skill: f32, rng: ChaCha8Rng) -> Self {
+        Self {
+            track,
+            noise: 1.0 - skill,
+            rng,
+        }
+    }
+
+    /// The ALE action the script wants.
+    fn scripted(&self, ram: &[u8; super::RAM_SIZE]) -> i32 {
+        match self.track {
+            Track::Breakout => {
+                let (ball_x, ball_y, paddle_x) = (ram[99] as i32, ram[101] as i32, ram[72] as i32);
+                if ball_y == 0 {
+                    return FIRE; // no ball in play: serve
+                }
+                // The paddle's RAM x is 10 left of the ball's at its centre (the best offset
+                // of -8..16 measured with sticky actions).
+                steer(paddle_x + 10, ball_x, 4, RIGHT, LEFT)
+            }
+            Track::Pong => {
+                let (player_y, ball_y) = (ram[51] as i32, ram[54] as i32);
+                if ball_y == 0 {
+                    return FIRE;
+                }
+                // In Pong RIGHT moves the paddle up (smaller y), LEFT down; the paddle's
+                // centre is 6 below its RAM y (measured like Breakout's offset).
+                steer(player_y + 6, ball_y, 2, LEFT, RIGHT)
+            }
+        }
+    }
+}
+
+/// `towards_larger` when `at` is below `target` by more than `slack`, `towards_smaller`
+/// when above, else NOOP.
+fn steer(at: i32, target: i32, slack: i32, towards_larger: i32, towards_smaller: i32) -> i32 {
+    if at < target - slack {
+        towards_larger
+    } else if at > target + slack {
+        towards_smaller
+    } else {
+        NOOP
+    }
+}
+
+impl Player for Tracker {
+    fn act(&mut self, env: &mut Atari) -> usize {
+        let count = env.action_count();
+        if self.rng.random::<f32>() < self.noise {
+            return self.rng.random_range(0..count);
+        }
+        let wanted = self.scripted(&env.ram());
+        index_of(env.ale_actions(), wanted)
+    }
+}
+
+/// The index of ALE action `action` in the minimal set (NOOP's when absent).
+fn index_of(actions: &[i32], action: i32) -> usize {
+    actions.iter().position(|&a| a == action).unwrap_or(0)
+}
+
+/// Tries every action ahead on a saved emulator: the action, then random ones, `depth`
+/// steps in all, and keeps the best by (lives kept, reward).
+struct Lookahead {
+    noise: f32,
+    depth: usize,
+    rng: ChaCha8Rng,
+}
+
+/// The deepest look ahead, at skill 1.
+const MAX_DEPTH: usize = 8;
+
+impl Lookahead {
+    fn new(skill: f32, rng: ChaCha8Rng) -> Self {
+        Self {
+            noise: 1.0 - skill,
+            depth: 1 + (skill * (MAX_DEPTH - 1) as f32).round() as usize,
+            rng,
+        }
+    }
+
+    fn value(&mut self, env: &mut Atari, first: usize, lives: i32) -> f64 {
+        let count = env.action_count();
+        let mut reward = 0.0;
+        for step in 0..self.depth {
+            let action = if step == 0 { first } else { self.rng.random_range(0..count) };
+            let (r, over) = env.simulate(action);
+            reward += r as f64;
+            if over || env.lives() < lives {
+                return reward - 1e6 * (1 + self.depth - step) as f64;
+            }
+        }
+        reward
+    }
+}
+
+impl Player for Lookahead {
+    fn act(&mut self, env: &mut Atari) -> usize {
+        let count = env.action_count();
+        if self.rng.random::<f32>() < self.noise {
+            return self.rng.random_range(0..count);
+        }
+        let root = env.save();
+        let lives = env.lives();
+        let mut best = (f64::NEG_INFINITY, 0);
+        for first in 0..count {
+            let value = self.value(env, first, lives) + self.rng.random::<f64>() * 1e-3; // random ties
+            if value > best.0 {
+                best = (value, first);
+            }
+            env.restore(&root);
+        }
+        best.1
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn steering_moves_towards_the_target_and_rests_inside_the_slack() {
+        assert_eq!(steer(10, 30, 4, RIGHT, LEFT), RIGHT);
+        assert_eq!(steer(50, 30, 4, RIGHT, LEFT), LEFT);
+        assert_eq!(steer(32, 30, 4, RIGHT, LEFT), NOOP);
+    }
+
+    #[test]
+    fn the_mix_draws_bands_two_five_three() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let skills: Vec<f32> = (0..10_000).map(|_| mixed_skill(&mut rng)).collect();
+        let share = |lo: f32, hi: f32| skills.iter().filter(|s| **s >= lo && **s < hi).count() as f64 / 1e4;
+        assert!((share(0.0, 0.35) - 0.2).abs() < 0.02);
+        assert!((share(0.35, 0.75) - 0.5).abs() < 0.02);
+        assert!((share(0.75, 1.01) - 0.3).abs() < 0.02);
+    }
+}
+

@@ -1,0 +1,160 @@
+//! The Atari environment and its graded players (feature `atari`). The ROMs are read where
+//! `groot atari roms` puts them (or $GROOT_ROM_DIR); when they are not there, the tests
+//! fetch them the same way, from PyPI.
+#![cfg(feature = "atari")]
+
+use groot_core::env::Environment;
+use groot_core::env::atari::{Atari, AtariConfig, Game, OBSERVATION_SIDE, RomDir, players, roms};
+use std::sync::OnceLock;
+
+fn rom_dir() -> RomDir {
+    static DIR: OnceLock<RomDir> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = RomDir::resolve(None).unwrap();
+        if Game::ALL.iter().any(|g| dir.rom(*g).is_err()) {
+            roms::fetch(dir.path()).expect("fetching the ROMs from PyPI (or set GROOT_ROM_DIR)");
+        }
+        dir
+    })
+    .clone()
+}
+
+fn env(sticky: f32, max_steps: usize) -> Atari {
+    let roms = rom_dir();
+    Atari::new(AtariConfig {
+        sticky,
+        max_steps,
+        ..AtariConfig::data(roms)
+    })
+}
+
+/// Observations and rewards of `steps` steps of a fixed action cycle from `seed`.
+fn run(env: &mut Atari, game: Game, seed: u64, steps: usize) -> (Vec<Vec<u8>>, Vec<f32>) {
+    env.reset(seed, game).unwrap();
+    let count = env.action_count();
+    let (mut frames, mut rewards) = (Vec::new(), Vec::new());
+    for t in 0..steps {
+        let step = env.step(&((t / 5) % count));
+        frames.push(step.observation.rgb);
+        rewards.push(step.outcome.reward);
+    }
+    (frames, rewards)
+}
+
+#[test]
+fn a_rom_steps_deterministically_from_a_seed_with_sticky_actions_off() {
+    let mut a = env(0.0, 10_000);
+    let mut b = env(0.0, 10_000);
+    for game in [Game::Breakout, Game::Pong] {
+        let first = run(&mut a, game, 7, 300);
+        assert_eq!(first, run(&mut b, game, 7, 300), "{game:?}");
+        assert_eq!(first, run(&mut a, game, 7, 300), "{game:?} after a reload");
+        assert!(first.0.windows(2).any(|w| w[0] != w[1]), "{game:?}: the screen never changed");
+    }
+}
+
+#[test]
+fn sticky_actions_follow_the_seed() {
+    let (mut a, mut b) = (env(0.25, 10_000), env(0.25, 10_000));
+    let one = run(&mut a, Game::Breakout, 3, 400);
+    assert_eq!(one, run(&mut b, Game::Breakout, 3, 400));
+    let other: Vec<_> = (4..8).map(|seed| run(&mut b, Game::Breakout, seed, 400)).collect();
+    assert!(other.iter().any(|o| o.0 != one.0), "sticky actions never changed a trajectory");
+}
+
+#[test]
+fn restoring_a_snapshot_replays_bit_for_bit() {
+    let mut env = env(0.25, 10_000);
+    env.reset(11, Game::Pong).unwrap();
+    for t in 0..60 {
+        env.step(&(t % env.action_count()));
+    }
+    let snapshot = env.save();
+    let replay = |env: &mut Atari| -> Vec<(Vec<u8>, f32)> {
+        (0..120)
+            .map(|t| {
+                let step = env.step(&((t / 3) % env.action_count()));
+                (step.observation.rgb, step.outcome.reward)
+            })
+            .collect()
+    };
+    let first = replay(&mut env);
+    env.restore(&snapshot);
+    assert_eq!(env.steps(), 60);
+    assert_eq!(first, replay(&mut env));
+}
+
+#[test]
+fn observations_are_84_by_84_grayscale() {
+    let mut env = env(0.0, 10_000);
+    let frame = env.reset(0, Game::DemonAttack).unwrap();
+    assert_eq!((frame.width, frame.height), (OBSERVATION_SIDE, OBSERVATION_SIDE));
+    assert_eq!(env.observation().len(), 84 * 84);
+    assert!(frame.rgb.chunks(3).all(|p| p[0] == p[1] && p[1] == p[2]));
+    assert!(frame.rgb.iter().any(|&v| v > 0), "a black first frame");
+}
+
+#[test]
+fn an_episode_ends_at_its_step_cap() {
+    let mut env = env(0.0, 25);
+    env.reset(0, Game::Breakout).unwrap();
+    let done: Vec<bool> = (0..25).map(|_| env.step(&0).outcome.done).collect();
+    assert!(!done[..24].iter().any(|d| *d) && done[24]);
+}
+
+#[test]
+fn a_missing_rom_is_an_error_not_an_exit() {
+    let empty = tempfile::tempdir().unwrap();
+    let mut env = Atari::new(AtariConfig::data(RomDir::resolve(Some(empty.path())).unwrap()));
+    let error = env.reset(0, Game::Hero).unwrap_err().to_string();
+    assert!(error.contains("no hero.bin"), "{error}");
+}
+
+fn mean_return(game: Game, skill: f32, episodes: u64, max_steps: usize) -> f32 {
+    let mut env = env(0.25, max_steps);
+    let mut total = 0.0;
+    for seed in 0..episodes {
+        env.reset(seed, game).unwrap();
+        let mut player = players::player(game, skill, seed);
+        loop {
+            let action = player.act(&mut env);
+            let step = env.step(&action);
+            total += step.outcome.reward;
+            if step.outcome.done {
+                break;
+            }
+        }
+    }
+    total / episodes as f32
+}
+
+fn assert_skill_orders_returns(game: Game, episodes: u64, max_steps: usize) {
+    let returns: Vec<f32> = [0.0, 0.5, 1.0]
+        .into_iter()
+        .map(|skill| mean_return(game, skill, episodes, max_steps))
+        .collect();
+    assert!(
+        returns[0] < returns[1] && returns[1] < returns[2],
+        "{game:?}: mean returns at skill 0, 0.5, 1 are {returns:?}"
+    );
+}
+
+#[test]
+fn skill_orders_breakout_returns() {
+    assert_skill_orders_returns(Game::Breakout, 3, 1000);
+}
+
+#[test]
+fn skill_orders_pong_returns() {
+    assert_skill_orders_returns(Game::Pong, 3, 1000);
+}
+
+#[test]
+fn skill_orders_demon_attack_returns() {
+    assert_skill_orders_returns(Game::DemonAttack, 2, 400);
+}
+
+#[test]
+fn skill_orders_name_this_game_returns() {
+    assert_skill_orders_returns(Game::NameThisGame, 2, 400);
+}
