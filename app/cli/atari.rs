@@ -1,7 +1,10 @@
 //! `groot atari`: the ROMs, and the graded players that will demonstrate the games.
 
 use crate::clip::write_gif;
+use crate::progress;
 use clap::{Args, Subcommand};
+use groot_core::data::atari::generate::{AtariGenConfig, generate as generate_atari};
+use groot_core::data::split::check_fraction;
 use groot_core::env::Environment;
 use groot_core::env::atari::{Atari, AtariConfig, Game, RomDir, players, roms};
 use std::path::PathBuf;
@@ -113,5 +116,83 @@ fn play(args: PlayArgs) -> anyhow::Result<()> {
     }
     let mean = returns.iter().sum::<f32>() / returns.len().max(1) as f32;
     println!("{} at skill {}: mean return {mean:.1} over {} episodes", game.name(), args.skill, returns.len());
+    Ok(())
+}
+
+#[derive(Args, Debug)]
+pub struct GenAtariArgs {
+    /// Games, comma-separated (breakout,pong,demon_attack,name_this_game); dealt out in turn.
+    #[arg(long, value_delimiter = ',', required = true)]
+    game: Vec<String>,
+    /// Episodes in all. Skills follow d4rl-atari's mixed : medium : expert = 2 : 5 : 3.
+    #[arg(long, default_value_t = 100)]
+    episodes: usize,
+    /// Fraction of each game's episodes whose return label training may see.
+    #[arg(long, default_value_t = 0.3)]
+    label_fraction: f64,
+    /// Seeds ALE, the no-ops, the skills, the players and the label split.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Agent steps after which an episode is cut.
+    #[arg(long, default_value_t = 2000)]
+    max_steps: usize,
+    /// Episodes per shard file.
+    #[arg(long, default_value_t = 50)]
+    episodes_per_shard: usize,
+    /// A folder of ROMs (default: as `groot atari roms` puts them).
+    #[arg(long)]
+    rom_dir: Option<PathBuf>,
+    /// Output directory (must not exist, unless --force).
+    #[arg(long)]
+    out: PathBuf,
+    /// Replace an existing output directory once the new dataset is complete.
+    #[arg(long)]
+    force: bool,
+}
+
+pub fn generate(args: GenAtariArgs) -> anyhow::Result<()> {
+    check_fraction(args.label_fraction).map_err(|e| anyhow::anyhow!("--label-fraction: {e}"))?;
+    let games = args
+        .game
+        .iter()
+        .map(|g| Game::parse(g))
+        .collect::<anyhow::Result<Vec<_>>>()
+        .map_err(|e| anyhow::anyhow!("--game: {e}"))?;
+    anyhow::ensure!(args.max_steps > 0, "--max-steps must be positive");
+    let roms = RomDir::resolve(args.rom_dir.as_deref())?;
+    let mut config = AtariGenConfig::new(games, args.episodes, roms);
+    config.label_fraction = args.label_fraction;
+    config.seed = args.seed;
+    config.env.max_steps = args.max_steps;
+    config.episodes_per_shard = args.episodes_per_shard;
+    let bar = progress::bar(args.episodes, "episodes");
+    let started = std::time::Instant::now();
+    let manifest = generate_atari(&config, &args.out, args.force, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    let steps: usize = manifest.episodes.iter().map(|e| e.length).sum();
+    let bytes: u64 = manifest
+        .shards
+        .iter()
+        .filter_map(|s| std::fs::metadata(args.out.join(&s.file)).ok())
+        .map(|m| m.len())
+        .sum();
+    println!(
+        "wrote {} episodes ({steps} steps, {:.1} MB) to {} in {:.1} s",
+        manifest.episodes.len(),
+        bytes as f64 / 1e6,
+        args.out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    for g in &manifest.games {
+        let of_game: Vec<_> = manifest.episodes.iter().filter(|e| e.game == g.game).collect();
+        let labeled = of_game.iter().filter(|e| e.labeled).count();
+        println!(
+            "  {:<15} {} episodes ({labeled} labeled), return {:.1} +- {:.1}",
+            g.game.name(),
+            of_game.len(),
+            g.return_mean,
+            g.return_std
+        );
+    }
     Ok(())
 }

@@ -13,6 +13,10 @@ use std::path::PathBuf;
 pub enum GenCommand {
     /// Oracle demonstrations on the tabletop benchmark.
     Tabletop(TabletopArgs),
+    /// Graded players' demonstrations of Atari games, labeled with their normalised return
+    /// (the `atari` feature).
+    #[cfg(feature = "atari")]
+    Atari(super::atari::GenAtariArgs),
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -53,7 +57,14 @@ pub struct TabletopArgs {
 }
 
 pub fn run(command: GenCommand) -> anyhow::Result<()> {
-    let GenCommand::Tabletop(args) = command;
+    match command {
+        GenCommand::Tabletop(args) => tabletop(args),
+        #[cfg(feature = "atari")]
+        GenCommand::Atari(args) => super::atari::generate(args),
+    }
+}
+
+fn tabletop(args: TabletopArgs) -> anyhow::Result<()> {
     check_fraction(args.label_fraction).map_err(|e| anyhow::anyhow!("--label-fraction: {e}"))?;
     anyhow::ensure!(
         args.image_size >= 8 && args.image_size <= 1024,

@@ -7,6 +7,7 @@
 //! simulator state it was rendered from, action `t`, and the reward that action earned.
 //! The last row holds the final observation and state; its action and reward are zero.
 
+pub mod atari;
 pub mod dataset;
 pub mod generate;
 pub mod manifest;

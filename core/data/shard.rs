@@ -176,7 +176,7 @@ impl RowShape {
 
 /// Opens a shard only if it is a regular file (not a FIFO, device or link, which could block
 /// or reach outside the dataset).
-fn open_regular(path: &Path) -> anyhow::Result<std::fs::File> {
+pub(crate) fn open_regular(path: &Path) -> anyhow::Result<std::fs::File> {
     let meta = std::fs::symlink_metadata(path)
         .with_context(|| format!("{}: missing shard", path.display()))?;
     ensure!(
@@ -188,9 +188,9 @@ fn open_regular(path: &Path) -> anyhow::Result<std::fs::File> {
 }
 
 /// A safetensors header, read without the tensors.
-struct Header {
+pub(crate) struct Header {
     /// Offset of the data section in the file.
-    data_start: u64,
+    pub(crate) data_start: u64,
     tensors: std::collections::HashMap<String, HeaderEntry>,
 }
 
@@ -202,7 +202,7 @@ struct HeaderEntry {
 }
 
 impl Header {
-    fn read(file: &mut std::fs::File, path: &Path) -> anyhow::Result<Self> {
+    pub(crate) fn read(file: &mut std::fs::File, path: &Path) -> anyhow::Result<Self> {
         let invalid =
             |why: &str| anyhow::anyhow!("{}: not a valid safetensors file ({why})", path.display());
         let len = file
@@ -263,15 +263,26 @@ impl Header {
         })
     }
 
-    fn locate(&self, name: &str, path: &Path) -> anyhow::Result<u64> {
+    /// The shape tensor `name` declares.
+    pub(crate) fn shape(&self, name: &str, path: &Path) -> anyhow::Result<Vec<usize>> {
+        self.tensors
+            .get(name)
+            .map(|t| t.shape.clone())
+            .ok_or_else(|| anyhow::anyhow!("{}: no tensor '{name}'", path.display()))
+    }
+
+    pub(crate) fn locate(&self, name: &str, path: &Path) -> anyhow::Result<u64> {
         self.tensors
             .get(name)
             .map(|t| t.data_offsets.0)
             .ok_or_else(|| anyhow::anyhow!("{}: no tensor '{name}'", path.display()))
     }
 
-    fn check(&self, name: &str, dtype: Dtype, dims: &[usize], path: &Path) -> anyhow::Result<()> {
-        let t = &self.tensors[name];
+    pub(crate) fn check(&self, name: &str, dtype: Dtype, dims: &[usize], path: &Path) -> anyhow::Result<()> {
+        let t = self
+            .tensors
+            .get(name)
+            .ok_or_else(|| anyhow::anyhow!("{}: no tensor '{name}'", path.display()))?;
         if t.dtype != dtype || t.shape != dims {
             bail!(
                 "{}: tensor '{name}' is {:?} {:?}, the manifest expects {:?} {:?}",

@@ -16,24 +16,33 @@ use rand_chacha::ChaCha8Rng;
 
 /// Each episode's rank in the seeded, family-interleaved label order.
 pub fn label_ranks(families: &[Family], seed: u64) -> Vec<usize> {
-    let mut queues: Vec<Vec<usize>> = Family::ALL
+    let groups: Vec<u64> = families.iter().map(|f| *f as u64).collect();
+    let all: Vec<u64> = Family::ALL.iter().map(|f| *f as u64).collect();
+    group_ranks(&groups, &all, seed)
+}
+
+/// The same order over any grouping (Atari: the game): each group shuffled with a seed of
+/// its own, then the groups, in the order `all` lists them, dealt out one episode each.
+pub fn group_ranks(groups: &[u64], all: &[u64], seed: u64) -> Vec<usize> {
+    assert!(groups.iter().all(|g| all.contains(g)), "every episode's group is listed");
+    let mut queues: Vec<Vec<usize>> = all
         .iter()
-        .map(|family| {
-            let mut members: Vec<usize> = (0..families.len())
-                .filter(|i| families[*i] == *family)
+        .map(|group| {
+            let mut members: Vec<usize> = (0..groups.len())
+                .filter(|i| groups[*i] == *group)
                 .collect();
             members.shuffle(&mut ChaCha8Rng::seed_from_u64(derive(
                 seed,
                 SPLIT_STREAM,
-                *family as u64,
+                *group,
             )));
             members.reverse(); // popped from the back
             members
         })
         .collect();
-    let mut ranks = vec![0; families.len()];
+    let mut ranks = vec![0; groups.len()];
     let mut rank = 0;
-    while rank < families.len() {
+    while rank < groups.len() {
         for queue in &mut queues {
             if let Some(episode) = queue.pop() {
                 ranks[episode] = rank;

@@ -1,6 +1,5 @@
 //! Simulated benchmarks behind one [`Environment`] trait.
 
-#[cfg(feature = "atari")]
 pub mod atari;
 pub mod frame;
 pub mod tabletop;

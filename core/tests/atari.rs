@@ -158,3 +158,70 @@ fn skill_orders_demon_attack_returns() {
 fn skill_orders_name_this_game_returns() {
     assert_skill_orders_returns(Game::NameThisGame, 2, 400);
 }
+
+mod dataset {
+    use super::*;
+    use groot_core::data::atari::generate::{AtariGenConfig, generate};
+    use groot_core::data::atari::{AtariDataset, AtariManifest, GameRecord};
+
+    fn tiny(out: &std::path::Path) -> AtariManifest {
+        let mut config = AtariGenConfig::new(vec![Game::Breakout, Game::Pong], 10, rom_dir());
+        config.env.max_steps = 60;
+        config.episodes_per_shard = 4;
+        config.seed = 5;
+        generate(&config, out, false, &|| {}).unwrap()
+    }
+
+    #[test]
+    fn a_generated_episode_replays_from_its_seed_and_actions() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("atari");
+        let manifest = tiny(&out);
+        let dataset = AtariDataset::open(&out).unwrap();
+        assert_eq!(dataset.len(), 10);
+        let mut env = env(manifest.sticky, manifest.max_steps);
+        for index in [0, 3, 9] {
+            let episode = dataset.episode(index).unwrap();
+            let first = env.reset(episode.record.seed, episode.record.game).unwrap();
+            assert_eq!(episode.frame(0).unwrap(), first, "episode {index}, frame 0");
+            let mut total = 0.0;
+            for t in 0..episode.length() {
+                let step = env.step(&episode.action(t));
+                assert_eq!(episode.frame(t + 1).unwrap(), step.observation, "episode {index}, frame {}", t + 1);
+                assert_eq!(episode.rows.rewards[t], step.outcome.reward);
+                total += step.outcome.reward as f64;
+            }
+            assert_eq!(total, episode.record.episode_return);
+        }
+    }
+
+    #[test]
+    fn returns_are_normalised_per_game_and_labels_split_per_game() {
+        let tmp = tempfile::tempdir().unwrap();
+        let manifest = tiny(&tmp.path().join("atari"));
+        let mut labeled = Vec::new();
+        for g in &manifest.games {
+            let of: Vec<_> = manifest.episodes.iter().filter(|e| e.game == g.game).collect();
+            let mean = of.iter().map(|e| e.normalised_return).sum::<f64>() / of.len() as f64;
+            assert!(mean.abs() < 1e-9, "{:?}: normalised returns average {mean}", g.game);
+            for e in &of {
+                assert!((g.denormalise(e.normalised_return) - e.episode_return).abs() < 1e-9);
+            }
+            labeled.push(of.iter().filter(|e| e.labeled).count());
+        }
+        labeled.sort();
+        assert_eq!(labeled, [1, 2], "30% of 10 episodes, dealt out game by game");
+    }
+
+    #[test]
+    fn a_manifest_whose_label_disagrees_with_its_return_is_refused() {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("atari");
+        let mut manifest = tiny(&out);
+        manifest.episodes[2].normalised_return += 0.5;
+        let error = manifest.validate().unwrap_err().to_string();
+        assert!(error.contains("episode 2") && error.contains("normalised"), "{error}");
+        let g = GameRecord::from_returns(Game::Pong, vec![0, 1], &[3.0, 3.0]);
+        assert!(g.normalise(3.0).abs() < 1e-9 && g.return_std > 0.0, "a constant game divides by zero");
+    }
+}
