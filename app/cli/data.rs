@@ -4,6 +4,7 @@ use crate::clip::{ClipOptions, episode_frames, write_gif};
 use crate::progress;
 use clap::{Args, Subcommand};
 use groot_core::data::Dataset;
+use groot_core::data::atari::{AtariDataset, is_atari};
 use groot_core::data::verify::replay_all;
 use groot_core::env::tabletop::tasks::Family;
 use serde::Serialize;
@@ -191,6 +192,9 @@ fn summarise(dataset: &Dataset) -> Summary {
 }
 
 fn info(args: InfoArgs) -> anyhow::Result<()> {
+    if is_atari(&args.dir) {
+        return atari_info(&AtariDataset::open(&args.dir)?, args.json);
+    }
     let dataset = Dataset::open(&args.dir)?;
     let s = summarise(&dataset);
     if args.json {
@@ -249,6 +253,9 @@ fn gif(args: GifArgs) -> anyhow::Result<()> {
         "--scale must be in 1..=16, got {}",
         args.scale
     );
+    if is_atari(&args.dir) {
+        return atari_gif(&AtariDataset::open(&args.dir)?, &args);
+    }
     let dataset = Dataset::open(&args.dir)?;
     let episode = dataset.episode(args.episode)?;
     let options = ClipOptions {
@@ -272,24 +279,147 @@ fn gif(args: GifArgs) -> anyhow::Result<()> {
 }
 
 fn verify(args: VerifyArgs) -> anyhow::Result<()> {
-    let dataset = Dataset::open(&args.dir)?;
-    let bar = progress::bar(dataset.len(), "replaying");
-    let mismatches = replay_all(&dataset, &|| bar.inc(1))?;
-    bar.finish_and_clear();
+    let (len, mismatches) = if is_atari(&args.dir) {
+        verify_atari(&args)?
+    } else {
+        let dataset = Dataset::open(&args.dir)?;
+        let bar = progress::bar(dataset.len(), "replaying");
+        let mismatches = replay_all(&dataset, &|| bar.inc(1))?;
+        bar.finish_and_clear();
+        (dataset.len(), mismatches.into_iter().map(|m| (m.episode, m.what.to_string(), m.row)).collect())
+    };
     if mismatches.is_empty() {
-        println!(
-            "all {} episodes replay to identical frames and states",
-            dataset.len()
-        );
+        println!("all {len} episodes replay identically (every frame, state and reward stored)");
         return Ok(());
     }
-    for m in mismatches.iter().take(10) {
-        println!("episode {}: {} differs at row {}", m.episode, m.what, m.row);
+    for (episode, what, row) in mismatches.iter().take(10) {
+        println!("episode {episode}: {what} differs at row {row}");
     }
     anyhow::bail!(
-        "{}: {} of {} episodes do not replay identically",
+        "{}: {} of {len} episodes do not replay identically",
         args.dir.display(),
         mismatches.len(),
-        dataset.len()
     )
+}
+
+#[cfg(feature = "atari")]
+fn verify_atari(args: &VerifyArgs) -> anyhow::Result<(usize, Vec<(usize, String, usize)>)> {
+    let dataset = AtariDataset::open(&args.dir)?;
+    let roms = groot_core::env::atari::RomDir::resolve(None)?;
+    let bar = progress::bar(dataset.len(), "replaying");
+    let found = groot_core::data::atari::verify::replay_all(&dataset, roms, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    Ok((dataset.len(), found.into_iter().map(|m| (m.episode, m.what.to_string(), m.row)).collect()))
+}
+
+#[cfg(not(feature = "atari"))]
+fn verify_atari(args: &VerifyArgs) -> anyhow::Result<(usize, Vec<(usize, String, usize)>)> {
+    anyhow::bail!(
+        "{}: replaying an Atari dataset needs ALE: build groot with --features atari",
+        args.dir.display()
+    )
+}
+
+#[derive(Serialize)]
+struct GameSummary {
+    game: &'static str,
+    episodes: usize,
+    labeled: usize,
+    steps: usize,
+    return_mean: f64,
+    return_std: f64,
+    return_min: f64,
+    return_max: f64,
+    skill_mean: f64,
+}
+
+fn atari_info(dataset: &AtariDataset, json: bool) -> anyhow::Result<()> {
+    let m = dataset.manifest();
+    let games: Vec<GameSummary> = m
+        .games
+        .iter()
+        .map(|g| {
+            let of: Vec<_> = m.episodes.iter().filter(|e| e.game == g.game).collect();
+            let returns = of.iter().map(|e| e.episode_return);
+            GameSummary {
+                game: g.game.name(),
+                episodes: of.len(),
+                labeled: of.iter().filter(|e| e.labeled).count(),
+                steps: of.iter().map(|e| e.length).sum(),
+                return_mean: g.return_mean,
+                return_std: g.return_std,
+                return_min: returns.clone().fold(f64::INFINITY, f64::min),
+                return_max: returns.fold(f64::NEG_INFINITY, f64::max),
+                skill_mean: of.iter().map(|e| e.skill as f64).sum::<f64>() / of.len().max(1) as f64,
+            }
+        })
+        .collect();
+    if json {
+        println!("{}", serde_json::to_string_pretty(&games)?);
+        return Ok(());
+    }
+    let labeled = m.episodes.iter().filter(|e| e.labeled).count();
+    println!("{}", dataset.dir().display());
+    println!(
+        "  Atari: {} episodes in {} shards, {}x{} grayscale, frame skip {}, sticky {}, cap {} steps",
+        m.episodes.len(),
+        m.shards.len(),
+        m.image_side,
+        m.image_side,
+        m.frame_skip,
+        m.sticky,
+        m.max_steps
+    );
+    println!(
+        "  labeled (return known): {labeled} of {} (split drawn for fraction {}); seed {}; {}",
+        m.episodes.len(),
+        m.label_fraction,
+        m.seed,
+        m.generator_version
+    );
+    println!();
+    println!(
+        "  {:<15} {:>8} {:>8} {:>8} {:>16} {:>8} {:>8} {:>6}",
+        "game", "episodes", "labeled", "steps", "return", "min", "max", "skill"
+    );
+    for g in &games {
+        println!(
+            "  {:<15} {:>8} {:>8} {:>8} {:>16} {:>8.0} {:>8.0} {:>6.2}",
+            g.game,
+            g.episodes,
+            g.labeled,
+            g.steps,
+            format!("{:.1} +- {:.1}", g.return_mean, g.return_std),
+            g.return_min,
+            g.return_max,
+            g.skill_mean
+        );
+    }
+    Ok(())
+}
+
+fn atari_gif(dataset: &AtariDataset, args: &GifArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(!args.annotate, "--annotate re-renders tabletop states; Atari frames are stored");
+    let episode = dataset.episode(args.episode)?;
+    let side = groot_core::env::atari::OBSERVATION_SIDE * args.scale;
+    let frames = (0..=episode.length())
+        .map(|t| {
+            let image = episode.frame(t)?.to_image();
+            Ok(image::imageops::resize(&image, side, side, image::imageops::FilterType::Nearest))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let fps = args.fps.unwrap_or(15.0);
+    anyhow::ensure!(fps > 0.0 && fps <= 100.0, "--fps must be in (0, 100], got {fps}");
+    write_gif(&frames, fps, &args.out)?;
+    let r = &episode.record;
+    println!(
+        "wrote {} ({} frames): {} at skill {:.2}, return {} (normalised {:+.2})",
+        args.out.display(),
+        frames.len(),
+        r.game.name(),
+        r.skill,
+        r.episode_return,
+        r.normalised_return
+    );
+    Ok(())
 }

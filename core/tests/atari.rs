@@ -63,25 +63,31 @@ fn sticky_actions_follow_the_seed() {
 }
 
 #[test]
-fn restoring_a_snapshot_replays_bit_for_bit() {
+fn restoring_a_snapshot_replays_bit_for_bit_whatever_ran_in_between() {
     let mut env = env(0.25, 10_000);
     env.reset(11, Game::Pong).unwrap();
     for t in 0..60 {
         env.step(&(t % env.action_count()));
     }
-    let snapshot = env.save();
-    let replay = |env: &mut Atari| -> Vec<(Vec<u8>, f32)> {
-        (0..120)
-            .map(|t| {
-                let step = env.step(&((t / 3) % env.action_count()));
+    let play = |env: &mut Atari, action: usize| -> Vec<(Vec<u8>, f32)> {
+        (0..8)
+            .map(|_| {
+                let step = env.step(&action);
                 (step.observation.rgb, step.outcome.reward)
             })
             .collect()
     };
-    let first = replay(&mut env);
-    env.restore(&snapshot);
-    assert_eq!(env.steps(), 60);
-    assert_eq!(first, replay(&mut env));
+    // At each of 20 snapshots the last action was 2; action 3 runs between the two
+    // replays of action 0. Sticky actions after a restore must repeat 2, never 3.
+    for trial in 0..20 {
+        env.step(&2);
+        let snapshot = env.save();
+        let first = play(&mut env, 0);
+        env.restore(&snapshot);
+        play(&mut env, 3);
+        env.restore(&snapshot);
+        assert_eq!(first, play(&mut env, 0), "snapshot {trial}");
+    }
 }
 
 #[test]
@@ -151,7 +157,7 @@ fn skill_orders_pong_returns() {
 
 #[test]
 fn skill_orders_demon_attack_returns() {
-    assert_skill_orders_returns(Game::DemonAttack, 2, 400);
+    assert_skill_orders_returns(Game::DemonAttack, 4, 600);
 }
 
 #[test]
@@ -165,7 +171,8 @@ mod dataset {
     use groot_core::data::atari::{AtariDataset, AtariManifest, GameRecord};
 
     fn tiny(out: &std::path::Path) -> AtariManifest {
-        let mut config = AtariGenConfig::new(vec![Game::Breakout, Game::Pong], 10, rom_dir());
+        let games = vec![Game::Breakout, Game::Pong, Game::DemonAttack];
+        let mut config = AtariGenConfig::new(games, 10, rom_dir());
         config.env.max_steps = 60;
         config.episodes_per_shard = 4;
         config.seed = 5;
@@ -173,14 +180,14 @@ mod dataset {
     }
 
     #[test]
-    fn a_generated_episode_replays_from_its_seed_and_actions() {
+    fn generated_episodes_replay_from_their_seed_and_actions() {
         let tmp = tempfile::tempdir().unwrap();
         let out = tmp.path().join("atari");
         let manifest = tiny(&out);
         let dataset = AtariDataset::open(&out).unwrap();
         assert_eq!(dataset.len(), 10);
         let mut env = env(manifest.sticky, manifest.max_steps);
-        for index in [0, 3, 9] {
+        for index in 0..dataset.len() {
             let episode = dataset.episode(index).unwrap();
             let first = env.reset(episode.record.seed, episode.record.game).unwrap();
             assert_eq!(episode.frame(0).unwrap(), first, "episode {index}, frame 0");
@@ -209,8 +216,7 @@ mod dataset {
             }
             labeled.push(of.iter().filter(|e| e.labeled).count());
         }
-        labeled.sort();
-        assert_eq!(labeled, [1, 2], "30% of 10 episodes, dealt out game by game");
+        assert_eq!(labeled, [1, 1, 1], "30% of 10 episodes, dealt out game by game");
     }
 
     #[test]

@@ -15,6 +15,8 @@
 #[cfg(feature = "atari")]
 pub mod generate;
 mod shard;
+#[cfg(feature = "atari")]
+pub mod verify;
 
 use super::manifest::{FORMAT, MAX_EPISODE_STEPS, ShardRecord, VERSION, check_shard_name};
 use super::split::{check_fraction, labeled_flags};
@@ -327,4 +329,17 @@ impl AtariEpisodeData {
     pub fn action(&self, t: usize) -> usize {
         self.rows.actions[t] as usize
     }
+}
+
+/// Whether `dir` holds an Atari dataset (its manifest says `"benchmark": "atari"`); false
+/// when the manifest is missing or unreadable, so the tabletop reader reports that.
+pub fn is_atari(dir: &Path) -> bool {
+    #[derive(Deserialize)]
+    struct Peek {
+        benchmark: String,
+    }
+    std::fs::read_to_string(dir.join(super::manifest::MANIFEST))
+        .ok()
+        .and_then(|text| serde_json::from_str::<Peek>(&text).ok())
+        .is_some_and(|p| p.benchmark == "atari")
 }

@@ -24,9 +24,10 @@ pub struct Emulator {
 unsafe impl Send for Emulator {}
 
 impl Emulator {
-    /// Loads `rom` with ALE's pseudo-random generator seeded by `seed` and sticky actions
-    /// taken with probability `sticky` per emulator frame. The caller has checked the file.
-    pub fn load(rom: &Path, seed: u64, sticky: f32) -> anyhow::Result<Self> {
+    /// Loads `rom` with ALE's pseudo-random generator seeded by `seed` and ALE's own sticky
+    /// actions off (the environment draws them, see `environment::Sticky`). The caller has
+    /// checked the file.
+    pub fn load(rom: &Path, seed: u64) -> anyhow::Result<Self> {
         let path = rom
             .to_str()
             .and_then(|s| CString::new(s).ok())
@@ -42,7 +43,7 @@ impl Emulator {
             actions: Vec::new(),
         };
         emulator.set_int("random_seed", (seed % i32::MAX as u64) as i32);
-        emulator.set_float("repeat_action_probability", sticky);
+        emulator.set_float("repeat_action_probability", 0.0);
         emulator.set_int("frame_skip", 1);
         // SAFETY: `path` is a NUL-terminated string that outlives the call.
         unsafe { ale_sys::loadROM(emulator.raw, path.as_ptr()) };
@@ -116,8 +117,8 @@ impl Emulator {
         ram
     }
 
-    /// Everything the emulator's next frames depend on, the pseudo-random generator of
-    /// sticky actions included, serialised.
+    /// The emulator's state with its pseudo-random generator, serialised (ALE leaves out
+    /// the previous action that its sticky actions repeat).
     pub fn save(&self) -> Vec<u8> {
         // SAFETY: the state is freed here after it is copied out.
         unsafe {

@@ -17,7 +17,7 @@ pub struct AtariConfig {
     pub roms: RomDir,
     /// Emulator frames per agent step; the last two are max-pooled.
     pub frame_skip: usize,
-    /// Probability per emulator frame that ALE repeats the previous action (0.25 in
+    /// Probability per emulator frame that the previous action repeats (0.25 in
     /// d4rl-atari's data; 0 for deterministic evaluation).
     pub sticky: f32,
     /// At most this many no-op steps after a reset, drawn from the seed, so seeds differ.
@@ -39,10 +39,41 @@ impl AtariConfig {
     }
 }
 
+/// Sticky actions as ALE 0.6 draws them (each emulator frame keeps the previous action with
+/// probability `p`), but here, so that a snapshot holds them: ALE's own snapshots leave out
+/// the previous action, and a lookahead that restores one would change what sticks next.
+#[derive(Clone, Debug, PartialEq)]
+struct Sticky {
+    p: f32,
+    rng: ChaCha8Rng,
+    previous: i32,
+}
+
+impl Sticky {
+    fn new(p: f32, seed: u64) -> Self {
+        Self {
+            p,
+            rng: ChaCha8Rng::seed_from_u64(crate::seed::derive(seed, STICKY_STREAM, 0)),
+            previous: 0,
+        }
+    }
+
+    /// The ALE action the next emulator frame takes when the agent asks for `wanted`.
+    fn frame_action(&mut self, wanted: i32) -> i32 {
+        if self.p <= 0.0 || self.rng.random::<f32>() >= self.p {
+            self.previous = wanted;
+        }
+        self.previous
+    }
+}
+
+const STICKY_STREAM: u64 = 0x571C_C4;
+
 /// Everything an Atari episode's next steps depend on.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AtariState {
     emulator: Vec<u8>,
+    sticky: Sticky,
     steps: usize,
     done: bool,
     observation: Vec<u8>,
@@ -56,6 +87,7 @@ pub struct Atari {
     resizer: Resizer,
     screens: [Vec<u8>; 2],
     observation: Vec<u8>,
+    sticky: Sticky,
     steps: usize,
     done: bool,
 }
@@ -71,6 +103,7 @@ impl Atari {
             resizer: Resizer::new(ale::SCREEN_WIDTH, ale::SCREEN_HEIGHT, side, side),
             screens: [vec![0; ale::SCREEN_WIDTH * ale::SCREEN_HEIGHT], vec![0; ale::SCREEN_WIDTH * ale::SCREEN_HEIGHT]],
             observation: vec![0; side * side],
+            sticky: Sticky::new(0.0, 0),
             steps: 0,
             done: false,
         }
@@ -120,8 +153,9 @@ impl Atari {
             Some((loaded, rom)) if *loaded == game => rom.clone(),
             _ => self.config.roms.rom(game)?,
         };
-        // Reloading reseeds ALE's generator, so a seed fixes the sticky actions too.
-        self.emulator = Some(Emulator::load(&rom, seed, self.config.sticky)?);
+        // A fresh emulator for every episode: nothing of the last one carries over.
+        self.emulator = Some(Emulator::load(&rom, seed)?);
+        self.sticky = Sticky::new(self.config.sticky, seed);
         self.game = Some((game, rom));
         Ok(())
     }
@@ -133,7 +167,7 @@ impl Atari {
         let mut reward = 0;
         let mut pooled = false; // the second-to-last frame of this step was captured
         for frame in 0..skip {
-            reward += emulator.act(action);
+            reward += emulator.act(self.sticky.frame_action(action));
             let over = emulator.game_over();
             if frame + 2 == skip && !over {
                 emulator.grayscale(&mut self.screens[0]);
@@ -159,7 +193,7 @@ impl Atari {
         let emulator = self.emulator.as_mut().expect("reset loads a game before stepping");
         let mut reward = 0;
         for _ in 0..self.config.frame_skip.max(1) {
-            reward += emulator.act(ale_action);
+            reward += emulator.act(self.sticky.frame_action(ale_action));
             if emulator.game_over() {
                 return (reward as f32, true);
             }
@@ -224,6 +258,7 @@ impl Environment for Atari {
     fn save(&self) -> AtariState {
         AtariState {
             emulator: self.emulator().save(),
+            sticky: self.sticky.clone(),
             steps: self.steps,
             done: self.done,
             observation: self.observation.clone(),
@@ -232,6 +267,7 @@ impl Environment for Atari {
 
     fn restore(&mut self, state: &AtariState) {
         self.emulator.as_mut().expect("restore follows a reset").restore(&state.emulator);
+        self.sticky.clone_from(&state.sticky);
         self.steps = state.steps;
         self.done = state.done;
         self.observation.clone_from(&state.observation);
