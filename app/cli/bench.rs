@@ -25,6 +25,25 @@ pub enum BenchCommand {
     Train(super::bench_train::TrainBenchArgs),
     /// Reading a reference video (GIF, MP4, PNG folder, DATASET#EPISODE) as the rollout does.
     Video(VideoArgs),
+    /// One policy step (`Agent::step`) by its place in the episode, optionally profiled.
+    Policy(PolicyArgs),
+}
+
+#[derive(Args, Debug)]
+#[derive(Clone)]
+pub struct PolicyArgs {
+    /// The checkpoint (default: the bundled demo's).
+    #[arg(long)]
+    ckpt: Option<PathBuf>,
+    /// Episodes, each of --steps steps on a fresh tabletop layout under its prior's z.
+    #[arg(long, default_value_t = 10)]
+    episodes: u64,
+    /// Steps per episode.
+    #[arg(long, default_value_t = 200)]
+    steps: usize,
+    /// Also sample the steps' CPU time by kind of operation (on one thread).
+    #[arg(long)]
+    profile: bool,
 }
 
 #[derive(Args, Debug)]
@@ -68,7 +87,64 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Tsne(args) => tsne_times(args),
         BenchCommand::Train(args) => super::bench_train::run(args),
         BenchCommand::Video(args) => video_times(args),
+        BenchCommand::Policy(args) => policy_times(args),
     }
+}
+
+/// Milliseconds of each `Agent::step` of seeded episodes, indexed by step.
+fn time_steps(agent: &mut Agent, args: &PolicyArgs) -> anyhow::Result<Vec<Vec<f64>>> {
+    use groot_core::env::Environment;
+    use groot_core::env::tabletop::{Tabletop, TabletopConfig, TaskSpec, tasks::Family};
+    let mut env = Tabletop::new(TabletopConfig::default())?;
+    let mut times = vec![Vec::new(); args.steps];
+    for seed in 0..args.episodes {
+        let family = Family::ALL[seed as usize % Family::ALL.len()];
+        let mut observation = env.reset(seed, TaskSpec::Family(family))?;
+        let z = agent.encode_prior(&observation)?.mu;
+        agent.reset(&z)?;
+        for slot in times.iter_mut() {
+            let start = Instant::now();
+            let action = agent.step(&observation)?.mode();
+            slot.push(ms(start.elapsed()));
+            observation = env.step(&action).observation;
+        }
+    }
+    Ok(times)
+}
+
+fn policy_times(args: PolicyArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.episodes >= 1 && args.steps >= 2, "--episodes must be >= 1 and --steps >= 2");
+    let run = args.ckpt.clone().unwrap_or_else(|| demo_paths()[0].clone());
+    let mut agent = Agent::load(&run).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
+    time_steps(&mut agent, &PolicyArgs { episodes: 1, ckpt: None, ..args })?; // warm-up
+    let times = time_steps(&mut agent, &args)?;
+    println!("{}: {} episodes of {} steps", run.display(), args.episodes, args.steps);
+    let report = |name: &str, range: std::ops::Range<usize>| {
+        let mut all: Vec<f64> = times[range].iter().flatten().copied().collect();
+        println!("  {name:<14} {}", summary(&mut all));
+    };
+    report("t = 1", 0..1);
+    report("t = 2..50", 1..50.min(args.steps));
+    report(&format!("t = 51..{}", args.steps), 50.min(args.steps - 1)..args.steps);
+    report("every step", 0..args.steps);
+    if args.profile {
+        let mut profile = crate::profile::Profile::default();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+        let start = Instant::now();
+        pool.install(|| crate::profile::sample(&mut profile, || time_steps(&mut agent, &args)))??;
+        let steps = args.episodes as f64 * args.steps as f64;
+        println!(
+            "profile on one thread ({:.2} ms a step with the environment), CPU samples by kind:",
+            ms(start.elapsed()) / steps
+        );
+        for (kind, share) in profile.rows() {
+            println!("    {:<38} {:>5.1}%", kind, 100.0 * share);
+            for (symbol, share) in profile.top_symbols(&kind, 3) {
+                println!("        {:>5.1}% {symbol}", 100.0 * share);
+            }
+        }
+    }
+    Ok(())
 }
 
 fn video_times(args: VideoArgs) -> anyhow::Result<()> {
