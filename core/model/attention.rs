@@ -134,6 +134,16 @@ impl Attention {
         self.output.forward(out)
     }
 
+    /// Attention of each token over itself alone: the softmax of one score is 1, so the
+    /// output is `W_o (W_v x + b_v) + b_o` whatever the query, key, bias and scale (the
+    /// decoder with memory 0, whose mask leaves each step only its own key).
+    ///
+    /// # Shapes
+    /// - x: `[batch, time, d_model]` -> `[batch, time, d_model]`
+    pub fn attend_self(&self, x: Tensor<3>) -> Tensor<3> {
+        self.output.forward(self.value.forward(x))
+    }
+
     fn split(&self, x: Tensor<3>) -> Tensor<4> {
         let [batch, time, d_model] = x.dims();
         x.reshape([batch, time, self.heads, d_model / self.heads])

@@ -94,7 +94,25 @@ impl Decoder {
     /// # Shapes
     /// - x: `[batch, chunk, d_model]`, the pre-fused tokens x^z
     /// - returns `[batch, chunk, d_model]` and the memory after the chunk
-    pub fn forward(&self, mut x: Tensor<3>, memory: &Memory) -> (Tensor<3>, Memory) {
+    pub fn forward(&self, x: Tensor<3>, memory: &Memory) -> (Tensor<3>, Memory) {
+        if self.memory == 0 {
+            return (self.forward_own_step(x), Memory::default());
+        }
+        self.forward_with_memory(x, memory)
+    }
+
+    /// With memory 0 the mask leaves each step its own key only, so each layer's attention
+    /// is exactly `W_o W_v h` (see `Attention::attend_self`): no scores, bias or mask.
+    fn forward_own_step(&self, mut x: Tensor<3>) -> Tensor<3> {
+        for layer in &self.layers {
+            let h = layer.block.norm_attn.forward(x.clone());
+            x = x + layer.block.attn.attend_self(h);
+            x = layer.block.feed_forward(x);
+        }
+        self.norm.forward(x)
+    }
+
+    fn forward_with_memory(&self, mut x: Tensor<3>, memory: &Memory) -> (Tensor<3>, Memory) {
         let [batch, chunk, _] = x.dims();
         let past = memory.len();
         let (distance, mask) = self.window(past, chunk, batch, &x.device());
@@ -163,5 +181,28 @@ impl Decoder {
             key: kv.key.narrow(2, start, self.memory),
             value: kv.value.narrow(2, start, self.memory),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Config;
+
+    #[test]
+    fn with_memory_0_each_step_attending_to_itself_equals_full_masked_attention() {
+        let mut config = Config::parse(include_str!("../../assets/configs/tiny.toml")).unwrap().model;
+        config.memory = 0;
+        let device = Device::flex();
+        let decoder = Decoder::new(&config, &device);
+        let d = config.d_model;
+        let values: Vec<f32> = (0..3 * 5 * d).map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0).collect();
+        let x = Tensor::<3>::from_data(TensorData::new(values, [3, 5, d]), &device);
+        let (fast, memory) = decoder.forward(x.clone(), &Memory::default());
+        let (full, _) = decoder.forward_with_memory(x, &Memory::default());
+        assert!(memory.is_empty());
+        let (fast, full) = (fast.try_into_vec_as::<f32>().unwrap(), full.try_into_vec_as::<f32>().unwrap());
+        let worst = fast.iter().zip(&full).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        assert!(worst < 1e-5, "the shortcut differs by {worst}");
     }
 }
