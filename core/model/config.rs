@@ -83,6 +83,13 @@ pub struct ModelConfig {
     /// the posterior (which sees the last frame) to carry where the block went.
     #[serde(default)]
     pub goal_head: bool,
+    /// A linear head on z itself (not in the paper) that names the block the demonstration
+    /// moves ([`crate::model::BLOCK_CLASSES`]-way, cross-entropy): the sentence's latent on
+    /// labeled segments, the posterior's sample on unlabeled ones. A probe of the 20,000-step
+    /// demo found its sentence latents name the block no better than chance (15.2% against
+    /// 11.6% for the commonest block), so nothing in z told the policy which block to push.
+    #[serde(default)]
+    pub block_head: bool,
     /// Lead a video's instruction tokens with x^v_N - x^v_1, the change between its last and
     /// first frame (not in the paper). After the encoder's LayerNorm the change, small beside
     /// what every frame of an episode shares, is as loud as a frame: what a video asks for is
@@ -223,6 +230,9 @@ pub struct TrainConfig {
     /// normalised coordinates over a segment's steps) when the model has a goal head.
     #[serde(default = "default_state_weight")]
     pub goal_weight: f32,
+    /// Weight of the block head's cross-entropy (nats per segment) when the model has one.
+    #[serde(default = "default_state_weight")]
+    pub block_weight: f32,
     /// Train on the exact left-right mirror of each sampled segment with probability 1/2
     /// (frames, states, actions and the words left/right swapped).
     #[serde(default)]
@@ -376,6 +386,7 @@ impl Config {
         for (name, weight) in [
             ("state_weight", t.state_weight),
             ("goal_weight", t.goal_weight),
+            ("block_weight", t.block_weight),
         ] {
             ensure!(
                 weight.is_finite() && weight >= 0.0,
@@ -451,6 +462,7 @@ impl ModelConfig {
             + linear(d, n(AXES * self.action_bins))
             + flag(self.state_targets > 0) * linear(n(self.patches()) * d, n(self.state_targets))
             + flag(self.goal_head) * linear(d, n(super::GOAL_TARGETS))
+            + flag(self.block_head) * linear(n(self.z_dim), n(super::BLOCK_CLASSES))
             + flag(self.spatial_video) * grid
     }
 

@@ -37,6 +37,8 @@ use text::TextEncoder;
 /// Outputs of the goal head (`ModelConfig::goal_head`): the moved block's normalised (x, y)
 /// now, then where the episode leaves it.
 pub const GOAL_TARGETS: usize = 4;
+/// Classes of the block head (`ModelConfig::block_head`): the tabletop's most blocks.
+pub const BLOCK_CLASSES: usize = 8;
 
 /// All of GROOT-2's learned modules.
 #[derive(Module, Debug)]
@@ -52,6 +54,7 @@ pub struct Groot {
     action_head: ActionHead,
     state_head: Option<burn::nn::Linear>,
     goal_head: Option<burn::nn::Linear>,
+    block_head: Option<burn::nn::Linear>,
     video_readout: Option<burn::nn::Linear>,
     /// Whether a video's instruction tokens lead with its change token (`change_token`).
     change_token: bool,
@@ -78,6 +81,9 @@ impl Groot {
             goal_head: config
                 .goal_head
                 .then(|| burn::nn::LinearConfig::new(d, GOAL_TARGETS).init(device)),
+            block_head: config
+                .block_head
+                .then(|| burn::nn::LinearConfig::new(config.z_dim, BLOCK_CLASSES).init(device)),
             video_readout: config
                 .spatial_video
                 .then(|| burn::nn::LinearConfig::new(config.patches() * d, d).init(device)),
@@ -94,6 +100,16 @@ impl Groot {
         let head = self.state_head.as_ref()?;
         let [frames, patches, d] = patch_tokens.dims();
         Some(head.forward(patch_tokens.reshape([frames, patches * d])))
+    }
+
+    /// Log-probabilities of which block the demonstration moves, from z (see
+    /// `ModelConfig::block_head`), when the model has a block head.
+    ///
+    /// # Shapes
+    /// - z: `[batch, z_dim]` -> `[batch, BLOCK_CLASSES]`
+    pub fn predict_block(&self, z: Tensor<2>) -> Option<Tensor<2>> {
+        let head = self.block_head.as_ref()?;
+        Some(burn::tensor::activation::log_softmax(head.forward(z), 1))
     }
 
     /// The goal head's prediction, at each step, of the moved block's position now and at the

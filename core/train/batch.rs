@@ -77,6 +77,9 @@ pub struct Batch {
     /// `[batch * time, GOAL_TARGETS]`: the normalised position of the episode's moved block
     /// at each policy frame and at the episode's end, when the model has a goal head.
     pub goal_targets: Option<Tensor<2>>,
+    /// The block each segment's episode moves most (an index into its block set), when the
+    /// model has a block head: `[batch]`.
+    pub moved_blocks: Option<Tensor<1, Int>>,
 }
 
 impl Corpus {
@@ -304,6 +307,7 @@ impl Corpus {
         let goal_targets = model
             .goal_head
             .then(|| self.goal_targets(&segments, time, device));
+        let moved_blocks = model.block_head.then(|| self.moved_blocks(&segments, device));
         let frames = self.frames(&segments, &rows, model.image_size);
         let frames: Vec<&[u8]> = frames.iter().map(Vec::as_slice).collect();
         let patches = patchify(&frames, model.image_size, model.input_patch());
@@ -322,6 +326,7 @@ impl Corpus {
             eps: Tensor::from_data(TensorData::new(eps.to_vec(), [n, model.z_dim]), device),
             state_targets,
             goal_targets,
+            moved_blocks,
             segments,
         }
     }
@@ -352,6 +357,20 @@ impl Corpus {
             }
         }
         Tensor::from_data(TensorData::new(out, [segments.len() * time, count]), device)
+    }
+
+    /// Each segment's moved block (0 where the episode's states cannot tell, which stored
+    /// episodes always can).
+    fn moved_blocks(&self, segments: &[Segment], device: &Device) -> Tensor<1, Int> {
+        let blocks: Vec<i64> = segments
+            .iter()
+            .map(|s| {
+                let e = &self.episodes[s.episode];
+                let end = e.state(e.length()).ok();
+                end.and_then(|end| moved_block(e, &end)).unwrap_or(0) as i64
+            })
+            .collect();
+        Tensor::from_data(TensorData::new(blocks, [segments.len()]), device)
     }
 
     /// The moved block's position at each step, then at the episode's end, scaled as the

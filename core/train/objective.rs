@@ -48,6 +48,8 @@ pub struct Terms {
     pub state: Option<Tensor<1>>,
     /// Summed squared error of the goal head over each segment's steps, when it has one.
     pub goal: Option<Tensor<1>>,
+    /// -log p(moved block | z) of each segment, when the model has a block head.
+    pub block: Option<Tensor<1>>,
 }
 
 /// Computes the objective on a batch at optimiser step `step` (which sets the betas' warm-up).
@@ -67,6 +69,7 @@ pub fn terms(
         latents(model, batch, video, video_valid, objective)
     };
     let state = state_error(model, &tokens, batch);
+    let block = block_error(model, &z, batch);
     let (hidden, _) = model.policy_hidden(z, tokens, &Memory::default()); // [n, time, d_model]
     let goal = goal_error(model, &hidden, batch);
     let bc = behaviour_cloning(model.act(hidden), batch);
@@ -85,6 +88,9 @@ pub fn terms(
     if let Some(goal) = &goal {
         total = total + goal.clone().sum().mul_scalar(train.goal_weight);
     }
+    if let Some(block) = &block {
+        total = total + block.clone().sum().mul_scalar(train.block_weight);
+    }
     Terms {
         loss: total.div_scalar(n as f32),
         bc,
@@ -92,7 +98,15 @@ pub fn terms(
         align_nll,
         state,
         goal,
+        block,
     }
+}
+
+/// The auxiliary block loss (not in the paper): -log p(moved block | z) per segment, `[batch]`.
+fn block_error(model: &Groot, z: &Tensor<2>, batch: &Batch) -> Option<Tensor<1>> {
+    let moved = batch.moved_blocks.clone()?;
+    let log_probs = model.predict_block(z.clone())?; // [batch, BLOCK_CLASSES]
+    Some(log_probs.gather(1, moved.unsqueeze_dim(1)).squeeze_dim(1).neg())
 }
 
 /// The auxiliary state loss (not in the paper): per segment, the squared error of the

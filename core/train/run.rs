@@ -69,6 +69,9 @@ pub struct StepMetrics {
     /// Mean squared error of the goal head per step (sum over its outputs), when it has one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal_mse: Option<f32>,
+    /// Mean -log p(moved block | z) per segment, when the model has a block head.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub block_nll: Option<f32>,
     /// Learning rate used for this step.
     pub lr: f64,
     /// Global gradient norm before clipping.
@@ -225,6 +228,7 @@ fn summarise(
         align_nll: terms.align_nll.as_ref().map(|a| mean(&values(a))),
         state_mse: terms.state.as_ref().map(|s| per_step(s, steps)),
         goal_mse: terms.goal.as_ref().map(|g| per_step(g, steps)),
+        block_nll: terms.block.as_ref().map(|b| b.clone().mean().into_scalar()),
         lr,
         grad_norm,
         samples_per_s: samples_per_s as f32,
