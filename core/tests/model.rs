@@ -889,7 +889,7 @@ fn the_block_loss_names_each_segments_moved_block_and_trains_only_the_encoders()
     let model = model(&config, &device);
     let corpus = corpus(&config);
     let batch = batch(&config, &corpus, 2, &device);
-    let targets: Vec<i64> = batch.moved_blocks.clone().unwrap().into_data().convert::<i64>().to_vec().unwrap();
+    let targets: Vec<i64> = batch.moved_blocks.clone().unwrap().into_data().convert::<i64>().try_to_vec::<i64>().unwrap();
     for (k, s) in batch.segments.iter().enumerate() {
         let e = corpus.episode(s.episode);
         let end = e.state(e.length()).unwrap();
