@@ -158,14 +158,21 @@ fn json(columns: &[Column]) -> serde_json::Value {
                 .map(|(f, s)| (f.name().to_string(), cell(s)))
                 .collect();
             families.insert("overall".into(), cell(&c.overall));
+            let mut named: serde_json::Map<String, serde_json::Value> = c
+                .named
+                .iter()
+                .map(|(f, s)| (f.name().to_string(), cell(s)))
+                .collect();
+            named.insert("overall".into(), cell(&c.named_overall));
+            families.insert("named_block".into(), named.into());
             (c.condition.name().to_string(), families.into())
         })
         .collect();
     serde_json::Value::Object(object)
 }
 
-/// A Markdown table: a row per family and overall, a column per condition, each cell the
-/// mean success rate ± its standard error.
+/// Two Markdown tables, success and then the named-block rate: a row per family and
+/// overall, a column per condition, each cell the mean rate ± its standard error.
 fn markdown(columns: &[Column], episodes: usize, seeds: &[u64]) -> String {
     let seeds_text: Vec<String> = seeds.iter().map(u64::to_string).collect();
     let (seed, spread) = if seeds.len() > 1 {
@@ -174,29 +181,36 @@ fn markdown(columns: &[Column], episodes: usize, seeds: &[u64]) -> String {
         ("seed", "binomial standard error")
     };
     let mut out = format!(
-        "{episodes} episodes per family, {seed} {}; success rate ± {spread}\n\n| family |",
+        "{episodes} episodes per family, {seed} {}; success rate ± {spread}\n\n",
         seeds_text.join(",")
     );
+    out += &table(columns, |c| (&c.families, &c.overall));
+    out += "\nthe block moved most (by more than 2 cm) is the one the task names (chance 12.5%):\n\n";
+    out += &table(columns, |c| (&c.named, &c.named_overall));
+    out
+}
+
+type Rates<'a> = (&'a Vec<(groot_core::env::tabletop::tasks::Family, Summary)>, &'a Summary);
+
+fn table(columns: &[Column], rates: impl Fn(&Column) -> Rates<'_>) -> String {
+    let mut out = "| family |".to_string();
     for c in columns {
         out += &format!(" {} |", c.condition.name());
     }
     out += "\n|---|";
     out += &"---:|".repeat(columns.len());
     out += "\n";
-    let rows = columns.first().map_or(0, |c| c.families.len());
+    let rows = columns.first().map_or(0, |c| rates(c).0.len());
     for row in 0..=rows {
-        let name = match columns.first().and_then(|c| c.families.get(row)) {
+        let name = match columns.first().and_then(|c| rates(c).0.get(row)) {
             Some((family, _)) => family.name(),
             None => "overall",
         };
         out += &format!("| {name} |");
         for c in columns {
-            let s = c.families.get(row).map_or(&c.overall, |(_, s)| s);
-            out += &format!(
-                " {:.1}% ± {:.1} |",
-                100.0 * s.mean,
-                100.0 * s.standard_error
-            );
+            let (families, overall) = rates(c);
+            let s = families.get(row).map_or(overall, |(_, s)| s);
+            out += &format!(" {:.1}% ± {:.1} |", 100.0 * s.mean, 100.0 * s.standard_error);
         }
         out += "\n";
     }

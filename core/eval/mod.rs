@@ -145,6 +145,25 @@ pub struct FamilyResult {
     /// Its score.
     #[serde(flatten)]
     pub score: Score,
+    /// Episodes whose most-moved block is the one the task names (see
+    /// [`moved_the_named_block`]), as a score: whether the agent picked out the block.
+    pub named: Score,
+}
+
+/// A block counts as moved by more than this, metres.
+pub const MOVED: f32 = 0.02;
+
+/// Whether the block the episode so far moved most, by more than [`MOVED`], is the one its
+/// task names (a block picked at random would be 1 time in 8).
+pub fn moved_the_named_block(env: &Tabletop) -> bool {
+    use crate::env::tabletop::tasks::Objective;
+    let state = env.save();
+    let moved = state.start.blocks.iter().zip(&state.sim.blocks).map(|(a, b)| a.position.distance(b.position));
+    let Some((most, by)) = moved.enumerate().max_by(|a, b| a.1.total_cmp(&b.1)) else {
+        return false;
+    };
+    let named = env.blocks().iter().position(|b| *b == env.task().moved_block());
+    by > MOVED && Some(most) == named
 }
 
 /// The environment seed of evaluation episode `index` of `family`.
@@ -180,7 +199,7 @@ pub fn evaluate(
         n => n,
     };
     let chunks: Vec<Vec<(Family, usize)>> = jobs.chunks(lanes).map(<[_]>::to_vec).collect();
-    let scored: Vec<Vec<bool>> = chunks
+    let scored: Vec<Vec<(bool, bool)>> = chunks
         .par_iter()
         .map(|chunk| {
             let env = || Tabletop::new(tabletop.clone()).expect("checked above");
@@ -195,10 +214,11 @@ pub fn evaluate(
                 firsts.push(first);
                 envs.push(e);
             }
-            rollout_lanes(agent, &mut envs, firsts, &zs, MAX_STEPS, progress)
+            let success = rollout_lanes(agent, &mut envs, firsts, &zs, MAX_STEPS, progress)?;
+            Ok(success.into_iter().zip(&envs).map(|(s, e)| (s, moved_the_named_block(e))).collect())
         })
         .collect::<anyhow::Result<_>>()?;
-    let outcomes: Vec<(Family, bool)> = jobs
+    let outcomes: Vec<(Family, (bool, bool))> = jobs
         .iter()
         .map(|&(f, _)| f)
         .zip(scored.into_iter().flatten())
@@ -206,16 +226,20 @@ pub fn evaluate(
     Ok(families
         .iter()
         .map(|&family| {
-            let mine: Vec<bool> = outcomes
+            let mine: Vec<(bool, bool)> = outcomes
                 .iter()
                 .filter(|(f, _)| *f == family)
                 .map(|(_, s)| *s)
                 .collect();
-            let score = Score {
-                successes: mine.iter().filter(|s| **s).count(),
+            let count = |pick: fn(&(bool, bool)) -> bool| Score {
+                successes: mine.iter().filter(|o| pick(o)).count(),
                 episodes: mine.len(),
             };
-            FamilyResult { family, score }
+            FamilyResult {
+                family,
+                score: count(|o| o.0),
+                named: count(|o| o.1),
+            }
         })
         .collect())
 }
@@ -225,6 +249,14 @@ pub fn overall(results: &[FamilyResult]) -> Score {
     Score {
         successes: results.iter().map(|r| r.score.successes).sum(),
         episodes: results.iter().map(|r| r.score.episodes).sum(),
+    }
+}
+
+/// All families' named-block episodes over all their episodes.
+pub fn overall_named(results: &[FamilyResult]) -> Score {
+    Score {
+        successes: results.iter().map(|r| r.named.successes).sum(),
+        episodes: results.iter().map(|r| r.named.episodes).sum(),
     }
 }
 
@@ -277,25 +309,56 @@ pub struct Column {
     pub families: Vec<(Family, Summary)>,
     /// All families together, per seed, then across seeds.
     pub overall: Summary,
+    /// The named-block rate per family (see [`moved_the_named_block`]).
+    pub named: Vec<(Family, Summary)>,
+    /// The named-block rate of all families together.
+    pub named_overall: Summary,
 }
 
 impl Column {
     /// Summarises [`evaluate`]'s results for each seed (same families in each).
     pub fn of(condition: Condition, per_seed: &[Vec<FamilyResult>]) -> Self {
-        let families = per_seed.first().map_or(&[][..], Vec::as_slice);
-        let families = families
-            .iter()
-            .enumerate()
-            .map(|(i, r)| {
-                let scores: Vec<Score> = per_seed.iter().map(|seed| seed[i].score).collect();
-                (r.family, Summary::of(&scores))
-            })
-            .collect();
+        let first = per_seed.first().map_or(&[][..], Vec::as_slice);
+        let by_family = |score: fn(&FamilyResult) -> Score| -> Vec<(Family, Summary)> {
+            first
+                .iter()
+                .enumerate()
+                .map(|(i, r)| {
+                    let scores: Vec<Score> = per_seed.iter().map(|seed| score(&seed[i])).collect();
+                    (r.family, Summary::of(&scores))
+                })
+                .collect()
+        };
         let overall: Vec<Score> = per_seed.iter().map(|seed| overall(seed)).collect();
+        let named: Vec<Score> = per_seed.iter().map(|seed| overall_named(seed)).collect();
         Self {
             condition,
-            families,
+            families: by_family(|r| r.score),
             overall: Summary::of(&overall),
+            named: by_family(|r| r.named),
+            named_overall: Summary::of(&named),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::tabletop::oracle::{Oracle, OracleConfig, run_episode};
+
+    #[test]
+    fn the_oracle_moves_the_named_block_and_a_fresh_layout_has_moved_none() {
+        let mut env = Tabletop::new(TabletopConfig::default()).unwrap();
+        let mut named = 0;
+        for (i, family) in [Family::BlockToBlock, Family::BlockToAbsoluteLocation, Family::BlockToRelativeLocation]
+            .into_iter()
+            .enumerate()
+        {
+            env.reset(eval_seed(3, family, i), TaskSpec::Family(family)).unwrap();
+            assert!(!moved_the_named_block(&env), "{family}: nothing has moved yet");
+            let (solved, _) = run_episode(&mut env, &mut Oracle::new(OracleConfig::default(), i as u64));
+            named += usize::from(solved && moved_the_named_block(&env));
+        }
+        assert_eq!(named, 3, "the oracle moved the named block most in every solved episode");
     }
 }

@@ -5,15 +5,13 @@
 //! `cargo run --release -p groot-core --example named_block -- RUN`
 
 use groot_core::env::Environment;
-use groot_core::env::tabletop::tasks::{Family, Objective};
+use groot_core::env::tabletop::tasks::Family;
 use groot_core::env::tabletop::{Tabletop, TabletopConfig, TaskSpec};
-use groot_core::eval::{eval_seed, rollout};
+use groot_core::eval::{MOVED, eval_seed, moved_the_named_block, rollout};
 use groot_core::model::Agent;
 
 /// Episodes per family.
 const EPISODES: usize = 40;
-/// A block counts as moved beyond this, metres.
-const MOVED: f32 = 0.02;
 
 fn main() -> anyhow::Result<()> {
     let run = std::env::args()
@@ -53,23 +51,13 @@ fn episode(
     } else {
         agent.encode_text(env.instruction())?.mu
     };
-    let start = env.save().sim;
     rollout(agent, &mut env, first, &z, 200, false)?;
-    let end = env.save().sim;
-    let moved: Vec<f32> = start
+    let state = env.save();
+    let moved = state
+        .start
         .blocks
         .iter()
-        .zip(&end.blocks)
-        .map(|(a, b)| a.position.distance(b.position))
-        .collect();
-    let (most, by) = moved
-        .iter()
-        .enumerate()
-        .max_by(|a, b| a.1.total_cmp(b.1))
-        .expect("blocks on the table");
-    let asked = env
-        .blocks()
-        .iter()
-        .position(|b| *b == env.task().moved_block());
-    Ok((*by > MOVED, Some(most) == asked))
+        .zip(&state.sim.blocks)
+        .any(|(a, b)| a.position.distance(b.position) > MOVED);
+    Ok((moved, moved_the_named_block(&env)))
 }
