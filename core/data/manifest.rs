@@ -40,6 +40,42 @@ pub fn check_shard_name(name: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Where a manifest says episode `i` is: its index, its steps, its shard and first row.
+pub struct Placement {
+    /// The index the record gives itself.
+    pub index: usize,
+    /// Actions taken (the episode has one more row).
+    pub length: usize,
+    /// Index into the shards.
+    pub shard: usize,
+    /// First row in the shard.
+    pub offset: usize,
+}
+
+/// Checks that episode `i` says it is episode `i`, has at most [`MAX_EPISODE_STEPS`] steps,
+/// and that its rows lie inside its shard (the same rules for every benchmark's manifest).
+pub fn check_placement(i: usize, p: Placement, shards: &[ShardRecord]) -> anyhow::Result<()> {
+    ensure!(p.index == i, "episode {i} says its index is {}", p.index);
+    ensure!(
+        p.length <= MAX_EPISODE_STEPS,
+        "episode {i} claims {} steps, more than the {MAX_EPISODE_STEPS} any episode may have",
+        p.length
+    );
+    let shard = shards
+        .get(p.shard)
+        .ok_or_else(|| anyhow::anyhow!("episode {i} is in shard {} of {}", p.shard, shards.len()))?;
+    let end = p.offset.checked_add(p.length + 1);
+    ensure!(
+        end.is_some_and(|end| end <= shard.rows),
+        "episode {i} needs rows {}..{} but {} has {}",
+        p.offset,
+        end.map_or("overflow".into(), |end| end.to_string()),
+        shard.file,
+        shard.rows
+    );
+    Ok(())
+}
+
 /// Frame size.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -296,35 +332,13 @@ impl Manifest {
     }
 
     fn validate_episode(&self, i: usize, e: &EpisodeRecord) -> anyhow::Result<()> {
-        ensure!(e.index == i, "episode {i} says its index is {}", e.index);
-        ensure!(
-            e.length <= MAX_EPISODE_STEPS,
-            "episode {i} claims {} steps, more than the {MAX_EPISODE_STEPS} any episode may have",
-            e.length
-        );
         ensure!(
             e.family == e.task.family(),
             "episode {i}: family {} but a {} task",
             e.family,
             e.task.family()
         );
-        let shard = self.shards.get(e.shard).ok_or_else(|| {
-            anyhow::anyhow!(
-                "episode {i} is in shard {} of {}",
-                e.shard,
-                self.shards.len()
-            )
-        })?;
-        let end = e.offset.checked_add(e.rows());
-        ensure!(
-            end.is_some_and(|end| end <= shard.rows),
-            "episode {i} needs rows {}..{} but {} has {}",
-            e.offset,
-            end.map_or("overflow".into(), |end| end.to_string()),
-            shard.file,
-            shard.rows
-        );
-        Ok(())
+        check_placement(i, Placement { index: e.index, length: e.length, shard: e.shard, offset: e.offset }, &self.shards)
     }
 
     /// Episodes per family.

@@ -18,7 +18,7 @@ mod shard;
 #[cfg(feature = "atari")]
 pub mod verify;
 
-use super::manifest::{FORMAT, MAX_EPISODE_STEPS, ShardRecord, VERSION, check_shard_name};
+use super::manifest::{FORMAT, Placement, ShardRecord, VERSION, check_placement, check_shard_name};
 use super::split::{check_fraction, labeled_flags};
 use crate::env::Frame;
 use crate::env::atari::{Game, OBSERVATION_SIDE, preprocess};
@@ -202,12 +202,6 @@ impl AtariManifest {
     }
 
     fn validate_episode(&self, i: usize, e: &AtariEpisode) -> anyhow::Result<()> {
-        ensure!(e.index == i, "episode {i} says its index is {}", e.index);
-        ensure!(
-            e.length <= MAX_EPISODE_STEPS,
-            "episode {i} claims {} steps, more than the {MAX_EPISODE_STEPS} any episode may have",
-            e.length
-        );
         let Some(game) = self.game(e.game) else {
             bail!("episode {i} plays {}, which the manifest's games do not list", e.game.name());
         };
@@ -219,20 +213,8 @@ impl AtariManifest {
             game.return_mean,
             game.return_std
         );
-        let shard = self
-            .shards
-            .get(e.shard)
-            .with_context(|| format!("episode {i} is in shard {} of {}", e.shard, self.shards.len()))?;
-        let end = e.offset.checked_add(e.rows());
-        ensure!(
-            end.is_some_and(|end| end <= shard.rows),
-            "episode {i} needs rows {}..{} but {} has {}",
-            e.offset,
-            end.map_or("overflow".into(), |end| end.to_string()),
-            shard.file,
-            shard.rows
-        );
-        Ok(())
+        let placement = Placement { index: e.index, length: e.length, shard: e.shard, offset: e.offset };
+        check_placement(i, placement, &self.shards)
     }
 }
 
