@@ -208,7 +208,13 @@ class Groot(nn.Module):
         hidden = ((distance < 0) | (distance > memory)).expand(b, t, t)
         index = distance.clamp(0, memory)
         for block, bias in zip(self.decoder, self.rel_bias):
-            x = block(x, hidden, bias[:, index].unsqueeze(0))
+            if memory == 0 and self.m.get("own_step"):
+                # groot's memory-0 decoder (core/model/decoder.rs, forward_own_step): each step
+                # sees only its own key, so the attention is exactly W_o (W_v h + b_v) + b_o.
+                x = x + block.attn.o(block.attn.v(block.norm_attn(x)))
+                x = x + block.mlp(block.norm_mlp(x))
+            else:
+                x = block(x, hidden, bias[:, index].unsqueeze(0))
         logits = self.action(self.norm_dec(x)).view(b, t, 2, -1)
         return logits.log_softmax(-1)
 
@@ -314,6 +320,8 @@ def main():
     p.add_argument("--profile", action="store_true", help="print torch.profiler's self time by kind of op")
     p.add_argument("--one-query", action="store_true",
                    help="pre-fusion through groot's one-query rewrite instead of projected keys and values")
+    p.add_argument("--own-step", action="store_true",
+                   help="with memory 0, the decoder's attention as groot computes it: W_o W_v h")
     p.add_argument("--threads", type=int, default=0, help="torch's intra-op threads (0: its default)")
     a = p.parse_args()
     if a.threads:
@@ -322,6 +330,7 @@ def main():
         config = tomllib.load(f)
     m, t = config["model"], config["train"]
     m["one_query"] = a.one_query
+    m["own_step"] = a.own_step
     torch.manual_seed(0)
     model = Groot(m)
     params = [q for q in model.parameters()]
