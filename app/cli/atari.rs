@@ -62,7 +62,11 @@ pub fn run(command: AtariCommand) -> anyhow::Result<()> {
 fn fetch(args: RomsArgs) -> anyhow::Result<()> {
     let dir = RomDir::resolve(args.dir.as_deref())?;
     let written = roms::fetch(dir.path())?;
-    println!("unpacked {} ROMs into {}", written.len(), dir.path().display());
+    println!(
+        "unpacked {} ROMs into {}",
+        written.len(),
+        dir.path().display()
+    );
     for game in Game::ALL {
         match dir.rom(game) {
             Ok(_) => println!("  {:<15} ok (md5 {})", game.name(), game.md5()),
@@ -115,7 +119,12 @@ fn play(args: PlayArgs) -> anyhow::Result<()> {
         returns.push(total);
     }
     let mean = returns.iter().sum::<f32>() / returns.len().max(1) as f32;
-    println!("{} at skill {}: mean return {mean:.1} over {} episodes", game.name(), args.skill, returns.len());
+    println!(
+        "{} at skill {}: mean return {mean:.1} over {} episodes",
+        game.name(),
+        args.skill,
+        returns.len()
+    );
     Ok(())
 }
 
@@ -184,7 +193,11 @@ pub fn generate(args: GenAtariArgs) -> anyhow::Result<()> {
         started.elapsed().as_secs_f64()
     );
     for g in &manifest.games {
-        let of_game: Vec<_> = manifest.episodes.iter().filter(|e| e.game == g.game).collect();
+        let of_game: Vec<_> = manifest
+            .episodes
+            .iter()
+            .filter(|e| e.game == g.game)
+            .collect();
         let labeled = of_game.iter().filter(|e| e.labeled).count();
         println!(
             "  {:<15} {} episodes ({labeled} labeled), return {:.1} +- {:.1}",

@@ -29,8 +29,7 @@ pub enum BenchCommand {
     Policy(PolicyArgs),
 }
 
-#[derive(Args, Debug)]
-#[derive(Clone)]
+#[derive(Args, Debug, Clone)]
 pub struct PolicyArgs {
     /// The checkpoint (default: the bundled demo's).
     #[arg(long)]
@@ -113,19 +112,37 @@ fn time_steps(agent: &mut Agent, args: &PolicyArgs) -> anyhow::Result<Vec<Vec<f6
 }
 
 fn policy_times(args: PolicyArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(args.episodes >= 1 && args.steps >= 2, "--episodes must be >= 1 and --steps >= 2");
+    anyhow::ensure!(
+        args.episodes >= 1 && args.steps >= 2,
+        "--episodes must be >= 1 and --steps >= 2"
+    );
     let run = args.ckpt.clone().unwrap_or_else(|| demo_paths()[0].clone());
     let mut agent = Agent::load(&run).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
-    time_steps(&mut agent, &PolicyArgs { episodes: 1, ckpt: None, ..args })?; // warm-up
+    time_steps(
+        &mut agent,
+        &PolicyArgs {
+            episodes: 1,
+            ckpt: None,
+            ..args
+        },
+    )?; // warm-up
     let times = time_steps(&mut agent, &args)?;
-    println!("{}: {} episodes of {} steps", run.display(), args.episodes, args.steps);
+    println!(
+        "{}: {} episodes of {} steps",
+        run.display(),
+        args.episodes,
+        args.steps
+    );
     let report = |name: &str, range: std::ops::Range<usize>| {
         let mut all: Vec<f64> = times[range].iter().flatten().copied().collect();
         println!("  {name:<14} {}", summary(&mut all));
     };
     report("t = 1", 0..1);
     report("t = 2..50", 1..50.min(args.steps));
-    report(&format!("t = 51..{}", args.steps), 50.min(args.steps - 1)..args.steps);
+    report(
+        &format!("t = 51..{}", args.steps),
+        50.min(args.steps - 1)..args.steps,
+    );
     report("every step", 0..args.steps);
     if args.profile {
         let mut profile = crate::profile::Profile::default();

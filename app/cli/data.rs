@@ -286,7 +286,13 @@ fn verify(args: VerifyArgs) -> anyhow::Result<()> {
         let bar = progress::bar(dataset.len(), "replaying");
         let mismatches = replay_all(&dataset, &|| bar.inc(1))?;
         bar.finish_and_clear();
-        (dataset.len(), mismatches.into_iter().map(|m| (m.episode, m.what.to_string(), m.row)).collect())
+        (
+            dataset.len(),
+            mismatches
+                .into_iter()
+                .map(|m| (m.episode, m.what.to_string(), m.row))
+                .collect(),
+        )
     };
     if mismatches.is_empty() {
         println!("all {len} episodes replay identically (every frame, state and reward stored)");
@@ -309,7 +315,13 @@ fn verify_atari(args: &VerifyArgs) -> anyhow::Result<(usize, Vec<(usize, String,
     let bar = progress::bar(dataset.len(), "replaying");
     let found = groot_core::data::atari::verify::replay_all(&dataset, roms, &|| bar.inc(1))?;
     bar.finish_and_clear();
-    Ok((dataset.len(), found.into_iter().map(|m| (m.episode, m.what.to_string(), m.row)).collect()))
+    Ok((
+        dataset.len(),
+        found
+            .into_iter()
+            .map(|m| (m.episode, m.what.to_string(), m.row))
+            .collect(),
+    ))
 }
 
 #[cfg(not(feature = "atari"))]
@@ -399,17 +411,28 @@ fn atari_info(dataset: &AtariDataset, json: bool) -> anyhow::Result<()> {
 }
 
 fn atari_gif(dataset: &AtariDataset, args: &GifArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(!args.annotate, "--annotate re-renders tabletop states; Atari frames are stored");
+    anyhow::ensure!(
+        !args.annotate,
+        "--annotate re-renders tabletop states; Atari frames are stored"
+    );
     let episode = dataset.episode(args.episode)?;
     let side = groot_core::env::atari::OBSERVATION_SIDE * args.scale;
     let frames = (0..=episode.length())
         .map(|t| {
             let image = episode.frame(t)?.to_image();
-            Ok(image::imageops::resize(&image, side, side, image::imageops::FilterType::Nearest))
+            Ok(image::imageops::resize(
+                &image,
+                side,
+                side,
+                image::imageops::FilterType::Nearest,
+            ))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
     let fps = args.fps.unwrap_or(15.0);
-    anyhow::ensure!(fps > 0.0 && fps <= 100.0, "--fps must be in (0, 100], got {fps}");
+    anyhow::ensure!(
+        fps > 0.0 && fps <= 100.0,
+        "--fps must be in (0, 100], got {fps}"
+    );
     write_gif(&frames, fps, &args.out)?;
     let r = &episode.record;
     println!(

@@ -185,12 +185,16 @@ fn markdown(columns: &[Column], episodes: usize, seeds: &[u64]) -> String {
         seeds_text.join(",")
     );
     out += &table(columns, |c| (&c.families, &c.overall));
-    out += "\nthe block moved most (by more than 2 cm) is the one the task names (chance 12.5%):\n\n";
+    out +=
+        "\nthe block moved most (by more than 2 cm) is the one the task names (chance 12.5%):\n\n";
     out += &table(columns, |c| (&c.named, &c.named_overall));
     out
 }
 
-type Rates<'a> = (&'a Vec<(groot_core::env::tabletop::tasks::Family, Summary)>, &'a Summary);
+type Rates<'a> = (
+    &'a Vec<(groot_core::env::tabletop::tasks::Family, Summary)>,
+    &'a Summary,
+);
 
 fn table(columns: &[Column], rates: impl Fn(&Column) -> Rates<'_>) -> String {
     let mut out = "| family |".to_string();
@@ -210,7 +214,11 @@ fn table(columns: &[Column], rates: impl Fn(&Column) -> Rates<'_>) -> String {
         for c in columns {
             let (families, overall) = rates(c);
             let s = families.get(row).map_or(overall, |(_, s)| s);
-            out += &format!(" {:.1}% ± {:.1} |", 100.0 * s.mean, 100.0 * s.standard_error);
+            out += &format!(
+                " {:.1}% ± {:.1} |",
+                100.0 * s.mean,
+                100.0 * s.standard_error
+            );
         }
         out += "\n";
     }

@@ -61,9 +61,9 @@ pub fn check_placement(i: usize, p: Placement, shards: &[ShardRecord]) -> anyhow
         "episode {i} claims {} steps, more than the {MAX_EPISODE_STEPS} any episode may have",
         p.length
     );
-    let shard = shards
-        .get(p.shard)
-        .ok_or_else(|| anyhow::anyhow!("episode {i} is in shard {} of {}", p.shard, shards.len()))?;
+    let shard = shards.get(p.shard).ok_or_else(|| {
+        anyhow::anyhow!("episode {i} is in shard {} of {}", p.shard, shards.len())
+    })?;
     let end = p.offset.checked_add(p.length + 1);
     ensure!(
         end.is_some_and(|end| end <= shard.rows),
@@ -338,7 +338,16 @@ impl Manifest {
             e.family,
             e.task.family()
         );
-        check_placement(i, Placement { index: e.index, length: e.length, shard: e.shard, offset: e.offset }, &self.shards)
+        check_placement(
+            i,
+            Placement {
+                index: e.index,
+                length: e.length,
+                shard: e.shard,
+                offset: e.offset,
+            },
+            &self.shards,
+        )
     }
 
     /// Episodes per family.

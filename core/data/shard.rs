@@ -278,7 +278,13 @@ impl Header {
             .ok_or_else(|| anyhow::anyhow!("{}: no tensor '{name}'", path.display()))
     }
 
-    pub(crate) fn check(&self, name: &str, dtype: Dtype, dims: &[usize], path: &Path) -> anyhow::Result<()> {
+    pub(crate) fn check(
+        &self,
+        name: &str,
+        dtype: Dtype,
+        dims: &[usize],
+        path: &Path,
+    ) -> anyhow::Result<()> {
         let t = self
             .tensors
             .get(name)

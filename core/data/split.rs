@@ -24,13 +24,15 @@ pub fn label_ranks(families: &[Family], seed: u64) -> Vec<usize> {
 /// The same order over any grouping (Atari: the game): each group shuffled with a seed of
 /// its own, then the groups, in the order `all` lists them, dealt out one episode each.
 pub fn group_ranks(groups: &[u64], all: &[u64], seed: u64) -> Vec<usize> {
-    assert!(groups.iter().all(|g| all.contains(g)), "every episode's group is listed");
+    assert!(
+        groups.iter().all(|g| all.contains(g)),
+        "every episode's group is listed"
+    );
     let mut queues: Vec<Vec<usize>> = all
         .iter()
         .map(|group| {
-            let mut members: Vec<usize> = (0..groups.len())
-                .filter(|i| groups[*i] == *group)
-                .collect();
+            let mut members: Vec<usize> =
+                (0..groups.len()).filter(|i| groups[*i] == *group).collect();
             members.shuffle(&mut ChaCha8Rng::seed_from_u64(derive(
                 seed,
                 SPLIT_STREAM,

@@ -158,11 +158,19 @@ pub const MOVED: f32 = 0.02;
 pub fn moved_the_named_block(env: &Tabletop) -> bool {
     use crate::env::tabletop::tasks::Objective;
     let state = env.save();
-    let moved = state.start.blocks.iter().zip(&state.sim.blocks).map(|(a, b)| a.position.distance(b.position));
+    let moved = state
+        .start
+        .blocks
+        .iter()
+        .zip(&state.sim.blocks)
+        .map(|(a, b)| a.position.distance(b.position));
     let Some((most, by)) = moved.enumerate().max_by(|a, b| a.1.total_cmp(&b.1)) else {
         return false;
     };
-    let named = env.blocks().iter().position(|b| *b == env.task().moved_block());
+    let named = env
+        .blocks()
+        .iter()
+        .position(|b| *b == env.task().moved_block());
     by > MOVED && Some(most) == named
 }
 
@@ -215,7 +223,11 @@ pub fn evaluate(
                 envs.push(e);
             }
             let success = rollout_lanes(agent, &mut envs, firsts, &zs, MAX_STEPS, progress)?;
-            Ok(success.into_iter().zip(&envs).map(|(s, e)| (s, moved_the_named_block(e))).collect())
+            Ok(success
+                .into_iter()
+                .zip(&envs)
+                .map(|(s, e)| (s, moved_the_named_block(e)))
+                .collect())
         })
         .collect::<anyhow::Result<_>>()?;
     let outcomes: Vec<(Family, (bool, bool))> = jobs
@@ -350,15 +362,29 @@ mod tests {
     fn the_oracle_moves_the_named_block_and_a_fresh_layout_has_moved_none() {
         let mut env = Tabletop::new(TabletopConfig::default()).unwrap();
         let mut named = 0;
-        for (i, family) in [Family::BlockToBlock, Family::BlockToAbsoluteLocation, Family::BlockToRelativeLocation]
-            .into_iter()
-            .enumerate()
+        for (i, family) in [
+            Family::BlockToBlock,
+            Family::BlockToAbsoluteLocation,
+            Family::BlockToRelativeLocation,
+        ]
+        .into_iter()
+        .enumerate()
         {
-            env.reset(eval_seed(3, family, i), TaskSpec::Family(family)).unwrap();
-            assert!(!moved_the_named_block(&env), "{family}: nothing has moved yet");
-            let (solved, _) = run_episode(&mut env, &mut Oracle::new(OracleConfig::default(), i as u64));
+            env.reset(eval_seed(3, family, i), TaskSpec::Family(family))
+                .unwrap();
+            assert!(
+                !moved_the_named_block(&env),
+                "{family}: nothing has moved yet"
+            );
+            let (solved, _) = run_episode(
+                &mut env,
+                &mut Oracle::new(OracleConfig::default(), i as u64),
+            );
             named += usize::from(solved && moved_the_named_block(&env));
         }
-        assert_eq!(named, 3, "the oracle moved the named block most in every solved episode");
+        assert_eq!(
+            named, 3,
+            "the oracle moved the named block most in every solved episode"
+        );
     }
 }

@@ -6,8 +6,15 @@ fn main() -> anyhow::Result<()> {
     let game = Game::parse(&args.next().unwrap_or("breakout".into()))?;
     let episodes: u64 = args.next().map(|a| a.parse()).transpose()?.unwrap_or(3);
     let max_steps: usize = args.next().map(|a| a.parse()).transpose()?.unwrap_or(2000);
-    let skills: Vec<f32> = std::env::var("SKILLS").unwrap_or("0,0.5,1".into()).split(',').map(|s| s.parse().unwrap()).collect();
-    let mut env = Atari::new(AtariConfig { max_steps, ..AtariConfig::data(RomDir::resolve(None)?) });
+    let skills: Vec<f32> = std::env::var("SKILLS")
+        .unwrap_or("0,0.5,1".into())
+        .split(',')
+        .map(|s| s.parse().unwrap())
+        .collect();
+    let mut env = Atari::new(AtariConfig {
+        max_steps,
+        ..AtariConfig::data(RomDir::resolve(None)?)
+    });
     for skill in skills {
         let t = std::time::Instant::now();
         let mut returns = Vec::new();
@@ -20,13 +27,19 @@ fn main() -> anyhow::Result<()> {
                 let a = player.act(&mut env);
                 let t = env.step(&a);
                 ret += t.outcome.reward;
-                if t.outcome.done { break; }
+                if t.outcome.done {
+                    break;
+                }
             }
             steps += env.steps();
             returns.push(ret);
         }
         let mean = returns.iter().sum::<f32>() / returns.len() as f32;
-        println!("{} skill {skill}: mean {mean:.1} {returns:?} ({steps} steps, {:.1} s)", game.name(), t.elapsed().as_secs_f64());
+        println!(
+            "{} skill {skill}: mean {mean:.1} {returns:?} ({steps} steps, {:.1} s)",
+            game.name(),
+            t.elapsed().as_secs_f64()
+        );
     }
     Ok(())
 }

@@ -25,15 +25,24 @@ fn main() -> anyhow::Result<()> {
     let blocks = dataset.manifest().block_set.blocks();
     let (mut sentence, mut video, mut prior, mut labels) = (vec![], vec![], vec![], vec![]);
     let episodes: Vec<usize> = if args.len() == 3 {
-        (0..dataset.len()).filter(|i| !held.validation.contains(i)).take(1000).collect()
+        (0..dataset.len())
+            .filter(|i| !held.validation.contains(i))
+            .take(1000)
+            .collect()
     } else {
         held.validation.clone()
     };
-    let which = if args.len() == 3 { "trained-on" } else { "held-out" };
+    let which = if args.len() == 3 {
+        "trained-on"
+    } else {
+        "held-out"
+    };
     for &index in &episodes {
         let episode = dataset.episode(index)?;
         let named = episode.record.task.moved_block();
-        let Some(label) = blocks.iter().position(|b| *b == named) else { continue };
+        let Some(label) = blocks.iter().position(|b| *b == named) else {
+            continue;
+        };
         let frames: Vec<_> = (0..=episode.length()).map(|t| episode.frame(t)).collect();
         sentence.push(agent.encode_text(&episode.record.instruction)?.mu);
         video.push(agent.encode_video(&frames)?.mu);
@@ -48,10 +57,26 @@ fn main() -> anyhow::Result<()> {
         blocks.len()
     );
     let majority = majority_rate(&labels[..half], &labels[half..]);
-    println!("  always the commonest block of the fitting half: {:.1}%", 100.0 * majority);
-    for (name, latents) in [("sentence", &sentence), ("video posterior", &video), ("prior", &prior)] {
-        let rate = probe(&latents[..half], &labels[..half], &latents[half..], &labels[half..], blocks.len());
-        println!("  {name:<16} {:.1}% of the scored episodes' blocks named correctly", 100.0 * rate);
+    println!(
+        "  always the commonest block of the fitting half: {:.1}%",
+        100.0 * majority
+    );
+    for (name, latents) in [
+        ("sentence", &sentence),
+        ("video posterior", &video),
+        ("prior", &prior),
+    ] {
+        let rate = probe(
+            &latents[..half],
+            &labels[..half],
+            &latents[half..],
+            &labels[half..],
+            blocks.len(),
+        );
+        println!(
+            "  {name:<16} {:.1}% of the scored episodes' blocks named correctly",
+            100.0 * rate
+        );
     }
     Ok(())
 }
@@ -65,7 +90,13 @@ fn majority_rate(fit: &[usize], score: &[usize]) -> f64 {
 }
 
 /// Nearest class mean after scaling each dimension by its pooled within-class std.
-fn probe(fit: &[Vec<f32>], fit_labels: &[usize], score: &[Vec<f32>], labels: &[usize], classes: usize) -> f64 {
+fn probe(
+    fit: &[Vec<f32>],
+    fit_labels: &[usize],
+    score: &[Vec<f32>],
+    labels: &[usize],
+    classes: usize,
+) -> f64 {
     let d = fit[0].len();
     let mut means = vec![vec![0f64; d]; classes];
     let mut counts = vec![0usize; classes];
@@ -88,7 +119,11 @@ fn probe(fit: &[Vec<f32>], fit_labels: &[usize], score: &[Vec<f32>], labels: &[u
         .iter()
         .zip(labels)
         .filter(|(x, l)| {
-            let distance = |c: usize| -> f64 { (0..d).map(|k| (x[k] as f64 - means[c][k]).powi(2) / var[k]).sum() };
+            let distance = |c: usize| -> f64 {
+                (0..d)
+                    .map(|k| (x[k] as f64 - means[c][k]).powi(2) / var[k])
+                    .sum()
+            };
             let best = (0..classes)
                 .filter(|&c| counts[c] > 0)
                 .min_by(|&a, &b| distance(a).total_cmp(&distance(b)));

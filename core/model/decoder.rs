@@ -191,18 +191,29 @@ mod tests {
 
     #[test]
     fn with_memory_0_each_step_attending_to_itself_equals_full_masked_attention() {
-        let mut config = Config::parse(include_str!("../../assets/configs/tiny.toml")).unwrap().model;
+        let mut config = Config::parse(include_str!("../../assets/configs/tiny.toml"))
+            .unwrap()
+            .model;
         config.memory = 0;
         let device = Device::flex();
         let decoder = Decoder::new(&config, &device);
         let d = config.d_model;
-        let values: Vec<f32> = (0..3 * 5 * d).map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0).collect();
+        let values: Vec<f32> = (0..3 * 5 * d)
+            .map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0)
+            .collect();
         let x = Tensor::<3>::from_data(TensorData::new(values, [3, 5, d]), &device);
         let (fast, memory) = decoder.forward(x.clone(), &Memory::default());
         let (full, _) = decoder.forward_with_memory(x, &Memory::default());
         assert!(memory.is_empty());
-        let (fast, full) = (fast.try_into_vec_as::<f32>().unwrap(), full.try_into_vec_as::<f32>().unwrap());
-        let worst = fast.iter().zip(&full).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+        let (fast, full) = (
+            fast.try_into_vec_as::<f32>().unwrap(),
+            full.try_into_vec_as::<f32>().unwrap(),
+        );
+        let worst = fast
+            .iter()
+            .zip(&full)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f32::max);
         assert!(worst < 1e-5, "the shortcut differs by {worst}");
     }
 }

@@ -49,7 +49,10 @@ fn a_rom_steps_deterministically_from_a_seed_with_sticky_actions_off() {
         let first = run(&mut a, game, 7, 300);
         assert_eq!(first, run(&mut b, game, 7, 300), "{game:?}");
         assert_eq!(first, run(&mut a, game, 7, 300), "{game:?} after a reload");
-        assert!(first.0.windows(2).any(|w| w[0] != w[1]), "{game:?}: the screen never changed");
+        assert!(
+            first.0.windows(2).any(|w| w[0] != w[1]),
+            "{game:?}: the screen never changed"
+        );
     }
 }
 
@@ -58,8 +61,13 @@ fn sticky_actions_follow_the_seed() {
     let (mut a, mut b) = (env(0.25, 10_000), env(0.25, 10_000));
     let one = run(&mut a, Game::Breakout, 3, 400);
     assert_eq!(one, run(&mut b, Game::Breakout, 3, 400));
-    let other: Vec<_> = (4..8).map(|seed| run(&mut b, Game::Breakout, seed, 400)).collect();
-    assert!(other.iter().any(|o| o.0 != one.0), "sticky actions never changed a trajectory");
+    let other: Vec<_> = (4..8)
+        .map(|seed| run(&mut b, Game::Breakout, seed, 400))
+        .collect();
+    assert!(
+        other.iter().any(|o| o.0 != one.0),
+        "sticky actions never changed a trajectory"
+    );
 }
 
 #[test]
@@ -94,7 +102,10 @@ fn restoring_a_snapshot_replays_bit_for_bit_whatever_ran_in_between() {
 fn observations_are_84_by_84_grayscale() {
     let mut env = env(0.0, 10_000);
     let frame = env.reset(0, Game::DemonAttack).unwrap();
-    assert_eq!((frame.width, frame.height), (OBSERVATION_SIDE, OBSERVATION_SIDE));
+    assert_eq!(
+        (frame.width, frame.height),
+        (OBSERVATION_SIDE, OBSERVATION_SIDE)
+    );
     assert_eq!(env.observation().len(), 84 * 84);
     assert!(frame.rgb.chunks(3).all(|p| p[0] == p[1] && p[1] == p[2]));
     assert!(frame.rgb.iter().any(|&v| v > 0), "a black first frame");
@@ -111,7 +122,9 @@ fn an_episode_ends_at_its_step_cap() {
 #[test]
 fn a_missing_rom_is_an_error_not_an_exit() {
     let empty = tempfile::tempdir().unwrap();
-    let mut env = Atari::new(AtariConfig::data(RomDir::resolve(Some(empty.path())).unwrap()));
+    let mut env = Atari::new(AtariConfig::data(
+        RomDir::resolve(Some(empty.path())).unwrap(),
+    ));
     let error = env.reset(0, Game::Hero).unwrap_err().to_string();
     assert!(error.contains("no hero.bin"), "{error}");
 }
@@ -194,7 +207,12 @@ mod dataset {
             let mut total = 0.0;
             for t in 0..episode.length() {
                 let step = env.step(&episode.action(t));
-                assert_eq!(episode.frame(t + 1).unwrap(), step.observation, "episode {index}, frame {}", t + 1);
+                assert_eq!(
+                    episode.frame(t + 1).unwrap(),
+                    step.observation,
+                    "episode {index}, frame {}",
+                    t + 1
+                );
                 assert_eq!(episode.rows.rewards[t], step.outcome.reward);
                 total += step.outcome.reward as f64;
             }
@@ -208,15 +226,27 @@ mod dataset {
         let manifest = tiny(&tmp.path().join("atari"));
         let mut labeled = Vec::new();
         for g in &manifest.games {
-            let of: Vec<_> = manifest.episodes.iter().filter(|e| e.game == g.game).collect();
+            let of: Vec<_> = manifest
+                .episodes
+                .iter()
+                .filter(|e| e.game == g.game)
+                .collect();
             let mean = of.iter().map(|e| e.normalised_return).sum::<f64>() / of.len() as f64;
-            assert!(mean.abs() < 1e-9, "{:?}: normalised returns average {mean}", g.game);
+            assert!(
+                mean.abs() < 1e-9,
+                "{:?}: normalised returns average {mean}",
+                g.game
+            );
             for e in &of {
                 assert!((g.denormalise(e.normalised_return) - e.episode_return).abs() < 1e-9);
             }
             labeled.push(of.iter().filter(|e| e.labeled).count());
         }
-        assert_eq!(labeled, [1, 1, 1], "30% of 10 episodes, dealt out game by game");
+        assert_eq!(
+            labeled,
+            [1, 1, 1],
+            "30% of 10 episodes, dealt out game by game"
+        );
     }
 
     #[test]
@@ -226,8 +256,14 @@ mod dataset {
         let mut manifest = tiny(&out);
         manifest.episodes[2].normalised_return += 0.5;
         let error = manifest.validate().unwrap_err().to_string();
-        assert!(error.contains("episode 2") && error.contains("normalised"), "{error}");
+        assert!(
+            error.contains("episode 2") && error.contains("normalised"),
+            "{error}"
+        );
         let g = GameRecord::from_returns(Game::Pong, vec![0, 1], &[3.0, 3.0]);
-        assert!(g.normalise(3.0).abs() < 1e-9 && g.return_std > 0.0, "a constant game divides by zero");
+        assert!(
+            g.normalise(3.0).abs() < 1e-9 && g.return_std > 0.0,
+            "a constant game divides by zero"
+        );
     }
 }

@@ -889,24 +889,45 @@ fn the_block_loss_names_each_segments_moved_block_and_trains_only_the_encoders()
     let model = model(&config, &device);
     let corpus = corpus(&config);
     let batch = batch(&config, &corpus, 2, &device);
-    let targets: Vec<i64> = batch.moved_blocks.clone().unwrap().into_data().convert::<i64>().try_to_vec::<i64>().unwrap();
+    let targets: Vec<i64> = batch
+        .moved_blocks
+        .clone()
+        .unwrap()
+        .into_data()
+        .convert::<i64>()
+        .try_to_vec::<i64>()
+        .unwrap();
     for (k, s) in batch.segments.iter().enumerate() {
         let e = corpus.episode(s.episode);
         let end = e.state(e.length()).unwrap();
-        assert_eq!(targets[k], moved_block(e, &end).unwrap() as i64, "segment {k}");
+        assert_eq!(
+            targets[k],
+            moved_block(e, &end).unwrap() as i64,
+            "segment {k}"
+        );
     }
     let out = terms(&model, &batch, Objective::Full, &config.train, 0);
     let block = out.block.clone().unwrap();
     // Cross-entropy of an 8-way head near its initialisation: about ln 8 per segment.
     let nll = values(block.clone());
-    assert!(nll.iter().all(|b| b.is_finite() && *b > 0.5 && *b < 5.0), "{nll:?}");
+    assert!(
+        nll.iter().all(|b| b.is_finite() && *b > 0.5 && *b < 5.0),
+        "{nll:?}"
+    );
     let norms = grad_norms_of(&model, block);
     let total = |prefix: &str| summed(&norms, prefix);
     for part in ["block_head", "encoder", "text_encoder", "backbone"] {
-        assert!(total(part) > 0.0, "no block gradient reaches {part}: {norms:?}");
+        assert!(
+            total(part) > 0.0,
+            "no block gradient reaches {part}: {norms:?}"
+        );
     }
     for part in ["decoder", "action_head", "pre_fusion"] {
-        assert_eq!(total(part), 0.0, "the block head reads z, not the policy ({part})");
+        assert_eq!(
+            total(part),
+            0.0,
+            "the block head reads z, not the policy ({part})"
+        );
     }
     let mut heavier = config.train.clone();
     heavier.block_weight = 3.0;

@@ -307,7 +307,9 @@ impl Corpus {
         let goal_targets = model
             .goal_head
             .then(|| self.goal_targets(&segments, time, device));
-        let moved_blocks = model.block_head.then(|| self.moved_blocks(&segments, device));
+        let moved_blocks = model
+            .block_head
+            .then(|| self.moved_blocks(&segments, device));
         let frames = self.frames(&segments, &rows, model.image_size);
         let frames: Vec<&[u8]> = frames.iter().map(Vec::as_slice).collect();
         let patches = patchify(&frames, model.image_size, model.input_patch());

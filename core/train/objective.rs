@@ -106,7 +106,12 @@ pub fn terms(
 fn block_error(model: &Groot, z: &Tensor<2>, batch: &Batch) -> Option<Tensor<1>> {
     let moved = batch.moved_blocks.clone()?;
     let log_probs = model.predict_block(z.clone())?; // [batch, BLOCK_CLASSES]
-    Some(log_probs.gather(1, moved.unsqueeze_dim(1)).squeeze_dim(1).neg())
+    Some(
+        log_probs
+            .gather(1, moved.unsqueeze_dim(1))
+            .squeeze_dim(1)
+            .neg(),
+    )
 }
 
 /// The auxiliary state loss (not in the paper): per segment, the squared error of the

@@ -103,13 +103,19 @@ pub fn generate(
     check_fraction(config.label_fraction)?;
     ensure!(config.episodes > 0, "--episodes must be positive");
     ensure!(!config.games.is_empty(), "no games to generate");
-    ensure!(config.episodes_per_shard > 0, "episodes per shard must be positive");
+    ensure!(
+        config.episodes_per_shard > 0,
+        "episodes per shard must be positive"
+    );
     for game in &config.games {
         config.env.roms.rom(*game)?;
     }
     let pending = PendingDir::create(out, force, MANIFEST, "dataset")?;
     let (mut episodes, mut shards, mut played) = (Vec::new(), Vec::new(), Vec::new());
-    for (k, start) in (0..config.episodes).step_by(config.episodes_per_shard).enumerate() {
+    for (k, start) in (0..config.episodes)
+        .step_by(config.episodes_per_shard)
+        .enumerate()
+    {
         let end = (start + config.episodes_per_shard).min(config.episodes);
         let chunk = (start..end)
             .into_par_iter()
@@ -142,7 +148,10 @@ pub fn generate(
         }
         let file = shard_name(k);
         write(&rows, &pending.path().join(&file))?;
-        shards.push(ShardRecord { file, rows: rows.len() });
+        shards.push(ShardRecord {
+            file,
+            rows: rows.len(),
+        });
     }
     let games = game_records(config, &episodes, &played);
     label(config, &games, &mut episodes);

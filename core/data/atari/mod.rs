@@ -168,9 +168,21 @@ impl AtariManifest {
 
     /// Checks that the manifest agrees with itself.
     pub fn validate(&self) -> anyhow::Result<()> {
-        ensure!(self.format == FORMAT, "format is '{}', expected '{FORMAT}'", self.format);
-        ensure!(self.version == VERSION, "version {} is not {VERSION}", self.version);
-        ensure!(self.benchmark == "atari", "benchmark is '{}', expected 'atari'", self.benchmark);
+        ensure!(
+            self.format == FORMAT,
+            "format is '{}', expected '{FORMAT}'",
+            self.format
+        );
+        ensure!(
+            self.version == VERSION,
+            "version {} is not {VERSION}",
+            self.version
+        );
+        ensure!(
+            self.benchmark == "atari",
+            "benchmark is '{}', expected 'atari'",
+            self.benchmark
+        );
         check_fraction(self.label_fraction)?;
         ensure!(
             self.image_side == OBSERVATION_SIDE,
@@ -188,7 +200,9 @@ impl AtariManifest {
                 g.actions.len()
             );
             ensure!(
-                g.return_std.is_finite() && g.return_std >= MIN_RETURN_STD && g.return_mean.is_finite(),
+                g.return_std.is_finite()
+                    && g.return_std >= MIN_RETURN_STD
+                    && g.return_mean.is_finite(),
                 "{}: return statistics {} +- {} are not usable",
                 g.game.name(),
                 g.return_mean,
@@ -203,7 +217,10 @@ impl AtariManifest {
 
     fn validate_episode(&self, i: usize, e: &AtariEpisode) -> anyhow::Result<()> {
         let Some(game) = self.game(e.game) else {
-            bail!("episode {i} plays {}, which the manifest's games do not list", e.game.name());
+            bail!(
+                "episode {i} plays {}, which the manifest's games do not list",
+                e.game.name()
+            );
         };
         ensure!(
             (game.normalise(e.episode_return) - e.normalised_return).abs() < 1e-6,
@@ -213,7 +230,12 @@ impl AtariManifest {
             game.return_mean,
             game.return_std
         );
-        let placement = Placement { index: e.index, length: e.length, shard: e.shard, offset: e.offset };
+        let placement = Placement {
+            index: e.index,
+            length: e.length,
+            shard: e.shard,
+            offset: e.offset,
+        };
         check_placement(i, placement, &self.shards)
     }
 }
@@ -269,8 +291,18 @@ impl AtariDataset {
     /// Re-draws the `labeled` flags for another label fraction (nothing is written).
     pub fn with_label_fraction(mut self, fraction: f64) -> anyhow::Result<Self> {
         check_fraction(fraction)?;
-        let ranks: Vec<_> = self.manifest.episodes.iter().map(|e| e.label_rank).collect();
-        for (e, labeled) in self.manifest.episodes.iter_mut().zip(labeled_flags(&ranks, fraction)) {
+        let ranks: Vec<_> = self
+            .manifest
+            .episodes
+            .iter()
+            .map(|e| e.label_rank)
+            .collect();
+        for (e, labeled) in self
+            .manifest
+            .episodes
+            .iter_mut()
+            .zip(labeled_flags(&ranks, fraction))
+        {
             e.labeled = labeled;
         }
         self.manifest.label_fraction = fraction;
@@ -283,10 +315,21 @@ impl AtariDataset {
             .manifest
             .episodes
             .get(index)
-            .with_context(|| format!("{}: no episode {index} (it has {})", self.dir.display(), self.len()))?
+            .with_context(|| {
+                format!(
+                    "{}: no episode {index} (it has {})",
+                    self.dir.display(),
+                    self.len()
+                )
+            })?
             .clone();
         let shard = &self.manifest.shards[record.shard];
-        let rows = read_range(&self.dir.join(&shard.file), shard.rows, record.offset, record.rows())?;
+        let rows = read_range(
+            &self.dir.join(&shard.file),
+            shard.rows,
+            record.offset,
+            record.rows(),
+        )?;
         Ok(AtariEpisodeData { record, rows })
     }
 }

@@ -34,7 +34,11 @@ impl AtariRows {
 
     /// Appends one row: an 84 x 84 grayscale frame, the action taken on it, its reward.
     pub fn push(&mut self, gray: &[u8], action: u8, reward: f32) -> anyhow::Result<()> {
-        ensure!(gray.len() == FRAME_BYTES, "a frame of {} bytes, expected {FRAME_BYTES}", gray.len());
+        ensure!(
+            gray.len() == FRAME_BYTES,
+            "a frame of {} bytes, expected {FRAME_BYTES}",
+            gray.len()
+        );
         let mut encoder = DeflateEncoder::new(Vec::new(), Compression::new(6));
         encoder.write_all(gray)?;
         self.frames.push(encoder.finish()?);
@@ -52,7 +56,10 @@ impl AtariRows {
 
     /// Row `t`'s frame, inflated and checked to be exactly one frame.
     pub fn frame(&self, t: usize) -> anyhow::Result<Vec<u8>> {
-        let stream = self.frames.get(t).with_context(|| format!("no row {t} of {}", self.len()))?;
+        let stream = self
+            .frames
+            .get(t)
+            .with_context(|| format!("no row {t} of {}", self.len()))?;
         let mut gray = Vec::with_capacity(FRAME_BYTES);
         DeflateDecoder::new(stream.as_slice())
             .take(FRAME_BYTES as u64 + 1)
@@ -102,7 +109,11 @@ pub fn write(rows: &AtariRows, path: &Path) -> anyhow::Result<()> {
 /// The frame blob's length, after checking every tensor of the shard against `rows`.
 fn checked(header: &Header, rows: usize, path: &Path) -> anyhow::Result<usize> {
     let blob = header.shape("frames", path)?;
-    ensure!(blob.len() == 1, "{}: tensor 'frames' is not one-dimensional", path.display());
+    ensure!(
+        blob.len() == 1,
+        "{}: tensor 'frames' is not one-dimensional",
+        path.display()
+    );
     header.check("frames", Dtype::U8, &blob, path)?;
     header.check("frame_ends", Dtype::U64, &[rows], path)?;
     header.check("actions", Dtype::U8, &[rows], path)?;
@@ -117,7 +128,12 @@ pub fn check(path: &Path, rows: usize) -> anyhow::Result<()> {
 }
 
 /// Reads rows `start..start + count` of a shard holding `rows` rows.
-pub fn read_range(path: &Path, rows: usize, start: usize, count: usize) -> anyhow::Result<AtariRows> {
+pub fn read_range(
+    path: &Path,
+    rows: usize,
+    start: usize,
+    count: usize,
+) -> anyhow::Result<AtariRows> {
     ensure!(
         start.checked_add(count).is_some_and(|end| end <= rows),
         "{}: rows {start}..+{count} asked of {rows}",
@@ -128,9 +144,11 @@ pub fn read_range(path: &Path, rows: usize, start: usize, count: usize) -> anyho
     let blob_len = checked(&header, rows, path)? as u64;
     let mut read = |name: &str, at: usize, bytes: usize| -> anyhow::Result<Vec<u8>> {
         let mut out = vec![0u8; bytes];
-        file.seek(SeekFrom::Start(header.data_start + header.locate(name, path)? + at as u64))
-            .and_then(|_| file.read_exact(&mut out))
-            .with_context(|| format!("{}: truncated shard", path.display()))?;
+        file.seek(SeekFrom::Start(
+            header.data_start + header.locate(name, path)? + at as u64,
+        ))
+        .and_then(|_| file.read_exact(&mut out))
+        .with_context(|| format!("{}: truncated shard", path.display()))?;
         Ok(out)
     };
     // The stream of row `start` begins where row `start - 1`'s ends.
@@ -139,7 +157,11 @@ pub fn read_range(path: &Path, rows: usize, start: usize, count: usize) -> anyho
         .chunks_exact(8)
         .map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes")))
         .collect();
-    let (first, ends) = if start == 0 { (0, &ends[..]) } else { (ends[0], &ends[1..]) };
+    let (first, ends) = if start == 0 {
+        (0, &ends[..])
+    } else {
+        (ends[0], &ends[1..])
+    };
     let mut bounds = Vec::with_capacity(count);
     let mut begin = first;
     for &end in ends {
@@ -152,7 +174,10 @@ pub fn read_range(path: &Path, rows: usize, start: usize, count: usize) -> anyho
         begin = end;
     }
     let data = read("frames", first as usize, (begin - first) as usize)?;
-    let frames = bounds.iter().map(|&(b, e)| data[b as usize..e as usize].to_vec()).collect();
+    let frames = bounds
+        .iter()
+        .map(|&(b, e)| data[b as usize..e as usize].to_vec())
+        .collect();
     let actions = read("actions", start, count)?;
     let rewards = read("rewards", 4 * start, 4 * count)?
         .chunks_exact(4)
@@ -172,7 +197,9 @@ mod tests {
     fn rows(n: usize) -> AtariRows {
         let mut rows = AtariRows::default();
         for t in 0..n {
-            let gray: Vec<u8> = (0..FRAME_BYTES).map(|i| ((i / 84 + t * 7) % 5 * 40) as u8).collect();
+            let gray: Vec<u8> = (0..FRAME_BYTES)
+                .map(|i| ((i / 84 + t * 7) % 5 * 40) as u8)
+                .collect();
             rows.push(&gray, (t % 4) as u8, t as f32 * 0.5).unwrap();
         }
         rows
@@ -194,13 +221,22 @@ mod tests {
             }
         }
         assert!(read_range(&path, 9, 5, 5).is_err());
-        assert!(check(&path, 10).unwrap_err().to_string().contains("frame_ends"));
+        assert!(
+            check(&path, 10)
+                .unwrap_err()
+                .to_string()
+                .contains("frame_ends")
+        );
     }
 
     #[test]
     fn frames_deflate_to_a_fraction_of_their_size() {
         let r = rows(4);
-        assert!(r.frame_bytes() * 10 < 4 * FRAME_BYTES, "{} bytes", r.frame_bytes());
+        assert!(
+            r.frame_bytes() * 10 < 4 * FRAME_BYTES,
+            "{} bytes",
+            r.frame_bytes()
+        );
     }
 
     #[test]

@@ -45,9 +45,19 @@ pub fn replay_all(
     Ok(found.into_iter().flatten().collect())
 }
 
-fn replay(dataset: &AtariDataset, env: &mut Atari, index: usize) -> anyhow::Result<Option<Mismatch>> {
+fn replay(
+    dataset: &AtariDataset,
+    env: &mut Atari,
+    index: usize,
+) -> anyhow::Result<Option<Mismatch>> {
     let episode = dataset.episode(index)?;
-    let differs = |row, what| Ok(Some(Mismatch { episode: index, row, what }));
+    let differs = |row, what| {
+        Ok(Some(Mismatch {
+            episode: index,
+            row,
+            what,
+        }))
+    };
     env.reset(episode.record.seed, episode.record.game)?;
     if episode.gray(0)? != env.observation() {
         return differs(0, "frame");

@@ -101,7 +101,10 @@ impl Atari {
             game: None,
             emulator: None,
             resizer: Resizer::new(ale::SCREEN_WIDTH, ale::SCREEN_HEIGHT, side, side),
-            screens: [vec![0; ale::SCREEN_WIDTH * ale::SCREEN_HEIGHT], vec![0; ale::SCREEN_WIDTH * ale::SCREEN_HEIGHT]],
+            screens: [
+                vec![0; ale::SCREEN_WIDTH * ale::SCREEN_HEIGHT],
+                vec![0; ale::SCREEN_WIDTH * ale::SCREEN_HEIGHT],
+            ],
             observation: vec![0; side * side],
             sticky: Sticky::new(0.0, 0),
             steps: 0,
@@ -110,7 +113,9 @@ impl Atari {
     }
 
     fn emulator(&self) -> &Emulator {
-        self.emulator.as_ref().expect("reset loads a game before anything else")
+        self.emulator
+            .as_ref()
+            .expect("reset loads a game before anything else")
     }
 
     /// The loaded game.
@@ -163,7 +168,10 @@ impl Atari {
     /// Repeats `action` for the frame skip; the reward summed over its frames.
     fn advance(&mut self, action: i32) -> f32 {
         let skip = self.config.frame_skip.max(1);
-        let emulator = self.emulator.as_mut().expect("reset loads a game before stepping");
+        let emulator = self
+            .emulator
+            .as_mut()
+            .expect("reset loads a game before stepping");
         let mut reward = 0;
         let mut pooled = false; // the second-to-last frame of this step was captured
         for frame in 0..skip {
@@ -190,7 +198,10 @@ impl Atari {
     /// `restore`): the reward and whether the game ended. The observation is left stale.
     pub fn simulate(&mut self, action: usize) -> (f32, bool) {
         let ale_action = self.emulator().actions()[action.min(self.action_count() - 1)];
-        let emulator = self.emulator.as_mut().expect("reset loads a game before stepping");
+        let emulator = self
+            .emulator
+            .as_mut()
+            .expect("reset loads a game before stepping");
         let mut reward = 0;
         for _ in 0..self.config.frame_skip.max(1) {
             reward += emulator.act(self.sticky.frame_action(ale_action));
@@ -238,7 +249,11 @@ impl Environment for Atari {
 
     fn step(&mut self, action: &usize) -> Transition {
         let ale_action = self.emulator().actions()[(*action).min(self.action_count() - 1)];
-        let reward = if self.done { 0.0 } else { self.advance(ale_action) };
+        let reward = if self.done {
+            0.0
+        } else {
+            self.advance(ale_action)
+        };
         self.steps += 1;
         self.done = self.done || self.emulator().game_over() || self.steps >= self.config.max_steps;
         Transition {
@@ -266,7 +281,10 @@ impl Environment for Atari {
     }
 
     fn restore(&mut self, state: &AtariState) {
-        self.emulator.as_mut().expect("restore follows a reset").restore(&state.emulator);
+        self.emulator
+            .as_mut()
+            .expect("restore follows a reset")
+            .restore(&state.emulator);
         self.sticky.clone_from(&state.sticky);
         self.steps = state.steps;
         self.done = state.done;

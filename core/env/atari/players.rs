@@ -149,7 +149,11 @@ impl Lookahead {
         let count = env.action_count();
         let mut reward = 0.0;
         for step in 0..self.depth {
-            let action = if step == 0 { first } else { self.rng.random_range(0..count) };
+            let action = if step == 0 {
+                first
+            } else {
+                self.rng.random_range(0..count)
+            };
             let (r, over) = env.simulate(action);
             reward += r as f64;
             if over || env.lives() < lives {
@@ -195,10 +199,10 @@ mod tests {
     fn the_mix_draws_bands_two_five_three() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let skills: Vec<f32> = (0..10_000).map(|_| mixed_skill(&mut rng)).collect();
-        let share = |lo: f32, hi: f32| skills.iter().filter(|s| **s >= lo && **s < hi).count() as f64 / 1e4;
+        let share =
+            |lo: f32, hi: f32| skills.iter().filter(|s| **s >= lo && **s < hi).count() as f64 / 1e4;
         assert!((share(0.0, 0.35) - 0.2).abs() < 0.02);
         assert!((share(0.35, 0.75) - 0.5).abs() < 0.02);
         assert!((share(0.75, 1.01) - 0.3).abs() < 0.02);
     }
 }
-

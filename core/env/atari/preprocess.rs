@@ -34,7 +34,13 @@ impl Resizer {
     /// `image` (row-major, one byte a pixel) resized, each output pixel the mean of the
     /// input area it covers, rounded.
     pub fn resize(&self, image: &[u8]) -> Vec<u8> {
-        let in_height = self.rows.iter().flatten().map(|(r, _)| r + 1).max().unwrap_or(0);
+        let in_height = self
+            .rows
+            .iter()
+            .flatten()
+            .map(|(r, _)| r + 1)
+            .max()
+            .unwrap_or(0);
         assert_eq!(image.len(), self.in_width * in_height, "image size");
         let mut across = vec![0f32; in_height * self.out_width]; // [in rows, out columns]
         for (row, line) in image.chunks_exact(self.in_width).enumerate() {
@@ -46,7 +52,10 @@ impl Resizer {
         let mut out = Vec::with_capacity(self.out_width * self.out_height);
         for weights in &self.rows {
             for x in 0..self.out_width {
-                let v: f32 = weights.iter().map(|&(r, w)| w * across[r * self.out_width + x]).sum();
+                let v: f32 = weights
+                    .iter()
+                    .map(|&(r, w)| w * across[r * self.out_width + x])
+                    .sum();
                 out.push(v.round().clamp(0.0, 255.0) as u8);
             }
         }
