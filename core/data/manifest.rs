@@ -40,6 +40,25 @@ pub fn check_shard_name(name: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Reads `dir/manifest.json` as a `T` ("malformed {what}" when it does not parse) and checks
+/// it with `validate` ("inconsistent manifest"), for every benchmark's manifest.
+pub fn read_manifest<T: serde::de::DeserializeOwned>(
+    dir: &Path,
+    what: &str,
+    validate: impl Fn(&T) -> anyhow::Result<()>,
+) -> anyhow::Result<T> {
+    let path = dir.join(MANIFEST);
+    if !dir.is_dir() {
+        bail!("{}: no such dataset directory", dir.display());
+    }
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("{}: cannot read the manifest", path.display()))?;
+    let manifest: T = serde_json::from_str(&text)
+        .with_context(|| format!("{}: malformed {what}", path.display()))?;
+    validate(&manifest).with_context(|| format!("{}: inconsistent manifest", path.display()))?;
+    Ok(manifest)
+}
+
 /// Where a manifest says episode `i` is: its index, its steps, its shard and first row.
 pub struct Placement {
     /// The index the record gives itself.
@@ -257,18 +276,7 @@ impl Manifest {
 
     /// Reads and checks `dir/manifest.json`.
     pub fn load(dir: &Path) -> anyhow::Result<Self> {
-        let path = dir.join(MANIFEST);
-        if !dir.is_dir() {
-            bail!("{}: no such dataset directory", dir.display());
-        }
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("{}: cannot read the manifest", path.display()))?;
-        let manifest: Manifest = serde_json::from_str(&text)
-            .with_context(|| format!("{}: malformed manifest", path.display()))?;
-        manifest
-            .validate()
-            .with_context(|| format!("{}: inconsistent manifest", path.display()))?;
-        Ok(manifest)
+        read_manifest(dir, "manifest", Self::validate)
     }
 
     /// Checks that the manifest agrees with itself.

@@ -149,16 +149,7 @@ pub struct AtariManifest {
 impl AtariManifest {
     /// Reads and checks `dir/manifest.json`.
     pub fn load(dir: &Path) -> anyhow::Result<Self> {
-        let path = dir.join(super::manifest::MANIFEST);
-        ensure!(dir.is_dir(), "{}: no such dataset directory", dir.display());
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("{}: cannot read the manifest", path.display()))?;
-        let manifest: Self = serde_json::from_str(&text)
-            .with_context(|| format!("{}: malformed Atari manifest", path.display()))?;
-        manifest
-            .validate()
-            .with_context(|| format!("{}: inconsistent manifest", path.display()))?;
-        Ok(manifest)
+        super::manifest::read_manifest(dir, "Atari manifest", Self::validate)
     }
 
     /// The record of `game`.

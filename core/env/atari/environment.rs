@@ -6,7 +6,7 @@ use super::{Game, OBSERVATION_SIDE, RomDir};
 use crate::env::{Environment, Frame, Outcome, Transition};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 pub use super::ale::RAM_SIZE;
 
@@ -215,11 +215,6 @@ impl Atari {
 
     fn frame(&self) -> Frame {
         preprocess::gray_frame(&self.observation, OBSERVATION_SIDE)
-    }
-
-    /// The ROM directory this environment reads.
-    pub fn rom_dir(&self) -> &Path {
-        self.config.roms.path()
     }
 }
 

@@ -32,8 +32,8 @@ pub fn player(game: Game, skill: f32, seed: u64) -> Box<dyn Player> {
     }
 }
 
-/// d4rl-atari's mixed : medium : expert = 2 : 5 : 3, as skill bands: the skill of
-/// demonstration `index` of a game, drawn from its band.
+/// d4rl-atari's mixed : medium : expert = 2 : 5 : 3, as skill bands: a band drawn in
+/// those proportions, then a skill uniformly inside it.
 pub fn mixed_skill(rng: &mut ChaCha8Rng) -> f32 {
     let band = rng.random_range(0..10);
     let (low, high) = match band {
