@@ -7,6 +7,7 @@ pub mod clip;
 pub mod inspector;
 pub mod mp4;
 pub mod plot;
+pub mod plot_returns;
 pub mod profile;
 pub mod progress;
 pub mod rrd;

@@ -18,7 +18,7 @@ const MARGIN_T: f32 = 34.0;
 const MARGIN_B: f32 = 34.0;
 const TITLE_H: u32 = 40;
 /// Run colours, in order.
-const COLOURS: [[u8; 3]; 6] = [
+pub(crate) const COLOURS: [[u8; 3]; 6] = [
     [31, 119, 180],
     [214, 39, 40],
     [44, 160, 44],
@@ -308,7 +308,13 @@ fn format_value(v: f32, step: f32) -> String {
     format!("{v:.decimals$}")
 }
 
-fn stroke(pixmap: &mut Pixmap, points: &[(f32, f32)], colour: [u8; 3], width: f32, alpha: u8) {
+pub(crate) fn stroke(
+    pixmap: &mut Pixmap,
+    points: &[(f32, f32)],
+    colour: [u8; 3],
+    width: f32,
+    alpha: u8,
+) {
     let mut path = PathBuilder::new();
     let Some(&(x, y)) = points.first() else {
         return;
@@ -328,7 +334,7 @@ fn stroke(pixmap: &mut Pixmap, points: &[(f32, f32)], colour: [u8; 3], width: f3
     pixmap.stroke_path(&path, &paint, &stroke, Transform::identity(), None);
 }
 
-fn to_rgb(pixmap: &Pixmap) -> RgbImage {
+pub(crate) fn to_rgb(pixmap: &Pixmap) -> RgbImage {
     let mut image = RgbImage::new(pixmap.width(), pixmap.height());
     for (pixel, src) in image.pixels_mut().zip(pixmap.pixels()) {
         let c = src.demultiply();

@@ -13,7 +13,7 @@ use groot_core::env::tabletop::{Tabletop, TabletopConfig, TabletopState, TaskSpe
 use groot_core::env::{Environment, Frame};
 use groot_core::eval::{eval_seed, reference_demonstration};
 use groot_core::model::Agent;
-use groot_core::model::action::{AXES, Bins};
+use groot_core::model::action::Bins;
 use groot_core::model::agent::Latent;
 use groot_core::seed::mix;
 use rand::{Rng, SeedableRng};
@@ -54,7 +54,7 @@ pub struct StepRecord {
     /// The action taken (each axis's most probable bin for the agent).
     pub action: [f32; 2],
     /// pi(. | o_<=t, z) per axis; for the oracle, one-hot at its action's bin.
-    pub probs: [Vec<f32>; AXES],
+    pub probs: Vec<Vec<f32>>,
     /// Whether the task was solved after the action.
     pub success: bool,
     /// Distance from the moved block to the goal after the action, metres.
@@ -360,7 +360,7 @@ impl Session {
             }
             Policy::Oracle(oracle) => {
                 let action = oracle.act(&self.env);
-                (action, action.map(|a| one_hot(bins, a)))
+                (action, action.map(|a| one_hot(bins, a)).to_vec())
             }
         };
         let transition = self.env.step(&action);

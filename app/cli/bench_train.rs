@@ -14,13 +14,13 @@ use groot_core::data::Dataset;
 use groot_core::data::generate::{GenConfig, generate};
 use groot_core::model::{Config, Groot, WordPieces};
 use groot_core::train::optim::{adamw, clip_global_norm};
-use groot_core::train::{Corpus, terms};
+use groot_core::train::{Corpus, Demonstrations, terms};
 
 use crate::profile::{Profile, sample};
 
 #[derive(Args, Debug)]
 pub struct TrainBenchArgs {
-    /// Model and training config: a TOML file, or a bundled one by name (cpu, tiny, paper).
+    /// Model and training config: a TOML file, or a bundled one by name (cpu, tiny, paper, atari).
     #[arg(long, default_value = "cpu")]
     config: String,
     /// Timed steps per round (after the warm-up).

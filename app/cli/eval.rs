@@ -18,9 +18,38 @@ pub struct EvalArgs {
     ckpt: PathBuf,
     /// How the task is given, comma-separated for one column each: its generated sentence
     /// (text), a reference video of the same task in another layout (video), nothing (none:
-    /// the prior on the first frame, the no-instruction baseline), or all three (all).
-    #[arg(long, value_enum, value_delimiter = ',', default_value = "text")]
+    /// the prior on the first frame, the no-instruction baseline), or all three (all). On an
+    /// Atari run: the desired normalised return (return), a held-out episode of about that
+    /// return (video), or none. Default: text, or return on an Atari run.
+    #[arg(long, value_enum, value_delimiter = ',')]
     instruction: Vec<Instruction>,
+    /// Atari: desired normalised returns, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "-1,0,1",
+        allow_hyphen_values = true
+    )]
+    target: Vec<f64>,
+    /// Atari: rollouts per game and target.
+    #[arg(long, default_value_t = 20)]
+    rollouts: usize,
+    /// Atari: step cap of a rollout (default: the dataset's episode cap).
+    #[arg(long)]
+    max_steps: Option<usize>,
+    /// Atari: the dataset that normalises returns and holds the reference videos (default:
+    /// the run's own, from its validation.json; references are then its held-out episodes).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Atari: games to play, comma-separated (default: every game of the dataset).
+    #[arg(long)]
+    games: Option<String>,
+    /// Atari: the ROM folder (default: $GROOT_ROM_DIR, else ~/.cache/groot/roms).
+    #[arg(long)]
+    rom_dir: Option<PathBuf>,
+    /// Atari: act on the most probable action instead of sampling pi.
+    #[arg(long)]
+    greedy: bool,
     /// Where video instructions' reference videos come from, comma-separated for one column
     /// each: a fresh layout per episode (random), or the five fixed layouts per family of
     /// assets/references/tabletop.json (curated).
@@ -51,6 +80,7 @@ enum Instruction {
     Video,
     None,
     All,
+    Return,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, ValueEnum)]
@@ -68,6 +98,7 @@ impl EvalArgs {
             Instruction::Video => vec![InstructionKind::Video],
             Instruction::None => vec![InstructionKind::None],
             Instruction::All => InstructionKind::ALL.to_vec(),
+            Instruction::Return => vec![],
         });
         let mut conditions: Vec<Condition> = Vec::new();
         for kind in kinds {
@@ -93,7 +124,18 @@ impl EvalArgs {
     }
 }
 
-pub fn run(args: EvalArgs) -> anyhow::Result<()> {
+pub fn run(mut args: EvalArgs) -> anyhow::Result<()> {
+    if is_atari_run(&args.ckpt) {
+        return run_atari(args);
+    }
+    anyhow::ensure!(
+        !args.instruction.contains(&Instruction::Return),
+        "--instruction return: {} is not an Atari run",
+        args.ckpt.display()
+    );
+    if args.instruction.is_empty() {
+        args.instruction = vec![Instruction::Text];
+    }
     anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
     let families = args.table.families()?;
     let conditions = args.conditions();
@@ -137,6 +179,64 @@ pub fn run(args: EvalArgs) -> anyhow::Result<()> {
         print!("{}", markdown(&columns, args.episodes, &args.seeds));
     }
     Ok(())
+}
+
+/// Whether the run was trained on an Atari dataset (its validation.json names one).
+fn is_atari_run(run: &std::path::Path) -> bool {
+    let held = groot_core::train::HeldOut::read(run).ok().flatten();
+    held.is_some_and(|h| groot_core::data::atari::is_atari(std::path::Path::new(&h.dataset)))
+}
+
+#[cfg(feature = "atari")]
+fn run_atari(args: EvalArgs) -> anyhow::Result<()> {
+    use groot_core::eval::returns::ReturnInstruction;
+    let mut instructions = Vec::new();
+    for i in &args.instruction {
+        let kinds: &[ReturnInstruction] = match i {
+            Instruction::Return => &[ReturnInstruction::Return],
+            Instruction::Video => &[ReturnInstruction::Video],
+            Instruction::None => &[ReturnInstruction::None],
+            Instruction::All => &[
+                ReturnInstruction::Return,
+                ReturnInstruction::Video,
+                ReturnInstruction::None,
+            ],
+            Instruction::Text => {
+                anyhow::bail!("--instruction text: an Atari run follows returns, not sentences")
+            }
+        };
+        instructions.extend(
+            kinds
+                .iter()
+                .filter(|k| !instructions.contains(*k))
+                .copied()
+                .collect::<Vec<_>>(),
+        );
+    }
+    if instructions.is_empty() {
+        instructions.push(ReturnInstruction::Return);
+    }
+    super::eval_returns::run(super::eval_returns::ReturnArgs {
+        ckpt: args.ckpt,
+        data: args.data,
+        rom_dir: args.rom_dir,
+        instructions,
+        games: args.games,
+        targets: args.target,
+        rollouts: args.rollouts,
+        max_steps: args.max_steps,
+        seed: args.seeds.first().copied().unwrap_or(0),
+        greedy: args.greedy,
+        json: args.json,
+    })
+}
+
+#[cfg(not(feature = "atari"))]
+fn run_atari(args: EvalArgs) -> anyhow::Result<()> {
+    anyhow::bail!(
+        "--ckpt {}: an Atari run; this groot was built without the `atari` feature (ALE)",
+        args.ckpt.display()
+    )
 }
 
 fn json(columns: &[Column]) -> serde_json::Value {

@@ -7,6 +7,8 @@ mod bench_train;
 mod data;
 mod embed;
 mod eval;
+#[cfg(feature = "atari")]
+mod eval_returns;
 mod export;
 mod generate;
 mod inspect;

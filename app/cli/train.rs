@@ -6,7 +6,7 @@ use anyhow::bail;
 use burn::tensor::Device;
 use clap::{Args, ValueEnum};
 use groot_core::data::split::check_fraction;
-use groot_core::model::Config;
+use groot_core::model::{Config, Objective};
 use groot_core::train::{StepMetrics, TrainOptions, train};
 
 use crate::progress;
@@ -16,7 +16,7 @@ pub struct TrainArgs {
     /// Dataset directory (from `groot gen`).
     #[arg(long)]
     data: PathBuf,
-    /// Model and training config: a TOML file, or a bundled one by name (cpu, tiny, paper).
+    /// Model and training config: a TOML file, or a bundled one by name (cpu, tiny, paper, atari).
     /// Required for a new run; a resumed run uses its own.
     #[arg(long)]
     config: Option<String>,
@@ -35,6 +35,10 @@ pub struct TrainArgs {
     /// Redraw the label split at this fraction (default: the dataset's own).
     #[arg(long)]
     label_fraction: Option<f64>,
+    /// Override the config's objective for a new run: full, no_l_lab, no_l_dem,
+    /// self_supervised (labels ignored), language_only or unconditioned.
+    #[arg(long)]
+    objective: Option<String>,
     /// Where to train.
     #[arg(long, value_enum, default_value_t = Backend::Cpu)]
     backend: Backend,
@@ -69,6 +73,7 @@ pub fn bundled_config(name: &str) -> Option<&'static str> {
         "cpu" => Some(include_str!("../../assets/configs/cpu.toml")),
         "tiny" => Some(include_str!("../../assets/configs/tiny.toml")),
         "paper" => Some(include_str!("../../assets/configs/paper.toml")),
+        "atari" => Some(include_str!("../../assets/configs/atari.toml")),
         _ => None,
     }
 }
@@ -89,8 +94,15 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             None => bail!("--label-fraction applies to a new run; a resumed run keeps its own"),
         }
     }
+    if let Some(name) = &args.objective {
+        let objective = parse_objective(name)?;
+        match config.as_mut() {
+            Some(c) => c.train.objective = objective,
+            None => bail!("--objective applies to a new run; a resumed run keeps its own"),
+        }
+    }
     if !args.resume && config.is_none() {
-        bail!("--config is required for a new run (a file, or one of cpu, tiny, paper)");
+        bail!("--config is required for a new run (a file, or one of cpu, tiny, paper, atari)");
     }
     let options = TrainOptions {
         data: args.data,
@@ -121,6 +133,15 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+/// An objective by its config name.
+fn parse_objective(name: &str) -> anyhow::Result<Objective> {
+    serde_json::from_value(serde_json::Value::String(name.into())).map_err(|_| {
+        anyhow::anyhow!(
+            "--objective {name}: not one of full, no_l_lab, no_l_dem, self_supervised, language_only, unconditioned"
+        )
+    })
 }
 
 fn summary(m: &StepMetrics) -> String {

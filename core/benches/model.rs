@@ -12,7 +12,7 @@ use groot_core::data::generate::{GenConfig, generate};
 use groot_core::env::Frame;
 use groot_core::model::{Agent, Config, Groot, Memory, WordPieces};
 use groot_core::train::optim::{adamw, clip_global_norm};
-use groot_core::train::{Corpus, terms};
+use groot_core::train::{Corpus, Demonstrations, terms};
 
 fn cpu_config() -> Config {
     Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/configs/cpu.toml")).unwrap()

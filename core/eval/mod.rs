@@ -3,8 +3,12 @@
 //! task in another layout, see [`references`]), or not at all (the prior e(z|o_1), the
 //! no-instruction baseline), on seeded layouts disjoint from the training data's.
 
+#[cfg(feature = "atari")]
+pub mod atari;
 pub mod references;
+pub mod returns;
 pub mod rollout;
+pub mod stats;
 
 use serde::{Deserialize, Serialize};
 

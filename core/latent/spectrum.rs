@@ -9,7 +9,7 @@ use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use crate::model::{Groot, Memory, ModelConfig};
-use crate::train::batch::{Batch, Corpus, Segment};
+use crate::train::batch::{Batch, Demonstrations, Segment};
 use crate::train::objective::{behaviour_cloning, observe, r_ratio, step_nll};
 
 /// One segment's point on the spectrum. BCs are summed over the segment's steps.
@@ -33,14 +33,16 @@ pub struct SegmentPoint {
     pub bc_prior: f32,
     /// BC with z the posterior mean of another episode's video.
     pub bc_shuffled: f32,
-    /// BC with z the mean of e(z|w), the episode's own sentence (labeled or not).
+    /// BC with z the mean of e(z|w), the episode's own sentence (labeled or not); on Atari,
+    /// e(z|r) of its own normalised return.
     pub bc_text: f32,
-    /// BC with z the mean of another episode's sentence.
+    /// BC with z the mean of another episode's sentence (Atari: return).
     #[serde(default)]
     pub bc_text_shuffled: f32,
     /// -log pi(a_0 | o_0, z) under the posterior's mean, when the segment starts the episode.
     pub bc_first: Option<f32>,
-    /// KL(e(z|w) || e(z|o_1:N)): how far the video's latent is from its sentence's.
+    /// KL(e(z|w) || e(z|o_1:N)): how far the video's latent is from its sentence's (Atari:
+    /// its return's).
     pub kl_text: f32,
 }
 
@@ -50,15 +52,30 @@ pub enum Coverage {
     /// The first `len` steps: what a rollout from the reset faces first.
     First,
     /// Every step, as consecutive `len`-step segments: the first steps of an episode (the
-    /// effector far from every block) are not the steps it is mostly made of.
+    /// effector far from every block) are not the steps it is mostly made of. An episode of
+    /// more than [`MAX_SEGMENTS`] segments (Atari's run to 1,500 steps) gives that many,
+    /// spread evenly over it, so that scoring costs what a tabletop episode's does.
     Whole,
 }
+
+/// Most segments [`Coverage::Whole`] takes from one episode (a 200-step tabletop episode in
+/// 8-step segments has 25).
+pub const MAX_SEGMENTS: usize = 25;
 
 /// The starts of the segments `coverage` takes from an episode of `length` steps.
 fn starts(length: usize, len: usize, coverage: Coverage) -> Vec<usize> {
     match coverage {
         Coverage::First => vec![0],
-        Coverage::Whole => (0..length.max(1)).step_by(len.max(1)).collect(),
+        Coverage::Whole => {
+            let all: Vec<usize> = (0..length.max(1)).step_by(len.max(1)).collect();
+            if all.len() <= MAX_SEGMENTS {
+                return all;
+            }
+            crate::model::config::spread(all.len(), MAX_SEGMENTS)
+                .into_iter()
+                .map(|k| all[k])
+                .collect()
+        }
     }
 }
 
@@ -69,7 +86,7 @@ fn starts(length: usize, len: usize, coverage: Coverage) -> Vec<usize> {
 pub fn spectrum(
     model: &Groot,
     config: &ModelConfig,
-    corpus: &Corpus,
+    corpus: &dyn Demonstrations,
     episodes: &[usize],
     len: usize,
     coverage: Coverage,
@@ -78,14 +95,14 @@ pub fn spectrum(
 ) -> Vec<SegmentPoint> {
     let per_episode: Vec<Vec<usize>> = episodes
         .iter()
-        .map(|&e| starts(corpus.episode(e).length(), len, coverage))
+        .map(|&e| starts(corpus.sampling().steps(e), len, coverage))
         .collect();
     let most = per_episode.iter().map(Vec::len).max().unwrap_or(0);
     let mut segments = Vec::new();
     for k in 0..most {
         for (&episode, starts) in episodes.iter().zip(&per_episode) {
             if let Some(&start) = starts.get(k) {
-                let length = corpus.episode(episode).length();
+                let length = corpus.sampling().steps(episode);
                 segments.push(Segment {
                     episode,
                     start,
@@ -107,13 +124,14 @@ pub fn spectrum(
     out
 }
 
-/// Scores a batch whose every segment carries its sentence (`batch.labeled` = all).
-fn points(model: &Groot, corpus: &Corpus, batch: &Batch) -> Vec<SegmentPoint> {
+/// Scores a batch whose every segment carries its label (`batch.labeled` = all): a sentence,
+/// or on Atari a return, which the `text` fields then score.
+fn points(model: &Groot, corpus: &dyn Demonstrations, batch: &Batch) -> Vec<SegmentPoint> {
     let (tokens, video, valid) = observe(model, batch);
     let posterior = model.posterior(video.clone(), valid);
     let prior = model.prior(video);
-    let (ids, text_valid) = batch.text.clone().expect("every segment has its sentence");
-    let text = model.encode_text(ids, text_valid);
+    let labels = batch.labels.as_ref().expect("every segment has its label");
+    let text = model.encode_labels(labels);
     let kl = values(posterior.kl(&prior));
     let kl_text = values(text.kl(&posterior));
     let log_probs = |z: Tensor<2>| model.policy(z, tokens.clone(), &Memory::default()).0;
@@ -138,7 +156,7 @@ fn points(model: &Groot, corpus: &Corpus, batch: &Batch) -> Vec<SegmentPoint> {
             episode: s.episode,
             start: s.start,
             len: s.len,
-            labeled: corpus.episode(s.episode).record.labeled,
+            labeled: corpus.sampling().is_labeled(s.episode),
             bc: bc[i],
             kl: kl[i],
             r: r_ratio(bc[i], kl[i]),
@@ -234,6 +252,19 @@ impl SpectrumSummary {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_long_episode_gives_at_most_max_segments_spread_over_it() {
+        assert_eq!(starts(200, 8, Coverage::Whole).len(), 25);
+        let long = starts(1500, 8, Coverage::Whole);
+        assert_eq!(long.len(), MAX_SEGMENTS);
+        assert_eq!(
+            (long[0], *long.last().unwrap()),
+            (0, 1496),
+            "first and last segment"
+        );
+        assert!(long.windows(2).all(|w| w[1] - w[0] >= 8), "no overlaps");
+    }
 
     fn segment(episode: usize) -> Segment {
         Segment {

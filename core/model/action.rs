@@ -1,6 +1,7 @@
 //! The categorical action head: each axis of the tabletop's 2-D delta is discretised into
 //! `action_bins` uniform bins over [-action_range, action_range], so that
-//! BC = -log pi(a_t | o_<=t, z) is a true negative log-likelihood.
+//! BC = -log pi(a_t | o_<=t, z) is a true negative log-likelihood. Atari's one axis is
+//! already discrete: its bins are ALE's action numbers.
 
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
@@ -16,14 +17,17 @@ pub const AXES: usize = 2;
 #[derive(Module, Debug)]
 pub struct ActionHead {
     logits: Linear,
+    axes: usize,
     bins: usize,
 }
 
 impl ActionHead {
-    /// A head for `config.action_bins` bins per axis.
+    /// A head for `config.action_bins` bins on each of `config.action_axes` axes.
     pub fn new(config: &ModelConfig, device: &Device) -> Self {
+        let outputs = config.action_axes * config.action_bins;
         Self {
-            logits: LinearConfig::new(config.d_model, AXES * config.action_bins).init(device),
+            logits: LinearConfig::new(config.d_model, outputs).init(device),
+            axes: config.action_axes,
             bins: config.action_bins,
         }
     }
@@ -31,13 +35,13 @@ impl ActionHead {
     /// Log-probabilities of every bin.
     ///
     /// # Shapes
-    /// - x: `[batch, time, d_model]` -> `[batch, time, AXES, bins]`
+    /// - x: `[batch, time, d_model]` -> `[batch, time, axes, bins]`
     pub fn forward(&self, x: Tensor<3>) -> Tensor<4> {
         let [batch, time, _] = x.dims();
         log_softmax(
             self.logits
                 .forward(x)
-                .reshape([batch, time, AXES, self.bins]),
+                .reshape([batch, time, self.axes, self.bins]),
             3,
         )
     }

@@ -27,38 +27,54 @@ pub struct Latent {
     pub log_var: Vec<f32>,
 }
 
-/// pi(a_t | o_<=t, z): a categorical distribution over the bins of each action axis.
+/// pi(a_t | o_<=t, z): a categorical distribution over the bins of each action axis (the
+/// tabletop's two, or Atari's one, whose bins are ALE's action numbers).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ActionDistribution {
     /// Probabilities of each bin, per axis (each sums to 1).
-    pub probs: [Vec<f32>; AXES],
+    pub probs: Vec<Vec<f32>>,
     /// The log-probabilities the probabilities came from, per axis.
-    pub log_probs: [Vec<f32>; AXES],
+    pub log_probs: Vec<Vec<f32>>,
     /// The binning, to turn bins back into actions.
     pub bins: Bins,
 }
 
 impl ActionDistribution {
-    /// The most probable bin's centre on each axis.
+    /// The most probable bin's centre on each tabletop axis.
     pub fn mode(&self) -> [f32; AXES] {
         std::array::from_fn(|a| self.bins.center(argmax(&self.probs[a])))
     }
 
-    /// A sampled bin's centre on each axis.
+    /// A sampled bin's centre on each tabletop axis.
     pub fn sample(&self, rng: &mut impl Rng) -> [f32; AXES] {
-        std::array::from_fn(|a| {
-            let mut u: f32 = rng.random();
-            let p = &self.probs[a];
-            let i = p
-                .iter()
-                .position(|&q| {
-                    u -= q;
-                    u <= 0.0
-                })
-                .unwrap_or(p.len() - 1);
-            self.bins.center(i)
-        })
+        std::array::from_fn(|a| self.bins.center(draw(&self.probs[a], rng)))
     }
+
+    /// A bin of the first axis drawn from the distribution restricted to `allowed` (Atari: a
+    /// game's minimal action set, in ALE's numbers); the most probable allowed bin when
+    /// `greedy`.
+    pub fn choose_among(&self, allowed: &[usize], greedy: bool, rng: &mut impl Rng) -> usize {
+        let p: Vec<f32> = allowed.iter().map(|&a| self.probs[0][a]).collect();
+        let k = if greedy {
+            argmax(&p)
+        } else {
+            let total: f32 = p.iter().sum();
+            let scaled: Vec<f32> = p.iter().map(|q| q / total.max(f32::MIN_POSITIVE)).collect();
+            draw(&scaled, rng)
+        };
+        allowed[k]
+    }
+}
+
+/// An index drawn with probabilities `p` (summing to 1; the last absorbs rounding).
+fn draw(p: &[f32], rng: &mut impl Rng) -> usize {
+    let mut u: f32 = rng.random();
+    p.iter()
+        .position(|&q| {
+            u -= q;
+            u <= 0.0
+        })
+        .unwrap_or(p.len() - 1)
 }
 
 /// A loaded model, ready to encode instructions and act. Cloning is cheap (tensors are
@@ -224,18 +240,20 @@ impl Agent {
         Ok(self.model.policy(z, tokens, memory))
     }
 
-    /// The action distribution of each row of `log_probs` (`[rows, 1, AXES, bins]`).
+    /// The action distribution of each row of `log_probs` (`[rows, 1, axes, bins]`).
     fn distributions(&self, log_probs: Tensor<4>) -> Vec<ActionDistribution> {
         let bins = Bins::of(&self.config);
         let probs: Vec<f32> = softmax(log_probs.clone(), 3)
             .try_into_vec_as::<f32>()
             .expect("f32");
         let logs: Vec<f32> = log_probs.try_into_vec_as::<f32>().expect("f32");
-        let n = bins.count;
-        let row = |values: &[f32], r: usize| -> [Vec<f32>; AXES] {
-            std::array::from_fn(|a| values[(r * AXES + a) * n..(r * AXES + a + 1) * n].to_vec())
+        let (n, axes) = (bins.count, self.config.action_axes);
+        let row = |values: &[f32], r: usize| -> Vec<Vec<f32>> {
+            (0..axes)
+                .map(|a| values[(r * axes + a) * n..(r * axes + a + 1) * n].to_vec())
+                .collect()
         };
-        (0..probs.len() / (AXES * n))
+        (0..probs.len() / (axes * n))
             .map(|r| ActionDistribution {
                 probs: row(&probs, r),
                 log_probs: row(&logs, r),
@@ -325,4 +343,36 @@ fn argmax(p: &[f32]) -> usize {
         .enumerate()
         .max_by(|a, b| a.1.total_cmp(b.1))
         .map_or(0, |(i, _)| i)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn choosing_among_allowed_actions_never_leaves_them() {
+        let probs = vec![vec![0.5, 0.1, 0.3, 0.1]];
+        let d = ActionDistribution {
+            log_probs: vec![probs[0].iter().map(|p: &f32| p.ln()).collect()],
+            probs,
+            bins: Bins {
+                count: 4,
+                range: 1.0,
+            },
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        assert_eq!(
+            d.choose_among(&[1, 2, 3], true, &mut rng),
+            2,
+            "the most probable allowed"
+        );
+        let mut counts = [0usize; 4];
+        for _ in 0..4000 {
+            counts[d.choose_among(&[1, 3], false, &mut rng)] += 1;
+        }
+        assert_eq!(counts[0] + counts[2], 0, "only allowed actions");
+        let share = counts[1] as f64 / 4000.0;
+        assert!((share - 0.5).abs() < 0.04, "renormalised: {share}");
+    }
 }

@@ -97,8 +97,8 @@ pub struct ModelConfig {
     /// `posterior_frames > 0`.
     #[serde(default)]
     pub change_token: bool,
-    /// Give sentences an encoder of their own (same shape) instead of sharing the video's
-    /// (the paper shares one). With one encoder the alignment term, although the label's
+    /// Give labels (sentences, and returns on Atari) an encoder of their own (same shape)
+    /// instead of sharing the video's (the paper shares one). With one encoder the alignment term, although the label's
     /// Gaussian is stop-gradiented, moves the weights the sentences go through too, and the
     /// cheapest way to align is every latent alike: within 250 steps the sentences' latents
     /// collapsed onto one point with the videos' (KL(text || video) 0.2, see README).
@@ -123,7 +123,11 @@ pub struct ModelConfig {
     /// Transformer-XL memory: each step attends to itself and this many previous steps (0:
     /// to itself only, a policy without history).
     pub memory: usize,
-    /// Bins per action axis of the categorical action head.
+    /// Axes of the categorical action head: 2 for the tabletop's (x, y) delta, 1 for Atari's
+    /// one discrete action (an ALE action number, so every game shares one head).
+    #[serde(default = "default_action_axes")]
+    pub action_axes: usize,
+    /// Bins per action axis of the categorical action head (Atari: ALE's 18 actions).
     pub action_bins: usize,
     /// Actions are clipped to [-action_range, action_range] per axis before binning.
     pub action_range: f32,
@@ -145,6 +149,10 @@ pub enum Stem {
 
 fn default_stem_width() -> usize {
     32
+}
+
+fn default_action_axes() -> usize {
+    AXES
 }
 
 /// The most parameters a model may have: 2 GB of f32 (paper.toml has about 0.4 G).
@@ -340,7 +348,7 @@ impl Config {
     /// Every size within a bound a 2-core CPU or one GPU could hold, named in the error.
     fn check_bounds(&self) -> anyhow::Result<()> {
         let (m, t) = (&self.model, &self.train);
-        let sizes: [(&str, usize, usize, usize); 19] = [
+        let sizes: [(&str, usize, usize, usize); 20] = [
             ("image_size", m.image_size, 1, 1024),
             ("patch_size", m.patch_size, 1, 1024),
             ("stem_width", m.stem_width, 0, 1024),
@@ -357,6 +365,7 @@ impl Config {
             ("posterior_frames", m.posterior_frames, 0, m.video_max_len),
             ("state_targets", m.state_targets, 0, 1024),
             ("memory", m.memory, 0, 4096),
+            ("action_axes", m.action_axes, 1, 8),
             ("action_bins", m.action_bins, 2, 1024),
             ("batch", t.batch, 1, 65_536),
             ("val_episodes", t.val_episodes, 0, 1_000_000),
@@ -459,7 +468,7 @@ impl ModelConfig {
             + linear(1, mlp * d) + linear(mlp * d, d) // the return MLP
             + pre_fusion
             + n(self.decoder_layers) * n(self.heads) * n(self.memory + 1)
-            + linear(d, n(AXES * self.action_bins))
+            + linear(d, n(self.action_axes * self.action_bins))
             + flag(self.state_targets > 0) * linear(n(self.patches()) * d, n(self.state_targets))
             + flag(self.goal_head) * linear(d, n(super::GOAL_TARGETS))
             + flag(self.block_head) * linear(n(self.z_dim), n(super::BLOCK_CLASSES))
@@ -552,6 +561,7 @@ mod tests {
             TINY,
             include_str!("../../assets/configs/cpu.toml"),
             include_str!("../../assets/configs/paper.toml"),
+            include_str!("../../assets/configs/atari.toml"),
         ] {
             Config::parse(text).unwrap();
         }

@@ -40,6 +40,30 @@ pub const GOAL_TARGETS: usize = 4;
 /// Classes of the block head (`ModelConfig::block_head`): the tabletop's most blocks.
 pub const BLOCK_CLASSES: usize = 8;
 
+/// A batch of labels, as the encoder reads them: tokenized sentences, or desired returns.
+#[derive(Clone, Debug)]
+pub enum Labels {
+    /// Word-piece ids and their validity, `[batch, len]` each.
+    Text(Tensor<2, Int>, Tensor<2, Bool>),
+    /// Normalised returns, `[batch]`.
+    Return(Tensor<1>),
+}
+
+impl Labels {
+    /// Labels in the batch.
+    pub fn len(&self) -> usize {
+        match self {
+            Labels::Text(ids, _) => ids.dims()[0],
+            Labels::Return(r) => r.dims()[0],
+        }
+    }
+
+    /// Whether the batch has no labels.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
 /// All of GROOT-2's learned modules.
 #[derive(Module, Debug)]
 pub struct Groot {
@@ -47,7 +71,8 @@ pub struct Groot {
     text: TextEncoder,
     returns: Mlp,
     encoder: InstructionEncoder,
-    /// The sentences' own encoder, when the config separates them (`separate_text_encoder`).
+    /// The labels' own encoder (sentences and returns), when the config separates them
+    /// (`separate_text_encoder`).
     text_encoder: Option<InstructionEncoder>,
     pre_fusion: PreFusion,
     decoder: Decoder,
@@ -201,7 +226,16 @@ impl Groot {
         let [batch] = returns.dims();
         let token = self.returns.forward(returns.reshape([batch, 1, 1]));
         let valid = Tensor::<2, Bool>::full([batch, 1], true, &token.device());
-        self.encoder.forward(token, valid, Modality::Return)
+        let encoder = self.text_encoder.as_ref().unwrap_or(&self.encoder);
+        encoder.forward(token, valid, Modality::Return)
+    }
+
+    /// e(z | c) for a batch of labels of either kind.
+    pub fn encode_labels(&self, labels: &Labels) -> Gaussian {
+        match labels {
+            Labels::Text(ids, valid) => self.encode_text(ids.clone(), valid.clone()),
+            Labels::Return(returns) => self.encode_return(returns.clone()),
+        }
     }
 
     /// pi(a_t | o_<=t, z) for a chunk of steps following `memory`: log-probabilities of
@@ -209,7 +243,7 @@ impl Groot {
     ///
     /// # Shapes
     /// - z: `[batch, z_dim]`; patch_tokens: `[batch * chunk, patches, d_model]`
-    /// - returns `[batch, chunk, AXES, bins]`
+    /// - returns `[batch, chunk, action_axes, action_bins]`
     pub fn policy(
         &self,
         z: Tensor<2>,
@@ -239,7 +273,7 @@ impl Groot {
     /// log pi(a | .) of every action bin from the policy's hidden state.
     ///
     /// # Shapes
-    /// - hidden: `[batch, chunk, d_model]` -> `[batch, chunk, AXES, bins]`
+    /// - hidden: `[batch, chunk, d_model]` -> `[batch, chunk, action_axes, action_bins]`
     pub fn act(&self, hidden: Tensor<3>) -> Tensor<4> {
         self.action_head.forward(hidden)
     }

@@ -13,7 +13,7 @@ use crate::env::tabletop::mirror::{mirror_action, mirror_frame, mirror_instructi
 use crate::env::tabletop::physics::BLOCK_STATE_LEN;
 use crate::env::tabletop::physics::SimState;
 use crate::model::backbone::patchify;
-use crate::model::{AXES, Bins, GOAL_TARGETS, ModelConfig, Objective, WordPieces};
+use crate::model::{AXES, Bins, GOAL_TARGETS, Labels, ModelConfig, Objective, WordPieces};
 use crate::seed::derive;
 use rapier2d::glamx::Vec2;
 
@@ -24,7 +24,178 @@ const BOARD_X_HALF: f32 = (X_MAX - X_MIN) / 2.0;
 /// Seed stream of batch sampling.
 const STREAM_BATCH: u64 = 0xba7c;
 
-/// A dataset held in memory for training.
+/// Demonstrations held in memory for training and scoring: a tabletop [`Corpus`] or an
+/// Atari one (`train::atari::AtariCorpus`). Batches of either feed the same objective.
+pub trait Demonstrations: Sync {
+    /// Which episodes are labeled, and their lengths: what sampling needs.
+    fn sampling(&self) -> &Sampling;
+
+    /// Builds the tensors of a batch of segments; the first `labeled` carry their labels.
+    fn batch(
+        &self,
+        segments: Vec<Segment>,
+        labeled: usize,
+        eps: &[f32],
+        time: usize,
+        model: &ModelConfig,
+        device: &Device,
+    ) -> Batch;
+
+    /// Whether segments may be mirrored (see [`Corpus::with_mirrored_sentences`]).
+    fn can_mirror(&self) -> bool {
+        false
+    }
+
+    /// Episodes held.
+    fn episodes(&self) -> usize {
+        self.sampling().len()
+    }
+
+    /// How many of `batch` segments train through their label under `objective`.
+    fn labeled_per_batch(&self, objective: Objective, batch: usize) -> anyhow::Result<usize> {
+        self.sampling().labeled_per_batch(objective, batch)
+    }
+
+    /// The segments of training step `step` (see [`Sampling::sample`]), mirrored only where
+    /// the demonstrations can be.
+    #[allow(clippy::too_many_arguments)]
+    fn sample(
+        &self,
+        seed: u64,
+        step: usize,
+        objective: Objective,
+        batch: usize,
+        time: usize,
+        z_dim: usize,
+        mirror: bool,
+    ) -> anyhow::Result<(Vec<Segment>, usize, Vec<f32>)> {
+        ensure!(
+            !mirror || self.can_mirror(),
+            "mirrored segments need the corpus's mirrored sentences (tabletop data only)"
+        );
+        let sampling = self.sampling();
+        sampling.sample(seed, step, objective, batch, time, z_dim, mirror)
+    }
+}
+
+/// The episodes' lengths and label split, which is all that sampling segments reads.
+#[derive(Clone, Debug, Default)]
+pub struct Sampling {
+    /// Steps (actions) of each episode.
+    steps: Vec<usize>,
+    labeled: Vec<usize>,
+    unlabeled: Vec<usize>,
+}
+
+impl Sampling {
+    /// Records episode `steps` long, labeled or not, as the next episode.
+    pub fn push(&mut self, steps: usize, labeled: bool) {
+        let k = self.steps.len();
+        self.steps.push(steps);
+        if labeled {
+            self.labeled.push(k)
+        } else {
+            self.unlabeled.push(k)
+        }
+    }
+
+    /// Episodes held.
+    pub fn len(&self) -> usize {
+        self.steps.len()
+    }
+
+    /// Whether no episode is held.
+    pub fn is_empty(&self) -> bool {
+        self.steps.is_empty()
+    }
+
+    /// Steps of episode `i`.
+    pub fn steps(&self, i: usize) -> usize {
+        self.steps[i]
+    }
+
+    /// Whether episode `i`'s label is visible.
+    pub fn is_labeled(&self, i: usize) -> bool {
+        self.labeled.binary_search(&i).is_ok()
+    }
+
+    /// The fraction of episodes whose label is visible.
+    pub fn label_fraction(&self) -> f64 {
+        self.labeled.len() as f64 / self.steps.len() as f64
+    }
+
+    /// How many of `batch` segments train through their label under `objective`.
+    pub fn labeled_per_batch(&self, objective: Objective, batch: usize) -> anyhow::Result<usize> {
+        let count = match objective {
+            Objective::LanguageOnly => batch,
+            Objective::Full | Objective::NoLDem => {
+                let n = (batch as f64 * self.label_fraction()).round() as usize;
+                if self.labeled.is_empty() {
+                    0
+                } else {
+                    n.max(1).min(batch)
+                }
+            }
+            _ => 0,
+        };
+        ensure!(
+            count == 0 || !self.labeled.is_empty(),
+            "objective {objective:?} needs labeled episodes, and this split has none"
+        );
+        ensure!(
+            count == batch || !self.unlabeled.is_empty() || uses_all(objective),
+            "this split labels every episode: use a label fraction below 1 or objective language_only"
+        );
+        Ok(count)
+    }
+
+    /// The segments of training step `step`, how many lead labeled, and `batch * z_dim`
+    /// noise draws: deterministic in (seed, step), so a resumed run
+    /// sees the same batches as an uninterrupted one. With `mirror`, each segment is
+    /// mirrored with probability 1/2 (check [`Demonstrations::can_mirror`] first).
+    #[allow(clippy::too_many_arguments)]
+    pub fn sample(
+        &self,
+        seed: u64,
+        step: usize,
+        objective: Objective,
+        batch: usize,
+        time: usize,
+        z_dim: usize,
+        mirror: bool,
+    ) -> anyhow::Result<(Vec<Segment>, usize, Vec<f32>)> {
+        let labeled = self.labeled_per_batch(objective, batch)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(derive(seed, STREAM_BATCH, step as u64));
+        let mut segments = Vec::with_capacity(batch);
+        for b in 0..batch {
+            let episode = if b < labeled {
+                self.labeled[rng.random_range(0..self.labeled.len())]
+            } else if uses_all(objective) {
+                rng.random_range(0..self.steps.len())
+            } else {
+                self.unlabeled[rng.random_range(0..self.unlabeled.len())]
+            };
+            let length = self.steps[episode];
+            let start = rng.random_range(0..=length.saturating_sub(time));
+            segments.push(Segment {
+                episode,
+                start,
+                len: time.min(length - start),
+                mirror: false,
+            });
+        }
+        let eps = (0..batch * z_dim).map(|_| normal(&mut rng)).collect();
+        if mirror {
+            // Drawn after everything else, so turning mirroring on changes nothing but it.
+            for s in &mut segments {
+                s.mirror = rng.random::<bool>();
+            }
+        }
+        Ok((segments, labeled, eps))
+    }
+}
+
+/// A tabletop dataset held in memory for training.
 pub struct Corpus {
     episodes: Vec<Episode>,
     /// Word-piece ids of each episode's instruction.
@@ -32,8 +203,7 @@ pub struct Corpus {
     /// Word-piece ids of each instruction's left-right mirror (left and right swapped);
     /// empty unless [`Corpus::with_mirrored_sentences`] was called.
     mirrored_tokens: Vec<Vec<u32>>,
-    labeled: Vec<usize>,
-    unlabeled: Vec<usize>,
+    sampling: Sampling,
 }
 
 /// Where one segment of a batch comes from.
@@ -65,10 +235,10 @@ pub struct Batch {
     pub valid: Tensor<2, Bool>,
     /// `[batch, time]`: 1 where the step counts in BC.
     pub step_mask: Tensor<2>,
-    /// `[batch, time, AXES]`: the action bins.
+    /// `[batch, time, action_axes]`: the action bins.
     pub actions: Tensor<3, Int>,
-    /// `[labeled, len]` word pieces (None when no segment is labeled).
-    pub text: Option<(Tensor<2, Int>, Tensor<2, Bool>)>,
+    /// The labels of the `labeled` leading segments (None when no segment is labeled).
+    pub labels: Option<Labels>,
     /// `[batch, z_dim]` standard-normal noise for the reparameterised samples.
     pub eps: Tensor<2>,
     /// `[batch * time, state_targets]`: the normalised board positions of each policy
@@ -115,6 +285,12 @@ impl Corpus {
             "{}: no episodes to load",
             dataset.dir().display()
         );
+        ensure!(
+            model.action_axes == AXES,
+            "{}: tabletop actions have {AXES} axes, the config's action_axes is {}",
+            dataset.dir().display(),
+            model.action_axes
+        );
         let positions = 2 * (1 + (shape.state_dim - 2) / BLOCK_STATE_LEN);
         ensure!(
             model.state_targets == 0 || model.state_targets == positions,
@@ -126,10 +302,9 @@ impl Corpus {
             episodes: Vec::new(),
             tokens: Vec::new(),
             mirrored_tokens: Vec::new(),
-            labeled: Vec::new(),
-            unlabeled: Vec::new(),
+            sampling: Sampling::default(),
         };
-        for (k, &i) in indices.iter().enumerate() {
+        for &i in indices {
             let episode = dataset.episode(i)?;
             ensure!(
                 episode.length() >= 1,
@@ -139,11 +314,9 @@ impl Corpus {
             corpus
                 .tokens
                 .push(tokenizer.encode(&episode.record.instruction, model.text_max_len)?);
-            if episode.record.labeled {
-                corpus.labeled.push(k)
-            } else {
-                corpus.unlabeled.push(k)
-            }
+            corpus
+                .sampling
+                .push(episode.length(), episode.record.labeled);
             corpus.episodes.push(episode);
         }
         Ok(corpus)
@@ -178,86 +351,12 @@ impl Corpus {
 
     /// The fraction of episodes whose label is visible.
     pub fn label_fraction(&self) -> f64 {
-        self.labeled.len() as f64 / self.episodes.len() as f64
+        self.sampling.label_fraction()
     }
 
     /// An episode.
     pub fn episode(&self, i: usize) -> &Episode {
         &self.episodes[i]
-    }
-
-    /// How many of `batch` segments train through their label under `objective`.
-    pub fn labeled_per_batch(&self, objective: Objective, batch: usize) -> anyhow::Result<usize> {
-        let count = match objective {
-            Objective::LanguageOnly => batch,
-            Objective::Full | Objective::NoLDem => {
-                let n = (batch as f64 * self.label_fraction()).round() as usize;
-                if self.labeled.is_empty() {
-                    0
-                } else {
-                    n.max(1).min(batch)
-                }
-            }
-            _ => 0,
-        };
-        ensure!(
-            count == 0 || !self.labeled.is_empty(),
-            "objective {objective:?} needs labeled episodes, and this split has none"
-        );
-        ensure!(
-            count == batch || !self.unlabeled.is_empty() || uses_all(objective),
-            "this split labels every episode: use a label fraction below 1 or objective language_only"
-        );
-        Ok(count)
-    }
-
-    /// The segments of training step `step`, how many lead labeled, and `batch * z_dim`
-    /// noise draws: deterministic in (seed, step), so a resumed run
-    /// sees the same batches as an uninterrupted one. With `mirror`, each segment is
-    /// mirrored with probability 1/2 (needs [`Corpus::with_mirrored_sentences`]).
-    #[allow(clippy::too_many_arguments)]
-    pub fn sample(
-        &self,
-        seed: u64,
-        step: usize,
-        objective: Objective,
-        batch: usize,
-        time: usize,
-        z_dim: usize,
-        mirror: bool,
-    ) -> anyhow::Result<(Vec<Segment>, usize, Vec<f32>)> {
-        let labeled = self.labeled_per_batch(objective, batch)?;
-        ensure!(
-            !mirror || self.mirrored_tokens.len() == self.episodes.len(),
-            "mirrored segments need the corpus's mirrored sentences"
-        );
-        let mut rng = ChaCha8Rng::seed_from_u64(derive(seed, STREAM_BATCH, step as u64));
-        let mut segments = Vec::with_capacity(batch);
-        for b in 0..batch {
-            let episode = if b < labeled {
-                self.labeled[rng.random_range(0..self.labeled.len())]
-            } else if uses_all(objective) {
-                rng.random_range(0..self.len())
-            } else {
-                self.unlabeled[rng.random_range(0..self.unlabeled.len())]
-            };
-            let length = self.episodes[episode].length();
-            let start = rng.random_range(0..=length.saturating_sub(time));
-            segments.push(Segment {
-                episode,
-                start,
-                len: time.min(length - start),
-                mirror: false,
-            });
-        }
-        let eps = (0..batch * z_dim).map(|_| normal(&mut rng)).collect();
-        if mirror {
-            // Drawn after everything else, so turning mirroring on changes nothing but it.
-            for s in &mut segments {
-                s.mirror = rng.random::<bool>();
-            }
-        }
-        Ok((segments, labeled, eps))
     }
 
     /// Builds the tensors of a batch of segments.
@@ -324,7 +423,7 @@ impl Corpus {
             valid: Tensor::from_data(TensorData::new(valid, [n, time]), device),
             step_mask: Tensor::from_data(TensorData::new(mask, [n, time]), device),
             actions: Tensor::from_data(TensorData::new(actions, [n, time, AXES]), device),
-            text: self.text(&segments[..labeled], device),
+            labels: self.text(&segments[..labeled], device),
             eps: Tensor::from_data(TensorData::new(eps.to_vec(), [n, model.z_dim]), device),
             state_targets,
             goal_targets,
@@ -425,11 +524,7 @@ impl Corpus {
             .collect()
     }
 
-    fn text(
-        &self,
-        segments: &[Segment],
-        device: &Device,
-    ) -> Option<(Tensor<2, Int>, Tensor<2, Bool>)> {
+    fn text(&self, segments: &[Segment], device: &Device) -> Option<Labels> {
         if segments.is_empty() {
             return None;
         }
@@ -449,10 +544,32 @@ impl Corpus {
                 valid.push(i < t.len());
             }
         }
-        Some((
+        Some(Labels::Text(
             Tensor::from_data(TensorData::new(ids, [segments.len(), len]), device),
             Tensor::from_data(TensorData::new(valid, [segments.len(), len]), device),
         ))
+    }
+}
+
+impl Demonstrations for Corpus {
+    fn sampling(&self) -> &Sampling {
+        &self.sampling
+    }
+
+    fn batch(
+        &self,
+        segments: Vec<Segment>,
+        labeled: usize,
+        eps: &[f32],
+        time: usize,
+        model: &ModelConfig,
+        device: &Device,
+    ) -> Batch {
+        Corpus::batch(self, segments, labeled, eps, time, model, device)
+    }
+
+    fn can_mirror(&self) -> bool {
+        self.mirrored_tokens.len() == self.episodes.len()
     }
 }
 

@@ -170,8 +170,8 @@ fn latents(
     let posterior = model.posterior(video.clone(), video_valid);
     let mut z = Vec::new();
     let mut align_nll = None;
-    if let Some((ids, valid)) = &batch.text {
-        let label = model.encode_text(ids.clone(), valid.clone());
+    if let Some(labels) = &batch.labels {
+        let label = model.encode_labels(labels);
         z.push(label.sample(batch.eps.clone().slice(0..labeled)));
         // eq. 3: alignment term, closed form for diagonal Gaussians; sg[] on the label.
         align_nll = Some(posterior.rows(0, labeled).expected_nll(&label.detach()));

@@ -6,15 +6,17 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, bail};
+use anyhow::{Context, bail, ensure};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
-use super::batch::Corpus;
+use super::atari::AtariCorpus;
+use super::batch::{Corpus, Demonstrations};
 use super::objective::{Terms, r_ratio, terms};
 use super::optim::{adamw, clip_global_norm, learning_rate};
 use super::validate::{HeldOut, VALIDATION_LOG, Validation};
+use crate::data::atari::{AtariDataset, is_atari};
 use crate::data::dataset::Dataset;
 use crate::data::write::write_atomic;
 use crate::model::checkpoint::{
@@ -89,19 +91,9 @@ pub fn train(
 ) -> anyhow::Result<TrainState> {
     let run = prepare_run(opts)?;
     let config = &run.config;
-    let mut dataset = Dataset::open(&opts.data)?;
-    if let Some(f) = config.train.label_fraction {
-        dataset = dataset.with_label_fraction(f)?;
-    }
-    let split = HeldOut::draw(&dataset, config.train.val_episodes);
-    split.write(&run.dir)?;
-    let mut corpus =
-        Corpus::load_episodes(&dataset, &run.tokenizer, &config.model, &split.training)?;
-    if config.train.mirror {
-        corpus = corpus.with_mirrored_sentences(&run.tokenizer, &config.model)?;
-    }
+    let (corpus, held_out) = load_demonstrations(&opts.data, &run)?;
     corpus.labeled_per_batch(config.train.objective, config.train.batch)?;
-    let validation = Validation::load(&dataset, &run, &split)?;
+    let validation = Validation::new(held_out);
     let device = opts.device.clone().autodiff();
     device.seed(config.train.seed);
     config.model.check_size(run.tokenizer.vocab_size())?;
@@ -160,7 +152,14 @@ pub fn train(
         state.samples += train.batch as u64;
         state.seconds += seconds;
         if state.step % train.val_every == 0 || state.step == opts.steps {
-            for line in validation.score(&model, &corpus, config, state.step - 1, &opts.device) {
+            let scored = validation.score(
+                &model,
+                corpus.as_ref(),
+                config,
+                state.step - 1,
+                &opts.device,
+            );
+            for line in scored {
                 val_log.append(&line)?;
             }
         }
@@ -169,6 +168,52 @@ pub fn train(
         }
     }
     Ok(state)
+}
+
+/// Demonstrations in memory.
+type Loaded = Box<dyn Demonstrations>;
+
+/// The run's training episodes and its held-out ones (None when it holds none out), from a
+/// tabletop or an Atari dataset; writes the split into the run directory.
+fn load_demonstrations(data: &Path, run: &Run) -> anyhow::Result<(Loaded, Option<Loaded>)> {
+    let (model, train) = (&run.config.model, &run.config.train);
+    if is_atari(data) {
+        ensure!(
+            !train.mirror,
+            "{}: Atari segments cannot be mirrored",
+            data.display()
+        );
+        let mut dataset = AtariDataset::open(data)?;
+        if let Some(f) = train.label_fraction {
+            dataset = dataset.with_label_fraction(f)?;
+        }
+        let seed = dataset.manifest().seed;
+        let split = HeldOut::draw_from(data, dataset.len(), seed, train.val_episodes);
+        split.write(&run.dir)?;
+        let load = |indices: &[usize]| -> anyhow::Result<Loaded> {
+            Ok(Box::new(AtariCorpus::load_episodes(
+                &dataset, model, indices,
+            )?))
+        };
+        let held = (!split.validation.is_empty()).then(|| load(&split.validation));
+        return Ok((load(&split.training)?, held.transpose()?));
+    }
+    let mut dataset = Dataset::open(data)?;
+    if let Some(f) = train.label_fraction {
+        dataset = dataset.with_label_fraction(f)?;
+    }
+    let split = HeldOut::draw(&dataset, train.val_episodes);
+    split.write(&run.dir)?;
+    let tokenizer = &run.tokenizer;
+    let mut corpus = Corpus::load_episodes(&dataset, tokenizer, model, &split.training)?;
+    if train.mirror {
+        corpus = corpus.with_mirrored_sentences(tokenizer, model)?;
+    }
+    let held = (!split.validation.is_empty())
+        .then(|| Corpus::load_episodes(&dataset, tokenizer, model, &split.validation))
+        .transpose()?
+        .map(|c| Box::new(c) as Loaded);
+    Ok((Box::new(corpus), held))
 }
 
 /// `model` with the weights of run `init`'s latest checkpoint, recorded in `dir`'s init.json.

@@ -11,12 +11,11 @@ use burn::module::Module;
 use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
-use super::batch::Corpus;
+use super::batch::Demonstrations;
 use crate::data::dataset::Dataset;
 use crate::data::split::validation_split;
 use crate::data::write::write_atomic;
 use crate::latent::spectrum::{Coverage, SegmentPoint, SpectrumSummary, spectrum};
-use crate::model::checkpoint::Run;
 use crate::model::{Config, Groot};
 
 /// The file in a run directory that lists its held-out episodes.
@@ -43,10 +42,14 @@ pub struct HeldOut {
 impl HeldOut {
     /// The seeded split of `dataset` (see `data::split::validation_split`).
     pub fn draw(dataset: &Dataset, count: usize) -> Self {
-        let (training, validation) =
-            validation_split(dataset.len(), count, dataset.manifest().seed);
+        Self::draw_from(dataset.dir(), dataset.len(), dataset.manifest().seed, count)
+    }
+
+    /// The seeded split of the `episodes` of the dataset in `dir` generated from `seed`.
+    pub fn draw_from(dir: &Path, episodes: usize, seed: u64, count: usize) -> Self {
+        let (training, validation) = validation_split(episodes, count, seed);
         Self {
-            dataset: dataset.dir().display().to_string(),
+            dataset: dir.display().to_string(),
             training,
             validation,
         }
@@ -113,23 +116,13 @@ impl ValidationLine {
 
 /// The held-out episodes in memory.
 pub struct Validation {
-    held_out: Option<Corpus>,
+    held_out: Option<Box<dyn Demonstrations>>,
 }
 
 impl Validation {
-    /// Loads the held-out episodes (none when the split holds none out).
-    pub fn load(dataset: &Dataset, run: &Run, split: &HeldOut) -> anyhow::Result<Self> {
-        let held_out = if split.validation.is_empty() {
-            None
-        } else {
-            Some(Corpus::load_episodes(
-                dataset,
-                &run.tokenizer,
-                &run.config.model,
-                &split.validation,
-            )?)
-        };
-        Ok(Self { held_out })
+    /// Scores `held_out` (None when the split holds none out).
+    pub fn new(held_out: Option<Box<dyn Demonstrations>>) -> Self {
+        Self { held_out }
     }
 
     /// Scores the held-out episodes and a probe of the training ones, on `device` (without
@@ -137,14 +130,14 @@ impl Validation {
     pub fn score(
         &self,
         model: &Groot,
-        training: &Corpus,
+        training: &dyn Demonstrations,
         config: &Config,
         step: usize,
         device: &Device,
     ) -> Vec<ValidationLine> {
         let model = model.valid();
         let len = config.train.segment;
-        let score = |corpus: &Corpus, episodes: &[usize]| {
+        let score = |corpus: &dyn Demonstrations, episodes: &[usize]| {
             spectrum(
                 &model,
                 &config.model,
@@ -158,11 +151,15 @@ impl Validation {
         };
         let mut lines = Vec::new();
         if let Some(held) = &self.held_out {
-            let all: Vec<usize> = (0..held.len()).collect();
-            lines.push(ValidationLine::of(step, "validation", &score(held, &all)));
+            let all: Vec<usize> = (0..held.episodes()).collect();
+            lines.push(ValidationLine::of(
+                step,
+                "validation",
+                &score(held.as_ref(), &all),
+            ));
         }
-        let stride = training.len().div_ceil(TRAINING_PROBE).max(1);
-        let probe: Vec<usize> = (0..training.len()).step_by(stride).collect();
+        let stride = training.episodes().div_ceil(TRAINING_PROBE).max(1);
+        let probe: Vec<usize> = (0..training.episodes()).step_by(stride).collect();
         lines.push(ValidationLine::of(
             step,
             "training",

@@ -26,3 +26,6 @@ pub use roms::RomDir;
 
 /// Side of the square grayscale observation.
 pub const OBSERVATION_SIDE: u32 = 84;
+/// ALE's full action set: a game's minimal set is a subset of these numbers, so a model that
+/// acts in ALE's numbers plays every game with one head.
+pub const ALE_ACTIONS: usize = 18;

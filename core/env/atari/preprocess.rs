@@ -79,6 +79,24 @@ fn area_weights(inputs: usize, outputs: usize) -> Vec<Vec<(usize, f32)>> {
         .collect()
 }
 
+/// Observations the model reads at once. A single Atari screen does not say which way the
+/// ball moves, so the model's input frame carries the last `STACK` grayscale observations in
+/// its colour channels, oldest in red, newest in blue (d4rl stacks 4 as channels of its CNN;
+/// the backbone here reads 3). An episode's first observation stands in for those before it.
+pub const STACK: usize = 3;
+
+/// The model's input frame at step `t` from `observation(k)`, the grayscale observation
+/// `k` (all `side * side`): channel c holds observation `max(t + c + 1 - STACK, 0)`.
+pub fn stacked_frame<'a>(t: usize, side: u32, observation: impl Fn(usize) -> &'a [u8]) -> Frame {
+    let layers: [&[u8]; STACK] =
+        std::array::from_fn(|c| observation((t + c + 1).saturating_sub(STACK)));
+    let mut rgb = Vec::with_capacity(layers[0].len() * STACK);
+    for i in 0..layers[0].len() {
+        rgb.extend(layers.iter().map(|layer| layer[i]));
+    }
+    Frame::new(side, side, rgb).expect("square observations of side * side bytes")
+}
+
 /// A grayscale observation as the RGB frame the model and the inspector read (R = G = B).
 pub fn gray_frame(gray: &[u8], side: u32) -> Frame {
     let rgb = gray.iter().flat_map(|&v| [v, v, v]).collect();
@@ -88,6 +106,16 @@ pub fn gray_frame(gray: &[u8], side: u32) -> Frame {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_stacked_frame_holds_the_last_three_observations_oldest_first() {
+        let observations: Vec<Vec<u8>> = (0..5u8).map(|k| vec![10 * k; 4]).collect();
+        let at = |t| stacked_frame(t, 2, |k| observations[k].as_slice()).rgb;
+        assert_eq!(&at(4)[..3], &[20, 30, 40]);
+        assert_eq!(&at(1)[..3], &[0, 0, 10], "the first observation repeats");
+        assert_eq!(at(0), vec![0; 12]);
+        assert!(at(3).chunks(3).all(|p| p == [10, 20, 30]), "every pixel");
+    }
 
     #[test]
     fn area_weights_cover_each_output_once() {

@@ -1,0 +1,142 @@
+//! `groot eval` on an Atari run: achieved normalised return against the one asked for, per
+//! game, under return, video or no instructions, with Spearman's correlation per game.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, ensure};
+use groot_core::data::atari::AtariDataset;
+use groot_core::env::atari::{Game, RomDir};
+use groot_core::eval::atari::{ReturnEval, evaluate_returns};
+use groot_core::eval::returns::{ReturnColumn, ReturnInstruction};
+use groot_core::model::Agent;
+
+use super::spectrum::scored_dataset;
+use crate::progress;
+
+/// What an Atari evaluation was asked for (from `groot eval`'s arguments).
+pub struct ReturnArgs {
+    pub ckpt: PathBuf,
+    pub data: Option<PathBuf>,
+    pub rom_dir: Option<PathBuf>,
+    pub instructions: Vec<ReturnInstruction>,
+    pub games: Option<String>,
+    pub targets: Vec<f64>,
+    pub rollouts: usize,
+    pub max_steps: Option<usize>,
+    pub seed: u64,
+    pub greedy: bool,
+    pub json: bool,
+}
+
+pub fn run(args: ReturnArgs) -> anyhow::Result<()> {
+    ensure!(args.rollouts > 0, "--rollouts must be at least 1");
+    ensure!(
+        !args.targets.is_empty(),
+        "--target needs at least one value"
+    );
+    let agent = Agent::load(&args.ckpt).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
+    let (dir, held) = scored_dataset(&args.ckpt, args.data.as_deref())?;
+    let dataset = AtariDataset::open(&dir).map_err(|e| anyhow::anyhow!("--data: {e:#}"))?;
+    let held_out = held_out(&dataset, &dir, held.as_ref());
+    let games = games(&dataset, args.games.as_deref())?;
+    let eval = ReturnEval {
+        roms: RomDir::resolve(args.rom_dir.as_deref())?,
+        games,
+        targets: args.targets.clone(),
+        rollouts: args.rollouts,
+        max_steps: args.max_steps.unwrap_or(dataset.manifest().max_steps),
+        seed: args.seed,
+        greedy: args.greedy,
+    };
+    let mut columns = Vec::new();
+    for &instruction in &args.instructions {
+        // No instruction has no target: its rollouts are played once, not once per target.
+        let targets = match instruction {
+            ReturnInstruction::None => 1,
+            _ => eval.targets.len(),
+        };
+        let total = eval.games.len() * targets * eval.rollouts;
+        let bar = progress::bar(total, &format!("{} rollouts", instruction.name()));
+        let games = evaluate_returns(&agent, &dataset, &held_out, instruction, &eval, || {
+            bar.inc(1)
+        })
+        .with_context(|| format!("{} instructions", instruction.name()))?;
+        bar.finish_and_clear();
+        columns.push(ReturnColumn { instruction, games });
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&columns)?);
+    } else {
+        print!("{}", markdown(&columns, &eval, &dir));
+    }
+    Ok(())
+}
+
+/// The episodes video references may come from: the run's held-out ones when `dir` is its
+/// own dataset, every episode of any other dataset.
+fn held_out(
+    dataset: &AtariDataset,
+    dir: &Path,
+    held: Option<&groot_core::train::HeldOut>,
+) -> Vec<usize> {
+    match held {
+        Some(h) if Path::new(&h.dataset) == dir => h.validation.clone(),
+        _ => (0..dataset.len()).collect(),
+    }
+}
+
+/// `--games` (comma-separated), or every game of the dataset.
+fn games(dataset: &AtariDataset, names: Option<&str>) -> anyhow::Result<Vec<Game>> {
+    match names {
+        None => Ok(dataset.manifest().games.iter().map(|g| g.game).collect()),
+        Some(names) => names
+            .split(',')
+            .map(|n| Game::parse(n.trim()).map_err(|e| anyhow::anyhow!("--games: {e}")))
+            .collect(),
+    }
+}
+
+/// One Markdown table: a row per game and target, a column per instruction, each cell the
+/// mean achieved normalised return ± its standard error; then Spearman per game.
+pub fn markdown(columns: &[ReturnColumn], eval: &ReturnEval, dir: &Path) -> String {
+    let mut out = format!(
+        "{} rollouts per game and target (seed {}, at most {} steps, {}), achieved normalised return ± standard error; normalised by {}\n\n",
+        eval.rollouts,
+        eval.seed,
+        eval.max_steps,
+        if eval.greedy {
+            "greedy actions"
+        } else {
+            "actions sampled from pi"
+        },
+        dir.display()
+    );
+    out += "| game | target |";
+    for c in columns {
+        out += &format!(" {} |", c.instruction.name());
+    }
+    out += "\n|---|---:|";
+    out += &"---:|".repeat(columns.len());
+    out += "\n";
+    for (g, game) in eval.games.iter().enumerate() {
+        for (t, target) in eval.targets.iter().enumerate() {
+            out += &format!("| {} | {target:+.1} |", game.name());
+            for c in columns {
+                let rows = &c.games[g].targets;
+                let row = rows.get(t).unwrap_or(&rows[0]); // `none` has one row
+                let (mean, error) = row.achieved();
+                out += &format!(" {mean:+.2} ± {error:.2} |");
+            }
+            out += "\n";
+        }
+        out += &format!("| {} | Spearman |", game.name());
+        for c in columns {
+            out += &match c.games[g].spearman {
+                Some(rho) if c.instruction != ReturnInstruction::None => format!(" {rho:+.2} |"),
+                _ => " — |".into(),
+            };
+        }
+        out += "\n";
+    }
+    out
+}

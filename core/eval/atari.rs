@@ -1,0 +1,316 @@
+//! Return-following on Atari (DESIGN §3b, §6): the agent is told a normalised return r (as a
+//! return, through e(z | r), or as a reference video of an episode that scored about r,
+//! through e(z | o_1:N)) and plays; what it scores, normalised by the dataset's statistics, is
+//! set against r. The no-instruction baseline (the prior on the first observation) plays
+//! beside it. Rollouts start from seeds of their own stream, disjoint from the data's.
+
+use std::collections::VecDeque;
+
+use anyhow::{Context, ensure};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::returns::{GameResult, REFERENCE_TOLERANCE, ReturnInstruction, TargetResult};
+use crate::data::atari::AtariDataset;
+use crate::env::atari::preprocess::{Resizer, STACK, stacked_frame};
+use crate::env::atari::{Atari, AtariConfig, Game, OBSERVATION_SIDE, RomDir};
+use crate::env::{Environment, Frame};
+use crate::model::Agent;
+use crate::seed::derive;
+use crate::train::AtariCorpus;
+
+/// Seed stream of evaluation rollouts (data episodes use the generator's own stream).
+const STREAM_ATARI_EVAL: u64 = 0xa7a2_1e7a;
+/// Seed stream of the action draws.
+const STREAM_ACTIONS: u64 = 0xa7a2_0ac7;
+
+/// What to evaluate.
+#[derive(Clone, Debug)]
+pub struct ReturnEval {
+    /// Where the ROMs are.
+    pub roms: RomDir,
+    /// Games to play.
+    pub games: Vec<Game>,
+    /// Desired normalised returns.
+    pub targets: Vec<f64>,
+    /// Rollouts per game and target.
+    pub rollouts: usize,
+    /// Step cap of a rollout.
+    pub max_steps: usize,
+    /// Seed of the rollouts' environment seeds and action draws.
+    pub seed: u64,
+    /// Act on the most probable action instead of sampling pi.
+    pub greedy: bool,
+}
+
+/// Plays every game under every target, `rollouts` times each, instructed by `instruction`
+/// (with no instruction, `rollouts` times per game: there is no target to vary).
+/// `held_out` lists the dataset episodes the run never trained on (video references come
+/// from them); `progress` sees each finished rollout.
+pub fn evaluate_returns(
+    agent: &Agent,
+    dataset: &AtariDataset,
+    held_out: &[usize],
+    instruction: ReturnInstruction,
+    eval: &ReturnEval,
+    mut progress: impl FnMut(),
+) -> anyhow::Result<Vec<GameResult>> {
+    ensure!(eval.rollouts > 0, "at least one rollout per target");
+    ensure!(!eval.targets.is_empty(), "at least one target");
+    let mut results = Vec::new();
+    for (g, &game) in eval.games.iter().enumerate() {
+        let record = dataset.manifest().game(game).with_context(|| {
+            format!(
+                "{}: has no {} episodes",
+                dataset.dir().display(),
+                game.name()
+            )
+        })?;
+        let references = match instruction {
+            ReturnInstruction::Video => Some(References::load(agent, dataset, held_out, game)?),
+            _ => None,
+        };
+        let targets: Vec<Option<f64>> = match instruction {
+            ReturnInstruction::None => vec![None],
+            _ => eval.targets.iter().copied().map(Some).collect(),
+        };
+        let mut lanes = Vec::new();
+        for (t, &target) in targets.iter().enumerate() {
+            for k in 0..eval.rollouts {
+                let index = ((g * eval.targets.len() + t) * eval.rollouts + k) as u64;
+                lanes.push(LaneSpec {
+                    target,
+                    group: t,
+                    seed: derive(eval.seed, STREAM_ATARI_EVAL, index),
+                    reference: references
+                        .as_ref()
+                        .zip(target)
+                        .map(|(r, target)| r.pick(target, k)),
+                });
+            }
+        }
+        let played = play(
+            agent,
+            game,
+            eval,
+            instruction,
+            &lanes,
+            &references,
+            &mut progress,
+        )?;
+        let targets = targets
+            .iter()
+            .enumerate()
+            .map(|(t, &target)| {
+                let mine: Vec<usize> = (0..lanes.len()).filter(|&i| lanes[i].group == t).collect();
+                let returns: Vec<f64> = mine.iter().map(|&i| played[i]).collect();
+                TargetResult {
+                    target,
+                    normalised: returns.iter().map(|&r| record.normalise(r)).collect(),
+                    returns,
+                    references: mine
+                        .iter()
+                        .filter_map(|&i| lanes[i].reference)
+                        .map(|r| references.as_ref().map_or(0.0, |refs| refs.level(r)))
+                        .collect(),
+                }
+            })
+            .collect();
+        results.push(GameResult::new(game, targets));
+    }
+    Ok(results)
+}
+
+/// One rollout to play: its target (and which of the targets it is), its environment seed,
+/// its reference (video).
+struct LaneSpec {
+    target: Option<f64>,
+    group: usize,
+    seed: u64,
+    reference: Option<usize>,
+}
+
+/// A game's held-out episodes, their levels and their video latents' means.
+struct References {
+    levels: Vec<f64>,
+    latents: Vec<Vec<f32>>,
+}
+
+impl References {
+    fn load(
+        agent: &Agent,
+        dataset: &AtariDataset,
+        held_out: &[usize],
+        game: Game,
+    ) -> anyhow::Result<Self> {
+        let episodes: Vec<usize> = held_out
+            .iter()
+            .copied()
+            .filter(|&i| {
+                dataset
+                    .manifest()
+                    .episodes
+                    .get(i)
+                    .is_some_and(|e| e.game == game)
+            })
+            .collect();
+        ensure!(
+            !episodes.is_empty(),
+            "{}: no held-out {} episode to take a reference video from",
+            dataset.dir().display(),
+            game.name()
+        );
+        let corpus = AtariCorpus::load_episodes(dataset, agent.config(), &episodes)?;
+        let mut latents = Vec::new();
+        for k in 0..episodes.len() {
+            let steps = corpus.steps(k);
+            let frames: Vec<Frame> = (0..=steps).map(|t| corpus.frame(k, t)).collect();
+            latents.push(agent.encode_video(&frames)?.mu);
+        }
+        let levels = (0..episodes.len())
+            .map(|k| corpus.normalised_return(k) as f64)
+            .collect();
+        Ok(Self { levels, latents })
+    }
+
+    /// The reference of rollout `k` at `target`: the k-th (cyclically) of the episodes within
+    /// the tolerance, or the nearest one when none is.
+    fn pick(&self, target: f64, k: usize) -> usize {
+        let gap = |i: usize| (self.levels[i] - target).abs();
+        let close: Vec<usize> = (0..self.levels.len())
+            .filter(|&i| gap(i) <= REFERENCE_TOLERANCE)
+            .collect();
+        if close.is_empty() {
+            (0..self.levels.len())
+                .min_by(|&a, &b| gap(a).total_cmp(&gap(b)))
+                .expect("at least one reference")
+        } else {
+            close[k % close.len()]
+        }
+    }
+
+    fn level(&self, i: usize) -> f64 {
+        self.levels[i]
+    }
+}
+
+/// One running rollout.
+struct Lane {
+    env: Atari,
+    history: VecDeque<Vec<u8>>,
+    episode_return: f64,
+    rng: ChaCha8Rng,
+}
+
+impl Lane {
+    /// The model's input now: the last [`STACK`] observations in the colour channels.
+    fn frame(&self, side: usize) -> Frame {
+        let t = self.history.len() - 1;
+        stacked_frame(t, side as u32, |k| self.history[k].as_slice())
+    }
+
+    fn observe(&mut self, observation: &[u8], resizer: &Resizer) {
+        if self.history.len() == STACK {
+            self.history.pop_front();
+        }
+        self.history.push_back(resizer.resize(observation));
+    }
+}
+
+/// Plays `lanes` of `game` together (one batched policy forward per step); their returns.
+fn play(
+    agent: &Agent,
+    game: Game,
+    eval: &ReturnEval,
+    instruction: ReturnInstruction,
+    lanes: &[LaneSpec],
+    references: &Option<References>,
+    progress: &mut impl FnMut(),
+) -> anyhow::Result<Vec<f64>> {
+    let side = agent.config().image_size;
+    let resizer = Resizer::new(
+        OBSERVATION_SIDE as usize,
+        OBSERVATION_SIDE as usize,
+        side,
+        side,
+    );
+    let config = AtariConfig {
+        roms: eval.roms.clone(),
+        frame_skip: 4,
+        sticky: 0.0,
+        noop_max: 30,
+        max_steps: eval.max_steps,
+    };
+    let mut running = Vec::with_capacity(lanes.len());
+    for spec in lanes {
+        let mut env = Atari::new(config.clone());
+        env.reset(spec.seed, game)?;
+        let mut lane = Lane {
+            history: VecDeque::new(),
+            episode_return: 0.0,
+            rng: ChaCha8Rng::seed_from_u64(derive(eval.seed, STREAM_ACTIONS, spec.seed)),
+            env,
+        };
+        let first = lane.env.observation().to_vec();
+        lane.observe(&first, &resizer);
+        running.push(lane);
+    }
+    let zs = lanes
+        .iter()
+        .zip(&running)
+        .map(|(spec, lane)| latent(agent, instruction, spec, references, &lane.frame(side)))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut batch = agent.lanes(&zs)?;
+    let mut alive: Vec<usize> = (0..lanes.len()).collect();
+    let mut returns = vec![0.0; lanes.len()];
+    while !alive.is_empty() {
+        let frames: Vec<Frame> = alive.iter().map(|&i| running[i].frame(side)).collect();
+        let refs: Vec<&Frame> = frames.iter().collect();
+        let distributions = batch.step(&refs)?;
+        let mut keep = Vec::new();
+        for (row, (&i, d)) in alive.iter().zip(&distributions).enumerate() {
+            let lane = &mut running[i];
+            let allowed: Vec<usize> = lane.env.ale_actions().iter().map(|&a| a as usize).collect();
+            let number = d.choose_among(&allowed, eval.greedy, &mut lane.rng);
+            let index = allowed
+                .iter()
+                .position(|&a| a == number)
+                .expect("an allowed action");
+            let transition = lane.env.step(&index);
+            lane.episode_return += transition.outcome.reward as f64;
+            let observation = lane.env.observation().to_vec();
+            lane.observe(&observation, &resizer);
+            if transition.outcome.done {
+                returns[i] = lane.episode_return;
+                progress();
+            } else {
+                keep.push(row);
+            }
+        }
+        alive = keep.iter().map(|&row| alive[row]).collect();
+        batch.keep(&keep);
+    }
+    Ok(returns)
+}
+
+/// The latent mean a lane acts on.
+fn latent(
+    agent: &Agent,
+    instruction: ReturnInstruction,
+    spec: &LaneSpec,
+    references: &Option<References>,
+    first: &Frame,
+) -> anyhow::Result<Vec<f32>> {
+    Ok(match instruction {
+        ReturnInstruction::Return => {
+            agent
+                .encode_return(spec.target.expect("a target per lane") as f32)
+                .mu
+        }
+        ReturnInstruction::Video => {
+            let refs = references.as_ref().expect("video references are loaded");
+            refs.latents[spec.reference.expect("a reference per lane")].clone()
+        }
+        ReturnInstruction::None => agent.encode_prior(first)?.mu,
+    })
+}

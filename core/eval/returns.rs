@@ -1,0 +1,94 @@
+//! Results of return-following on Atari (see `eval::atari`, which plays them under the
+//! `atari` feature): plain data, so tables and plots read them without ALE.
+
+use serde::{Deserialize, Serialize};
+
+use super::stats::{mean_and_error, spearman};
+use crate::env::atari::Game;
+
+/// A reference episode is "of level r" when its normalised return is within this of r.
+pub const REFERENCE_TOLERANCE: f64 = 0.05;
+
+/// How the desired level is given.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReturnInstruction {
+    /// The normalised return itself, through e(z | r).
+    Return,
+    /// A held-out episode whose normalised return is within [`REFERENCE_TOLERANCE`] of it.
+    Video,
+    /// Nothing: the prior e(z | o_1) on the rollout's first observation.
+    None,
+}
+
+impl ReturnInstruction {
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Return => "return",
+            Self::Video => "video",
+            Self::None => "none",
+        }
+    }
+}
+
+/// The rollouts of one game under one target.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TargetResult {
+    /// The desired normalised return; None for the no-instruction baseline, which is
+    /// played once per game.
+    pub target: Option<f64>,
+    /// Raw episode returns.
+    pub returns: Vec<f64>,
+    /// The same, normalised by the dataset's statistics of the game.
+    pub normalised: Vec<f64>,
+    /// For video: the reference episodes' normalised returns, one per rollout.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub references: Vec<f64>,
+}
+
+/// One game's rows.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GameResult {
+    /// The game.
+    pub game: Game,
+    /// One result per target.
+    pub targets: Vec<TargetResult>,
+    /// Spearman's correlation between target and achieved normalised return over every
+    /// rollout of the game (None when undefined: no targets, or every rollout scored alike).
+    pub spearman: Option<f64>,
+}
+
+impl GameResult {
+    /// The rows of `game`, with Spearman's correlation over them.
+    pub fn new(game: Game, targets: Vec<TargetResult>) -> Self {
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        for t in &targets {
+            if let Some(target) = t.target {
+                x.extend(std::iter::repeat_n(target, t.normalised.len()));
+                y.extend(&t.normalised);
+            }
+        }
+        Self {
+            game,
+            targets,
+            spearman: spearman(&x, &y),
+        }
+    }
+}
+
+impl TargetResult {
+    /// Mean achieved normalised return and its standard error.
+    pub fn achieved(&self) -> (f64, f64) {
+        mean_and_error(&self.normalised)
+    }
+}
+
+/// One column of a return table: an instruction's results over every game.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReturnColumn {
+    /// How the level was given.
+    pub instruction: ReturnInstruction,
+    /// One entry per game.
+    pub games: Vec<GameResult>,
+}

@@ -1,0 +1,219 @@
+//! Training on Atari data and the return evaluation (feature `atari`): batches carry ALE's
+//! action numbers, the episodes' normalised returns and stacked frames; a run trains and
+//! validates on held-out episodes; rollouts under return, video and no instructions are
+//! deterministic from their seed and normalised by the dataset's statistics.
+#![cfg(feature = "atari")]
+
+use burn::tensor::Device;
+use groot_core::data::atari::generate::{AtariGenConfig, generate};
+use groot_core::data::atari::{AtariDataset, FRAME_BYTES};
+use groot_core::env::atari::preprocess::Resizer;
+use groot_core::env::atari::{Game, OBSERVATION_SIDE, RomDir, roms};
+use groot_core::eval::atari::{ReturnEval, evaluate_returns};
+use groot_core::eval::returns::ReturnInstruction;
+use groot_core::model::backbone::patchify;
+use groot_core::model::{Agent, Config, Labels};
+use groot_core::train::{AtariCorpus, Demonstrations, HeldOut, Segment, TrainOptions, train};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+fn rom_dir() -> RomDir {
+    static DIR: OnceLock<RomDir> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = RomDir::resolve(None).unwrap();
+        if [Game::Breakout, Game::Pong]
+            .iter()
+            .any(|g| dir.rom(*g).is_err())
+        {
+            roms::fetch(dir.path()).expect("fetching the ROMs from PyPI (or set GROOT_ROM_DIR)");
+        }
+        dir
+    })
+    .clone()
+}
+
+/// Ten short Breakout and Pong episodes, generated once per test binary.
+fn dataset() -> &'static Path {
+    static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    let (_, path) = DIR.get_or_init(|| {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("atari");
+        let mut config = AtariGenConfig::new(vec![Game::Breakout, Game::Pong], 10, rom_dir());
+        config.env.max_steps = 40;
+        config.episodes_per_shard = 5;
+        config.seed = 9;
+        generate(&config, &out, false, &|| {}).unwrap();
+        (tmp, out)
+    });
+    path
+}
+
+/// The bundled Atari config, shrunk to train in seconds.
+fn tiny() -> Config {
+    let mut config = Config::parse(include_str!("../../assets/configs/atari.toml")).unwrap();
+    let m = &mut config.model;
+    (m.d_model, m.heads, m.stem_width, m.z_dim) = (32, 2, 4, 8);
+    (m.encoder_layers, m.decoder_layers) = (1, 1);
+    let t = &mut config.train;
+    (
+        t.batch,
+        t.warmup,
+        t.beta_warmup,
+        t.val_every,
+        t.checkpoint_every,
+    ) = (8, 5, 5, 10, 10);
+    t.val_episodes = 2;
+    t.decay_steps = 0;
+    config
+}
+
+#[test]
+fn atari_batches_carry_ale_actions_normalised_returns_and_stacked_frames() {
+    let dataset = AtariDataset::open(dataset()).unwrap();
+    let config = tiny();
+    let all: Vec<usize> = (0..dataset.len()).collect();
+    let corpus = AtariCorpus::load_episodes(&dataset, &config.model, &all).unwrap();
+    let pong = (0..dataset.len())
+        .find(|&i| corpus.game(i) == Game::Pong)
+        .unwrap();
+    let episode = dataset.episode(pong).unwrap();
+    let record = dataset.manifest().game(Game::Pong).unwrap();
+    let segments = vec![Segment {
+        episode: pong,
+        start: 5,
+        len: 8,
+        mirror: false,
+    }];
+    let device = Device::flex();
+    let eps = vec![0.0; config.model.z_dim];
+    let batch = corpus.batch(segments, 1, &eps, 8, &config.model, &device);
+    let actions: Vec<i64> = batch.actions.clone().try_into_vec_as::<i64>().unwrap();
+    let expected: Vec<i64> = (5..13)
+        .map(|t| record.actions[episode.action(t)] as i64)
+        .collect();
+    assert_eq!(
+        actions, expected,
+        "ALE's numbers of the minimal set's actions"
+    );
+    let Some(Labels::Return(returns)) = &batch.labels else {
+        panic!("a labeled Atari segment carries its return")
+    };
+    let returns: Vec<f32> = returns.clone().into_data().try_to_vec().unwrap();
+    assert_eq!(returns, vec![episode.record.normalised_return as f32]);
+    // The first policy frame holds observations 3, 4 and 5, resized, in its channels.
+    let side = config.model.image_size;
+    let resizer = Resizer::new(84, 84, side, side);
+    let resized = |t: usize| resizer.resize(&episode.gray(t).unwrap());
+    let frame = corpus.frame(pong, 5);
+    for (c, t) in [3, 4, 5].into_iter().enumerate() {
+        let channel: Vec<u8> = frame.rgb.iter().skip(c).step_by(3).copied().collect();
+        assert_eq!(channel, resized(t), "channel {c} is observation {t}");
+    }
+    let patches: Vec<f32> = batch.patches.clone().into_data().try_to_vec().unwrap();
+    let want = patchify(&[&frame.rgb], side, config.model.input_patch());
+    assert_eq!(&patches[..want.len()], want.as_slice());
+    assert_eq!(FRAME_BYTES, (OBSERVATION_SIDE * OBSERVATION_SIDE) as usize);
+}
+
+#[test]
+fn a_tabletop_config_is_refused_by_name() {
+    let dataset = AtariDataset::open(dataset()).unwrap();
+    let tabletop = Config::parse(include_str!("../../assets/configs/cpu.toml")).unwrap();
+    let error = match AtariCorpus::load_episodes(&dataset, &tabletop.model, &[0]) {
+        Ok(_) => panic!("a two-axis model loaded Atari data"),
+        Err(e) => format!("{e:#}"),
+    };
+    assert!(
+        error.contains("Atari actions need action_axes = 1"),
+        "{error}"
+    );
+}
+
+fn trained_run() -> &'static Path {
+    static RUN: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    let (_, path) = RUN.get_or_init(|| {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("run");
+        let options = TrainOptions {
+            data: dataset().to_path_buf(),
+            config: Some(tiny()),
+            out: out.clone(),
+            steps: 40,
+            resume: false,
+            init: None,
+            device: Device::flex(),
+        };
+        train(&options, |_| {}).unwrap();
+        (tmp, out)
+    });
+    path
+}
+
+#[test]
+fn a_run_on_atari_data_learns_and_validates_on_held_out_episodes() {
+    let run = trained_run();
+    let metrics = groot_core::train::run::read_metrics(run).unwrap();
+    assert_eq!(metrics.len(), 40);
+    let mean = |m: &[groot_core::train::StepMetrics]| {
+        m.iter().map(|s| s.bc_per_step).sum::<f32>() / m.len() as f32
+    };
+    let (first, last) = (mean(&metrics[..5]), mean(&metrics[35..]));
+    assert!(last < first, "BC per action {first} -> {last}");
+    assert!(
+        metrics
+            .iter()
+            .all(|m| m.align_nll.is_some() == (m.labeled > 0))
+    );
+    let held = HeldOut::read(run).unwrap().unwrap();
+    assert_eq!(held.validation.len(), 2);
+    let lines = groot_core::train::read_validation(run);
+    let validation: Vec<_> = lines.iter().filter(|l| l.split == "validation").collect();
+    assert_eq!(validation.len(), 4, "every 10 steps");
+    let last = &validation.last().unwrap().all;
+    assert!(last.bc.is_finite() && last.bc_text.is_finite() && last.kl_text.is_finite());
+}
+
+#[test]
+fn return_rollouts_are_seeded_and_normalised_by_the_dataset() {
+    let run = trained_run();
+    let agent = Agent::load(run).unwrap();
+    let dataset = AtariDataset::open(dataset()).unwrap();
+    let held = HeldOut::read(run).unwrap().unwrap();
+    let eval = ReturnEval {
+        roms: rom_dir(),
+        games: vec![Game::Pong],
+        targets: vec![-1.0, 1.0],
+        rollouts: 2,
+        max_steps: 30,
+        seed: 4,
+        greedy: false,
+    };
+    let all: Vec<usize> = (0..dataset.len()).collect();
+    for instruction in [ReturnInstruction::Return, ReturnInstruction::Video] {
+        let one = evaluate_returns(&agent, &dataset, &all, instruction, &eval, || {}).unwrap();
+        let two = evaluate_returns(&agent, &dataset, &all, instruction, &eval, || {}).unwrap();
+        assert_eq!(one, two, "{instruction:?}: rollouts follow their seed");
+        let record = dataset.manifest().game(Game::Pong).unwrap();
+        assert_eq!(one[0].targets.len(), 2);
+        for t in &one[0].targets {
+            assert_eq!(t.returns.len(), 2);
+            for (r, n) in t.returns.iter().zip(&t.normalised) {
+                assert!((record.normalise(*r) - n).abs() < 1e-12);
+            }
+        }
+        let references = &one[0].targets[0].references;
+        assert_eq!(
+            references.len(),
+            if instruction == ReturnInstruction::Video {
+                2
+            } else {
+                0
+            }
+        );
+    }
+    let none = ReturnInstruction::None;
+    let played = evaluate_returns(&agent, &dataset, &held.validation, none, &eval, || {}).unwrap();
+    assert_eq!(played[0].targets.len(), 1, "one row: no target to vary");
+    assert_eq!(played[0].targets[0].target, None);
+    assert_eq!(played[0].spearman, None, "no target, no correlation");
+}
