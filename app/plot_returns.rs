@@ -141,12 +141,12 @@ fn panel(
         }
     }
     let mut labels = vec![(game.name().to_string(), x0 + 6.0, oy as f32 + 8.0, 16.0)];
-    for v in [-1.0f32, 0.0, 1.0] {
+    for (v, tick) in [(-1.0f32, "-1"), (0.0, "0"), (1.0, "+1")] {
         let (x, _) = px(v, lo);
-        labels.push((format!("{v:+.0}"), x - 8.0, y1 + 6.0, 13.0));
+        labels.push((tick.into(), x - 8.0, y1 + 6.0, 13.0));
         if (lo..=hi).contains(&v) {
             let (_, y) = px(-X_HALF, v);
-            labels.push((format!("{v:+.0}"), ox as f32 + 12.0, y - 8.0, 13.0));
+            labels.push((tick.into(), ox as f32 + 12.0, y - 8.0, 13.0));
         }
     }
     labels.push(("target".into(), (x0 + x1) / 2.0 - 20.0, y1 + 22.0, 13.0));

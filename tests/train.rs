@@ -484,3 +484,70 @@ fn a_run_killed_at_any_write_resumes_to_the_same_complete_log() {
         "every checkpoint is a commit: {crashes} crash points"
     );
 }
+
+/// An Atari evaluation's JSON as `groot eval --json` prints it: two targets, two rollouts.
+fn return_columns() -> serde_json::Value {
+    let rows = |lo: f64, hi: f64| {
+        serde_json::json!([
+            {"target": -1.0, "returns": [1.0, 2.0], "normalised": [lo, lo + 0.1]},
+            {"target": 1.0, "returns": [5.0, 6.0], "normalised": [hi, hi + 0.1]},
+        ])
+    };
+    serde_json::json!([
+        {"instruction": "return", "games": [
+            {"game": "breakout", "targets": rows(-0.8, 0.9), "spearman": 0.89},
+            {"game": "pong", "targets": rows(0.2, -0.3), "spearman": -0.89},
+        ]},
+        {"instruction": "none", "games": [
+            {"game": "breakout", "targets": [{"target": null, "returns": [1.0], "normalised": [-0.5]}], "spearman": null},
+            {"game": "pong", "targets": [{"target": null, "returns": [1.0], "normalised": [0.0]}], "spearman": null},
+        ]},
+    ])
+}
+
+#[test]
+fn return_evaluations_plot_and_tabulate_from_their_json() {
+    let tmp = tempfile::tempdir().unwrap();
+    let json = tmp.path().join("wsl.json");
+    std::fs::write(&json, return_columns().to_string()).unwrap();
+    let png = tmp.path().join("returns.png");
+    let spec = format!("wsl={}", p(&json));
+    let out = ok(groot(&["plot", "--returns", &spec, "--out", p(&png)]));
+    assert!(
+        out.contains("| breakout | +1.0 | +0.95 ± 0.05 | -0.50 ± 0.00 |"),
+        "{out}"
+    );
+    assert!(out.contains("| pong | Spearman | -0.89 | — |"), "{out}");
+    let image = image::open(&png).unwrap().to_rgb8();
+    assert_eq!(image.width(), 760, "two panels a row");
+    let blue = image.pixels().filter(|p| p.0 == [31, 119, 180]).count();
+    assert!(blue > 200, "the return line is drawn ({blue} pixels)");
+    std::fs::write(&json, "[{\"instruction\": \"return\"}]").unwrap();
+    let e = one_line_error(&groot(&["plot", "--returns", &spec]));
+    assert!(
+        e.contains(p(&json)) && e.contains("groot eval --json"),
+        "{e}"
+    );
+    let e = one_line_error(&groot(&["plot", "--returns", p(&json)]));
+    assert!(e.contains("NAME=FILE"), "{e}");
+}
+
+#[test]
+fn an_unknown_objective_is_named_in_one_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    let args = [
+        "train",
+        "--data",
+        "x",
+        "--config",
+        "tiny",
+        "--objective",
+        "bogus",
+    ];
+    let e = one_line_error(&groot(&[&args[..], &["--out", p(&run)]].concat()));
+    assert!(
+        e.contains("--objective bogus") && e.contains("self_supervised"),
+        "{e}"
+    );
+}

@@ -10,6 +10,7 @@ use groot_core::eval::atari::{ReturnEval, evaluate_returns};
 use groot_core::eval::returns::{ReturnColumn, ReturnInstruction};
 use groot_core::model::Agent;
 
+use super::return_table::markdown;
 use super::spectrum::scored_dataset;
 use crate::progress;
 
@@ -67,7 +68,7 @@ pub fn run(args: ReturnArgs) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&columns)?);
     } else {
-        print!("{}", markdown(&columns, &eval, &dir));
+        print!("{}{}", header(&eval, &dir), markdown(&columns));
     }
     Ok(())
 }
@@ -96,10 +97,9 @@ fn games(dataset: &AtariDataset, names: Option<&str>) -> anyhow::Result<Vec<Game
     }
 }
 
-/// One Markdown table: a row per game and target, a column per instruction, each cell the
-/// mean achieved normalised return ± its standard error; then Spearman per game.
-pub fn markdown(columns: &[ReturnColumn], eval: &ReturnEval, dir: &Path) -> String {
-    let mut out = format!(
+/// What the table's numbers are, in words.
+fn header(eval: &ReturnEval, dir: &Path) -> String {
+    format!(
         "{} rollouts per game and target (seed {}, at most {} steps, {}), achieved normalised return ± standard error; normalised by {}\n\n",
         eval.rollouts,
         eval.seed,
@@ -110,33 +110,5 @@ pub fn markdown(columns: &[ReturnColumn], eval: &ReturnEval, dir: &Path) -> Stri
             "actions sampled from pi"
         },
         dir.display()
-    );
-    out += "| game | target |";
-    for c in columns {
-        out += &format!(" {} |", c.instruction.name());
-    }
-    out += "\n|---|---:|";
-    out += &"---:|".repeat(columns.len());
-    out += "\n";
-    for (g, game) in eval.games.iter().enumerate() {
-        for (t, target) in eval.targets.iter().enumerate() {
-            out += &format!("| {} | {target:+.1} |", game.name());
-            for c in columns {
-                let rows = &c.games[g].targets;
-                let row = rows.get(t).unwrap_or(&rows[0]); // `none` has one row
-                let (mean, error) = row.achieved();
-                out += &format!(" {mean:+.2} ± {error:.2} |");
-            }
-            out += "\n";
-        }
-        out += &format!("| {} | Spearman |", game.name());
-        for c in columns {
-            out += &match c.games[g].spearman {
-                Some(rho) if c.instruction != ReturnInstruction::None => format!(" {rho:+.2} |"),
-                _ => " — |".into(),
-            };
-        }
-        out += "\n";
-    }
-    out
+    )
 }

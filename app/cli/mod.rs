@@ -14,6 +14,7 @@ mod generate;
 mod inspect;
 mod oracle;
 mod plot;
+mod return_table;
 mod rollout;
 mod screenshot;
 mod spectrum;

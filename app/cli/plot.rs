@@ -57,9 +57,16 @@ fn plot_returns(specs: &[String], out: PathBuf) -> anyhow::Result<()> {
         };
         let text = std::fs::read_to_string(file)
             .map_err(|e| anyhow::anyhow!("--returns {file}: cannot read: {e}"))?;
-        let columns = serde_json::from_str(&text).map_err(|e| {
-            anyhow::anyhow!("--returns {file}: not the JSON of an Atari `groot eval --json`: {e}")
-        })?;
+        let columns: Vec<groot_core::eval::returns::ReturnColumn> = serde_json::from_str(&text)
+            .map_err(|e| {
+                anyhow::anyhow!(
+                    "--returns {file}: not the JSON of an Atari `groot eval --json`: {e}"
+                )
+            })?;
+        print!(
+            "{name} ({file}):\n\n{}\n",
+            super::return_table::markdown(&columns)
+        );
         variants.push(crate::plot_returns::Variant {
             name: name.to_string(),
             columns,

@@ -42,6 +42,7 @@ pub const BLOCK_CLASSES: usize = 8;
 
 /// A batch of labels, as the encoder reads them: tokenized sentences, or desired returns.
 #[derive(Clone, Debug)]
+#[allow(clippy::large_enum_variant)] // one per batch: boxing would buy nothing
 pub enum Labels {
     /// Word-piece ids and their validity, `[batch, len]` each.
     Text(Tensor<2, Int>, Tensor<2, Bool>),

@@ -6,7 +6,7 @@ use anyhow::{Context, ensure};
 use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
 use rayon::prelude::*;
 
-use super::batch::{Batch, Demonstrations, Sampling, Segment};
+use super::batch::{Batch, Demonstrations, Rows, Sampling, Segment};
 use crate::data::atari::{AtariDataset, FRAME_BYTES};
 use crate::env::Frame;
 use crate::env::atari::preprocess::{Resizer, stacked_frame};
@@ -159,27 +159,15 @@ impl Demonstrations for AtariCorpus {
         device: &Device,
     ) -> Batch {
         let n = segments.len();
-        let (mut valid, mut mask, mut actions) = (Vec::new(), Vec::new(), Vec::new());
-        let mut rows: Vec<(usize, Option<usize>)> = Vec::with_capacity(n * time);
-        for (k, s) in segments.iter().enumerate() {
+        let mut actions = Vec::with_capacity(n * time);
+        for s in &segments {
             let e = &self.episodes[s.episode];
-            for t in 0..time {
-                let inside = t < s.len;
-                rows.push((k, inside.then_some(s.start + t)));
-                valid.push(inside);
-                mask.push(if inside { 1.0f32 } else { 0.0 });
-                actions.push(if inside {
-                    e.actions[s.start + t] as i64
-                } else {
-                    0
-                });
-            }
+            actions.extend((0..time).map(|t| match t < s.len {
+                true => e.actions[s.start + t] as i64,
+                false => 0,
+            }));
         }
-        for (k, s) in segments.iter().enumerate() {
-            let frames = self.episodes[s.episode].actions.len() + 1;
-            let picked = model.posterior_indices(frames);
-            rows.extend(picked.into_iter().map(|t| (k, Some(t))));
-        }
+        let Rows { rows, valid, mask } = Rows::of(&segments, time, model, &self.sampling);
         let frames: Vec<Vec<u8>> = rows
             .par_iter()
             .map(|&(k, t)| match t {

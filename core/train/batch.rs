@@ -195,6 +195,47 @@ impl Sampling {
     }
 }
 
+/// Where each frame of a batch comes from, (segment, observation), None for padding: every
+/// segment's `time` policy frames, then (when the posterior spreads its frames over the
+/// episode) every segment's posterior frames; and the policy frames' validity and BC mask.
+pub(crate) struct Rows {
+    pub rows: Vec<(usize, Option<usize>)>,
+    pub valid: Vec<bool>,
+    pub mask: Vec<f32>,
+}
+
+impl Rows {
+    pub(crate) fn of(
+        segments: &[Segment],
+        time: usize,
+        model: &ModelConfig,
+        sampling: &Sampling,
+    ) -> Self {
+        let n = segments.len();
+        let mut out = Self {
+            rows: Vec::with_capacity(n * (time + model.posterior_frames)),
+            valid: Vec::with_capacity(n * time),
+            mask: Vec::with_capacity(n * time),
+        };
+        for (k, s) in segments.iter().enumerate() {
+            for t in 0..time {
+                let inside = t < s.len;
+                out.rows.push((k, inside.then_some(s.start + t)));
+                out.valid.push(inside);
+                out.mask.push(if inside { 1.0 } else { 0.0 });
+            }
+        }
+        if model.posterior_frames > 0 {
+            for (k, s) in segments.iter().enumerate() {
+                let frames = sampling.steps(s.episode) + 1;
+                let picked = model.posterior_indices(frames).into_iter();
+                out.rows.extend(picked.map(|t| (k, Some(t))));
+            }
+        }
+        out
+    }
+}
+
 /// A tabletop dataset held in memory for training.
 pub struct Corpus {
     episodes: Vec<Episode>,
@@ -371,17 +412,11 @@ impl Corpus {
     ) -> Batch {
         let n = segments.len();
         let bins = Bins::of(model);
-        let (mut valid, mut mask, mut actions) = (Vec::new(), Vec::new(), Vec::new());
-        // (segment, observation index) of every frame, policy frames first.
-        let mut rows: Vec<(usize, Option<usize>)> = Vec::with_capacity(n * time);
-        for (k, s) in segments.iter().enumerate() {
+        let mut actions = Vec::with_capacity(n * time * AXES);
+        for s in &segments {
             let e = &self.episodes[s.episode];
             for t in 0..time {
-                let inside = t < s.len;
-                rows.push((k, inside.then_some(s.start + t)));
-                valid.push(inside);
-                mask.push(if inside { 1.0f32 } else { 0.0 });
-                let a = match (inside, s.mirror) {
+                let a = match (t < s.len, s.mirror) {
                     (false, _) => [0.0; AXES],
                     (true, false) => e.action(s.start + t),
                     (true, true) => mirror_action(e.action(s.start + t)),
@@ -389,18 +424,8 @@ impl Corpus {
                 actions.extend(a.iter().map(|&v| bins.index(v) as i64));
             }
         }
+        let Rows { rows, valid, mask } = Rows::of(&segments, time, model, &self.sampling);
         let posterior_frames = model.posterior_frames;
-        if posterior_frames > 0 {
-            for (k, s) in segments.iter().enumerate() {
-                let frames = self.episodes[s.episode].length() + 1;
-                rows.extend(
-                    model
-                        .posterior_indices(frames)
-                        .into_iter()
-                        .map(|t| (k, Some(t))),
-                );
-            }
-        }
         let state_targets = (model.state_targets > 0)
             .then(|| self.state_targets(&segments, time, model.state_targets, device));
         let goal_targets = model
