@@ -4,11 +4,12 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, ensure};
-use groot_core::data::atari::AtariDataset;
+use groot_core::data::atari::{AtariDataset, GameRecord};
 use groot_core::env::atari::{Game, RomDir};
 use groot_core::eval::atari::{ReturnEval, evaluate_returns};
 use groot_core::eval::returns::{ReturnColumn, ReturnInstruction};
 use groot_core::model::Agent;
+use groot_core::train::atari::{GAMES_FILE, read_games};
 
 use super::return_table::markdown;
 use super::spectrum::scored_dataset;
@@ -36,16 +37,35 @@ pub fn run(args: ReturnArgs) -> anyhow::Result<()> {
         "--target needs at least one value"
     );
     let agent = Agent::load(&args.ckpt).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
+    let kept = read_games(&args.ckpt)?;
     let (dir, held) = scored_dataset(&args.ckpt, args.data.as_deref())?;
-    let dataset = AtariDataset::open(&dir).map_err(|e| anyhow::anyhow!("--data: {e:#}"))?;
-    let held_out = held_out(&dataset, &dir, held.as_ref());
-    let games = games(&dataset, args.games.as_deref())?;
+    let video = args.instructions.contains(&ReturnInstruction::Video);
+    // The run's own records normalise returns; the dataset is read when references are
+    // needed, when it was named, or when the run keeps no records.
+    let dataset = (video || args.data.is_some() || kept.is_none() || dir.exists())
+        .then(|| AtariDataset::open(&dir).map_err(|e| anyhow::anyhow!("--data: {e:#}")))
+        .transpose()?;
+    let (records, cap, source) = match (&kept, &dataset) {
+        (Some(k), _) => (
+            k.games.clone(),
+            k.max_steps,
+            format!("{}'s {GAMES_FILE}", args.ckpt.display()),
+        ),
+        (None, Some(d)) => (
+            d.manifest().games.clone(),
+            d.manifest().max_steps,
+            dir.display().to_string(),
+        ),
+        (None, None) => unreachable!("the dataset is opened when the run keeps no records"),
+    };
+    let held_out = dataset.as_ref().map(|d| held_out(d, &dir, held.as_ref()));
+    let references = dataset.as_ref().zip(held_out.as_deref());
     let eval = ReturnEval {
         roms: RomDir::resolve(args.rom_dir.as_deref())?,
-        games,
+        games: games(&records, args.games.as_deref())?,
         targets: args.targets.clone(),
         rollouts: args.rollouts,
-        max_steps: args.max_steps.unwrap_or(dataset.manifest().max_steps),
+        max_steps: args.max_steps.unwrap_or(cap),
         seed: args.seed,
         greedy: args.greedy,
     };
@@ -58,7 +78,7 @@ pub fn run(args: ReturnArgs) -> anyhow::Result<()> {
         };
         let total = eval.games.len() * targets * eval.rollouts;
         let bar = progress::bar(total, &format!("{} rollouts", instruction.name()));
-        let games = evaluate_returns(&agent, &dataset, &held_out, instruction, &eval, || {
+        let games = evaluate_returns(&agent, &records, references, instruction, &eval, || {
             bar.inc(1)
         })
         .with_context(|| format!("{} instructions", instruction.name()))?;
@@ -68,7 +88,7 @@ pub fn run(args: ReturnArgs) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&columns)?);
     } else {
-        print!("{}{}", header(&eval, &dir), markdown(&columns));
+        print!("{}{}", header(&eval, &source), markdown(&columns));
     }
     Ok(())
 }
@@ -86,10 +106,10 @@ fn held_out(
     }
 }
 
-/// `--games` (comma-separated), or every game of the dataset.
-fn games(dataset: &AtariDataset, names: Option<&str>) -> anyhow::Result<Vec<Game>> {
+/// `--games` (comma-separated), or every game the run was trained on.
+fn games(records: &[GameRecord], names: Option<&str>) -> anyhow::Result<Vec<Game>> {
     match names {
-        None => Ok(dataset.manifest().games.iter().map(|g| g.game).collect()),
+        None => Ok(records.iter().map(|g| g.game).collect()),
         Some(names) => names
             .split(',')
             .map(|n| Game::parse(n.trim()).map_err(|e| anyhow::anyhow!("--games: {e}")))
@@ -98,7 +118,7 @@ fn games(dataset: &AtariDataset, names: Option<&str>) -> anyhow::Result<Vec<Game
 }
 
 /// What the table's numbers are, in words.
-fn header(eval: &ReturnEval, dir: &Path) -> String {
+fn header(eval: &ReturnEval, source: &str) -> String {
     format!(
         "{} rollouts per game and target (seed {}, at most {} steps, {}), achieved normalised return ± standard error; normalised by {}\n\n",
         eval.rollouts,
@@ -109,6 +129,6 @@ fn header(eval: &ReturnEval, dir: &Path) -> String {
         } else {
             "actions sampled from pi"
         },
-        dir.display()
+        source
     )
 }

@@ -11,7 +11,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::returns::{GameResult, REFERENCE_TOLERANCE, ReturnInstruction, TargetResult};
-use crate::data::atari::AtariDataset;
+use crate::data::atari::{AtariDataset, GameRecord};
 use crate::env::atari::preprocess::{Resizer, STACK, stacked_frame};
 use crate::env::atari::{Atari, AtariConfig, Game, OBSERVATION_SIDE, RomDir};
 use crate::env::{Environment, Frame};
@@ -43,14 +43,18 @@ pub struct ReturnEval {
     pub greedy: bool,
 }
 
+/// Where the reference videos of a video instruction come from: a dataset and the episodes
+/// of it the run never trained on.
+pub type ReferenceSource<'a> = (&'a AtariDataset, &'a [usize]);
+
 /// Plays every game under every target, `rollouts` times each, instructed by `instruction`
-/// (with no instruction, `rollouts` times per game: there is no target to vary).
-/// `held_out` lists the dataset episodes the run never trained on (video references come
-/// from them); `progress` sees each finished rollout.
+/// (with no instruction, `rollouts` times per game: there is no target to vary). Returns are
+/// normalised by `games` (the training dataset's records); a video instruction takes its
+/// references from `references`; `progress` sees each finished rollout.
 pub fn evaluate_returns(
     agent: &Agent,
-    dataset: &AtariDataset,
-    held_out: &[usize],
+    games: &[GameRecord],
+    references: Option<ReferenceSource>,
     instruction: ReturnInstruction,
     eval: &ReturnEval,
     mut progress: impl FnMut(),
@@ -59,15 +63,17 @@ pub fn evaluate_returns(
     ensure!(!eval.targets.is_empty(), "at least one target");
     let mut results = Vec::new();
     for (g, &game) in eval.games.iter().enumerate() {
-        let record = dataset.manifest().game(game).with_context(|| {
-            format!(
-                "{}: has no {} episodes",
-                dataset.dir().display(),
-                game.name()
-            )
-        })?;
-        let references = match instruction {
-            ReturnInstruction::Video => Some(References::load(agent, dataset, held_out, game)?),
+        let record = games
+            .iter()
+            .find(|r| r.game == game)
+            .with_context(|| format!("the run was not trained on {}", game.name()))?;
+        let references = match (instruction, references) {
+            (ReturnInstruction::Video, Some((dataset, held_out))) => {
+                Some(References::load(agent, dataset, held_out, game)?)
+            }
+            (ReturnInstruction::Video, None) => {
+                anyhow::bail!("video instructions need the dataset their references come from")
+            }
             _ => None,
         };
         let targets: Vec<Option<f64>> = match instruction {

@@ -190,8 +190,10 @@ fn return_rollouts_are_seeded_and_normalised_by_the_dataset() {
     };
     let all: Vec<usize> = (0..dataset.len()).collect();
     for instruction in [ReturnInstruction::Return, ReturnInstruction::Video] {
-        let one = evaluate_returns(&agent, &dataset, &all, instruction, &eval, || {}).unwrap();
-        let two = evaluate_returns(&agent, &dataset, &all, instruction, &eval, || {}).unwrap();
+        let games = &dataset.manifest().games;
+        let refs = Some((&dataset, all.as_slice()));
+        let one = evaluate_returns(&agent, games, refs, instruction, &eval, || {}).unwrap();
+        let two = evaluate_returns(&agent, games, refs, instruction, &eval, || {}).unwrap();
         assert_eq!(one, two, "{instruction:?}: rollouts follow their seed");
         let record = dataset.manifest().game(Game::Pong).unwrap();
         assert_eq!(one[0].targets.len(), 2);
@@ -211,9 +213,22 @@ fn return_rollouts_are_seeded_and_normalised_by_the_dataset() {
             }
         );
     }
+    // The run keeps its games' statistics: no instruction needs no dataset.
+    let kept = groot_core::train::atari::read_games(run).unwrap().unwrap();
+    assert_eq!(
+        (kept.max_steps, &kept.games),
+        (40, &dataset.manifest().games)
+    );
+    let games = kept.games;
     let none = ReturnInstruction::None;
-    let played = evaluate_returns(&agent, &dataset, &held.validation, none, &eval, || {}).unwrap();
+    let played = evaluate_returns(&agent, &games, None, none, &eval, || {}).unwrap();
     assert_eq!(played[0].targets.len(), 1, "one row: no target to vary");
     assert_eq!(played[0].targets[0].target, None);
+    let video = ReturnInstruction::Video;
+    let e = evaluate_returns(&agent, &games, None, video, &eval, || {}).unwrap_err();
+    assert!(e.to_string().contains("need the dataset"), "{e}");
+    let held = &held.validation;
+    let refs = Some((&dataset, held.as_slice()));
+    evaluate_returns(&agent, &games, refs, ReturnInstruction::None, &eval, || {}).unwrap();
     assert_eq!(played[0].spearman, None, "no target, no correlation");
 }

@@ -7,12 +7,53 @@ use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
 use rayon::prelude::*;
 
 use super::batch::{Batch, Demonstrations, Rows, Sampling, Segment};
-use crate::data::atari::{AtariDataset, FRAME_BYTES};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use crate::data::atari::{AtariDataset, FRAME_BYTES, GameRecord};
 use crate::env::Frame;
 use crate::env::atari::preprocess::{Resizer, stacked_frame};
 use crate::env::atari::{ALE_ACTIONS, Game, OBSERVATION_SIDE};
 use crate::model::backbone::patchify;
 use crate::model::{Labels, ModelConfig};
+
+/// The file in an Atari run directory that keeps its games' action sets and return
+/// statistics and its data's episode cap, so that returns can be normalised without the
+/// dataset.
+pub const GAMES_FILE: &str = "games.json";
+
+/// What an Atari run keeps of its training data (`games.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainedGames {
+    /// The episode cap its returns were scored under.
+    pub max_steps: usize,
+    /// Each game's actions and return statistics.
+    pub games: Vec<GameRecord>,
+}
+
+/// Writes the dataset's game records into the run directory.
+pub fn write_games(run: &Path, dataset: &AtariDataset) -> anyhow::Result<()> {
+    let kept = TrainedGames {
+        max_steps: dataset.manifest().max_steps,
+        games: dataset.manifest().games.clone(),
+    };
+    let json = serde_json::to_vec_pretty(&kept)?;
+    crate::data::write::write_atomic(&run.join(GAMES_FILE), &json)
+}
+
+/// What an Atari run keeps of its games (None when it keeps nothing: a tabletop run, or one
+/// trained before runs kept it).
+pub fn read_games(run: &Path) -> anyhow::Result<Option<TrainedGames>> {
+    let path = run.join(GAMES_FILE);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let games = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a list of game records", path.display()))?;
+    Ok(Some(games))
+}
 
 /// One episode in memory: its observations already resized to the model's frames.
 struct Episode {

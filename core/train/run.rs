@@ -190,6 +190,7 @@ fn load_demonstrations(data: &Path, run: &Run) -> anyhow::Result<(Loaded, Option
         let seed = dataset.manifest().seed;
         let split = HeldOut::draw_from(data, dataset.len(), seed, train.val_episodes);
         split.write(&run.dir)?;
+        super::atari::write_games(&run.dir, &dataset)?;
         let load = |indices: &[usize]| -> anyhow::Result<Loaded> {
             Ok(Box::new(AtariCorpus::load_episodes(
                 &dataset, model, indices,
