@@ -551,3 +551,16 @@ fn an_unknown_objective_is_named_in_one_line() {
         "{e}"
     );
 }
+
+#[test]
+fn an_atari_flag_on_a_tabletop_run_is_named_not_ignored() {
+    let demo = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/demo/run");
+    for flag in [
+        ["--rollouts", "5"],
+        ["--target", "0.5"],
+        ["--max-steps", "9"],
+    ] {
+        let e = one_line_error(&groot(&["eval", "--ckpt", demo, flag[0], flag[1]]));
+        assert!(e.contains(flag[0]) && e.contains("Atari runs"), "{e}");
+    }
+}

@@ -23,17 +23,12 @@ pub struct EvalArgs {
     /// return (video), or none. Default: text, or return on an Atari run.
     #[arg(long, value_enum, value_delimiter = ',')]
     instruction: Vec<Instruction>,
-    /// Atari: desired normalised returns, comma-separated.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        default_value = "-1,0,1",
-        allow_hyphen_values = true
-    )]
+    /// Atari: desired normalised returns, comma-separated (default: -1,0,1).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     target: Vec<f64>,
-    /// Atari: rollouts per game and target.
-    #[arg(long, default_value_t = 20)]
-    rollouts: usize,
+    /// Atari: rollouts per game and target (default: 20).
+    #[arg(long)]
+    rollouts: Option<usize>,
     /// Atari: step cap of a rollout (default: the dataset's episode cap).
     #[arg(long)]
     max_steps: Option<usize>,
@@ -53,19 +48,21 @@ pub struct EvalArgs {
     /// Where video instructions' reference videos come from, comma-separated for one column
     /// each: a fresh layout per episode (random), or the five fixed layouts per family of
     /// assets/references/tabletop.json (curated).
-    #[arg(long, value_enum, value_delimiter = ',', default_value = "random")]
+    /// Default: random.
+    #[arg(long, value_enum, value_delimiter = ',')]
     references: Vec<ReferencesArg>,
     /// Episodes per family and seed.
-    #[arg(long, default_value_t = 50)]
-    episodes: usize,
+    /// Default: 50.
+    #[arg(long)]
+    episodes: Option<usize>,
     /// Seeds of the evaluation layouts (a stream disjoint from the training data's),
     /// comma-separated; with several, rates are averaged over seeds.
     #[arg(long, alias = "seed", value_delimiter = ',', default_value = "0")]
     seeds: Vec<u64>,
     /// Episodes stepped together by one batched policy forward (0: enough to batch and to keep
     /// every core busy, at most 64; 1: each alone). Results agree up to float rounding.
-    #[arg(long, default_value_t = 0)]
-    lanes: usize,
+    #[arg(long)]
+    lanes: Option<usize>,
     #[command(flatten)]
     table: TableArgs,
     /// Print one JSON object: condition, then family (and "overall"), to the mean rate, its
@@ -90,6 +87,32 @@ enum ReferencesArg {
 }
 
 impl EvalArgs {
+    /// The first Atari-only flag given, if any (a tabletop run would ignore it).
+    fn atari_only_flag(&self) -> Option<&'static str> {
+        [
+            (!self.target.is_empty(), "--target"),
+            (self.rollouts.is_some(), "--rollouts"),
+            (self.max_steps.is_some(), "--max-steps"),
+            (self.data.is_some(), "--data"),
+            (self.games.is_some(), "--games"),
+            (self.rom_dir.is_some(), "--rom-dir"),
+            (self.greedy, "--greedy"),
+        ]
+        .into_iter()
+        .find_map(|(given, flag)| given.then_some(flag))
+    }
+
+    /// The first tabletop-only flag given, if any (an Atari run would ignore it).
+    fn tabletop_only_flag(&self) -> Option<&'static str> {
+        [
+            (self.episodes.is_some(), "--episodes"),
+            (self.lanes.is_some(), "--lanes"),
+            (!self.references.is_empty(), "--references"),
+        ]
+        .into_iter()
+        .find_map(|(given, flag)| given.then_some(flag))
+    }
+
     /// One condition per column: the kinds in the order given, video once per reference
     /// source.
     fn conditions(&self) -> Vec<Condition> {
@@ -133,10 +156,20 @@ pub fn run(mut args: EvalArgs) -> anyhow::Result<()> {
         "--instruction return: {} is not an Atari run",
         args.ckpt.display()
     );
+    if let Some(flag) = args.atari_only_flag() {
+        anyhow::bail!(
+            "{flag} applies to Atari runs; {} is a tabletop run",
+            args.ckpt.display()
+        );
+    }
     if args.instruction.is_empty() {
         args.instruction = vec![Instruction::Text];
     }
-    anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
+    if args.references.is_empty() {
+        args.references = vec![ReferencesArg::Random];
+    }
+    let episodes = args.episodes.unwrap_or(50);
+    anyhow::ensure!(episodes > 0, "--episodes must be at least 1");
     let families = args.table.families()?;
     let conditions = args.conditions();
     let agent = Agent::load(&args.ckpt).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
@@ -147,7 +180,7 @@ pub fn run(mut args: EvalArgs) -> anyhow::Result<()> {
         height: size,
         ..TabletopConfig::default()
     };
-    let total = conditions.len() * args.seeds.len() * families.len() * args.episodes;
+    let total = conditions.len() * args.seeds.len() * families.len() * episodes;
     let bar = progress::bar(total, "episodes");
     let columns = conditions
         .iter()
@@ -161,9 +194,9 @@ pub fn run(mut args: EvalArgs) -> anyhow::Result<()> {
                         &tabletop,
                         condition,
                         &families,
-                        args.episodes,
+                        episodes,
                         seed,
-                        args.lanes,
+                        args.lanes.unwrap_or(0),
                         &|| bar.inc(1),
                     )
                 })
@@ -176,7 +209,7 @@ pub fn run(mut args: EvalArgs) -> anyhow::Result<()> {
     if args.json {
         println!("{}", json(&columns));
     } else {
-        print!("{}", markdown(&columns, args.episodes, &args.seeds));
+        print!("{}", markdown(&columns, episodes, &args.seeds));
     }
     Ok(())
 }
@@ -190,6 +223,12 @@ fn is_atari_run(run: &std::path::Path) -> bool {
 #[cfg(feature = "atari")]
 fn run_atari(args: EvalArgs) -> anyhow::Result<()> {
     use groot_core::eval::returns::ReturnInstruction;
+    if let Some(flag) = args.tabletop_only_flag() {
+        anyhow::bail!(
+            "{flag} applies to tabletop runs; {} is an Atari run (it takes --rollouts, --target)",
+            args.ckpt.display()
+        );
+    }
     let mut instructions = Vec::new();
     for i in &args.instruction {
         let kinds: &[ReturnInstruction] = match i {
@@ -222,8 +261,12 @@ fn run_atari(args: EvalArgs) -> anyhow::Result<()> {
         rom_dir: args.rom_dir,
         instructions,
         games: args.games,
-        targets: args.target,
-        rollouts: args.rollouts,
+        targets: if args.target.is_empty() {
+            vec![-1.0, 0.0, 1.0]
+        } else {
+            args.target
+        },
+        rollouts: args.rollouts.unwrap_or(20),
         max_steps: args.max_steps,
         seed: args.seeds.first().copied().unwrap_or(0),
         greedy: args.greedy,
