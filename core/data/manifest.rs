@@ -14,6 +14,17 @@ pub const MANIFEST: &str = "manifest.json";
 pub const FORMAT: &str = "groot-dataset";
 /// The format version this code reads and writes.
 pub const VERSION: u32 = 1;
+
+/// Checks a manifest's format name and version (every benchmark's).
+pub fn check_format(format: &str, version: u32) -> anyhow::Result<()> {
+    ensure!(
+        format == FORMAT,
+        "format is '{format}', expected '{FORMAT}'"
+    );
+    ensure!(version == VERSION, "version {version} is not {VERSION}");
+    Ok(())
+}
+
 /// Names the code that generated a dataset; bump when episodes would come out differently.
 /// "+lt2": Language Table's pentagon origin, ten-point block-to-block-relative test and
 /// separate resets that may start solved.
@@ -281,16 +292,7 @@ impl Manifest {
 
     /// Checks that the manifest agrees with itself.
     pub fn validate(&self) -> anyhow::Result<()> {
-        ensure!(
-            self.format == FORMAT,
-            "format is '{}', expected '{FORMAT}'",
-            self.format
-        );
-        ensure!(
-            self.version == VERSION,
-            "version {} is not {VERSION}",
-            self.version
-        );
+        check_format(&self.format, self.version)?;
         ensure!(
             self.benchmark == "tabletop",
             "unknown benchmark '{}'",

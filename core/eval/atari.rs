@@ -267,6 +267,13 @@ fn play(
         .map(|(spec, lane)| latent(agent, instruction, spec, references, &lane.frame(side)))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let mut batch = agent.lanes(&zs)?;
+    // Every lane plays the same game: one minimal set, in ALE's numbers.
+    let allowed: Vec<usize> = running[0]
+        .env
+        .ale_actions()
+        .iter()
+        .map(|&a| a as usize)
+        .collect();
     let mut alive: Vec<usize> = (0..lanes.len()).collect();
     let mut returns = vec![0.0; lanes.len()];
     while !alive.is_empty() {
@@ -276,7 +283,6 @@ fn play(
         let mut keep = Vec::new();
         for (row, (&i, d)) in alive.iter().zip(&distributions).enumerate() {
             let lane = &mut running[i];
-            let allowed: Vec<usize> = lane.env.ale_actions().iter().map(|&a| a as usize).collect();
             let number = d.choose_among(&allowed, eval.greedy, &mut lane.rng);
             let index = allowed
                 .iter()

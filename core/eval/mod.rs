@@ -162,13 +162,7 @@ pub const MOVED: f32 = 0.02;
 pub fn moved_the_named_block(env: &Tabletop) -> bool {
     use crate::env::tabletop::tasks::Objective;
     let state = env.save();
-    let moved = state
-        .start
-        .blocks
-        .iter()
-        .zip(&state.sim.blocks)
-        .map(|(a, b)| a.position.distance(b.position));
-    let Some((most, by)) = moved.enumerate().max_by(|a, b| a.1.total_cmp(&b.1)) else {
+    let Some((most, by)) = state.sim.most_moved_since(&state.start) else {
         return false;
     };
     let named = env

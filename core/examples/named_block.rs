@@ -53,11 +53,6 @@ fn episode(
     };
     rollout(agent, &mut env, first, &z, 200, false)?;
     let state = env.save();
-    let moved = state
-        .start
-        .blocks
-        .iter()
-        .zip(&state.sim.blocks)
-        .any(|(a, b)| a.position.distance(b.position) > MOVED);
+    let moved = (state.sim.most_moved_since(&state.start)).is_some_and(|(_, by)| by > MOVED);
     Ok((moved, moved_the_named_block(&env)))
 }

@@ -6,15 +6,14 @@ use anyhow::{Context, ensure};
 use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
 use rayon::prelude::*;
 
-use super::batch::{Batch, Demonstrations, Rows, Sampling, Segment};
+use super::batch::{Batch, Demonstrations, Rows, Sampling, Segment, patch_tensor};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-use crate::data::atari::{AtariDataset, FRAME_BYTES, GameRecord};
+use crate::data::atari::{AtariDataset, GameRecord};
 use crate::env::Frame;
 use crate::env::atari::preprocess::{Resizer, stacked_frame};
 use crate::env::atari::{ALE_ACTIONS, Game, OBSERVATION_SIDE};
-use crate::model::backbone::patchify;
 use crate::model::{Labels, ModelConfig};
 
 /// The file in an Atari run directory that keeps its games' action sets and return
@@ -160,7 +159,6 @@ fn load_episode(dataset: &AtariDataset, i: usize, resizer: &Resizer) -> anyhow::
         let gray = data
             .gray(t)
             .with_context(|| format!("{}: episode {i}", dataset.dir().display()))?;
-        debug_assert_eq!(gray.len(), FRAME_BYTES);
         observations.extend(resizer.resize(&gray));
     }
     let actions = (0..data.length())
@@ -216,19 +214,13 @@ impl Demonstrations for AtariCorpus {
                 Some(t) => self.frame(segments[k].episode, t).rgb,
             })
             .collect();
-        let frames: Vec<&[u8]> = frames.iter().map(Vec::as_slice).collect();
-        let patches = patchify(&frames, model.image_size, model.input_patch());
-        let [per_frame, patch_dim] = model.input_shape();
         let returns: Vec<f32> = segments[..labeled]
             .iter()
             .map(|s| self.normalised_return(s.episode))
             .collect();
         Batch {
             labeled,
-            patches: Tensor::from_data(
-                TensorData::new(patches, [rows.len(), per_frame, patch_dim]),
-                device,
-            ),
+            patches: patch_tensor(&frames, model, device),
             posterior_frames: model.posterior_frames,
             valid: Tensor::<2, Bool>::from_data(TensorData::new(valid, [n, time]), device),
             step_mask: Tensor::from_data(TensorData::new(mask, [n, time]), device),

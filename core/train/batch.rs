@@ -236,6 +236,17 @@ impl Rows {
     }
 }
 
+/// The backbone's input `[frames, patches, patch_dim]` from each row's RGB bytes.
+pub(crate) fn patch_tensor(frames: &[Vec<u8>], model: &ModelConfig, device: &Device) -> Tensor<3> {
+    let frames: Vec<&[u8]> = frames.iter().map(Vec::as_slice).collect();
+    let patches = patchify(&frames, model.image_size, model.input_patch());
+    let [per_frame, patch_dim] = model.input_shape();
+    Tensor::from_data(
+        TensorData::new(patches, [frames.len(), per_frame, patch_dim]),
+        device,
+    )
+}
+
 /// A tabletop dataset held in memory for training.
 pub struct Corpus {
     episodes: Vec<Episode>,
@@ -435,15 +446,9 @@ impl Corpus {
             .block_head
             .then(|| self.moved_blocks(&segments, device));
         let frames = self.frames(&segments, &rows, model.image_size);
-        let frames: Vec<&[u8]> = frames.iter().map(Vec::as_slice).collect();
-        let patches = patchify(&frames, model.image_size, model.input_patch());
-        let [patches_per_frame, patch_dim] = model.input_shape();
         Batch {
             labeled,
-            patches: Tensor::from_data(
-                TensorData::new(patches, [rows.len(), patches_per_frame, patch_dim]),
-                device,
-            ),
+            patches: patch_tensor(&frames, model, device),
             posterior_frames,
             valid: Tensor::from_data(TensorData::new(valid, [n, time]), device),
             step_mask: Tensor::from_data(TensorData::new(mask, [n, time]), device),
@@ -602,14 +607,7 @@ impl Demonstrations for Corpus {
 /// moves, read off the demonstration itself (no label).
 pub fn moved_block(episode: &Episode, end: &SimState) -> Option<usize> {
     let start = episode.state(0).ok()?;
-    start
-        .blocks
-        .iter()
-        .zip(&end.blocks)
-        .map(|(a, b)| a.position.distance(b.position))
-        .enumerate()
-        .max_by(|(_, a), (_, b)| a.total_cmp(b))
-        .map(|(k, _)| k)
+    end.most_moved_since(&start).map(|(k, _)| k)
 }
 
 /// A board point scaled to [-1, 1] over the board; y negated for a mirrored segment.

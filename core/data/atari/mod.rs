@@ -18,7 +18,9 @@ mod shard;
 #[cfg(feature = "atari")]
 pub mod verify;
 
-use super::manifest::{FORMAT, Placement, ShardRecord, VERSION, check_placement, check_shard_name};
+use super::manifest::{
+    FORMAT, Placement, ShardRecord, VERSION, check_format, check_placement, check_shard_name,
+};
 use super::split::{check_fraction, labeled_flags};
 use crate::env::Frame;
 use crate::env::atari::{Game, OBSERVATION_SIDE, preprocess};
@@ -159,16 +161,7 @@ impl AtariManifest {
 
     /// Checks that the manifest agrees with itself.
     pub fn validate(&self) -> anyhow::Result<()> {
-        ensure!(
-            self.format == FORMAT,
-            "format is '{}', expected '{FORMAT}'",
-            self.format
-        );
-        ensure!(
-            self.version == VERSION,
-            "version {} is not {VERSION}",
-            self.version
-        );
+        check_format(&self.format, self.version)?;
         ensure!(
             self.benchmark == "atari",
             "benchmark is '{}', expected 'atari'",

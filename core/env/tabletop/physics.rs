@@ -80,6 +80,18 @@ impl BlockState {
 }
 
 impl SimState {
+    /// The block that moved most from `start` to this state, and how far (metres); None
+    /// when there are no blocks.
+    pub fn most_moved_since(&self, start: &SimState) -> Option<(usize, f32)> {
+        start
+            .blocks
+            .iter()
+            .zip(&self.blocks)
+            .map(|(a, b)| a.position.distance(b.position))
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
     /// Flattens to `[effector x, y, then per block x, y, cos, sin, vx, vy, w]`, the layout
     /// datasets store per step.
     pub fn to_flat(&self) -> Vec<f32> {
