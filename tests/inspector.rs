@@ -9,20 +9,10 @@ use egui_kittest::{Harness, SnapshotOptions, try_image_snapshot_options};
 use groot::inspector::{Inspector, Tab, demo_paths, headless};
 
 mod common;
+use common::harness;
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// A harness without a renderer (interaction only).
-fn harness(paths: &[PathBuf]) -> Harness<'static, Inspector> {
-    let inspector = Inspector::new(paths, None);
-    let mut h = Harness::builder()
-        .with_size(headless::SIZE)
-        .with_context_setup(groot::inspector::install_fonts)
-        .build_ui_state(|ui, app: &mut Inspector| app.show(ui), inspector);
-    headless::settle(&mut h).unwrap();
-    h
 }
 
 /// A file dropped on the window, as winit reports it.
@@ -55,7 +45,7 @@ fn tolerance(tab: Tab) -> usize {
     match tab {
         Tab::Explorer => 250_000,
         Tab::Spectrum => 20_000,
-        Tab::Rollout | Tab::Browser => 400,
+        Tab::Rollout | Tab::Browser | Tab::Returns => 400,
     }
 }
 

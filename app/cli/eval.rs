@@ -103,6 +103,7 @@ impl EvalArgs {
     }
 
     /// The first tabletop-only flag given, if any (an Atari run would ignore it).
+    #[cfg(feature = "atari")]
     fn tabletop_only_flag(&self) -> Option<&'static str> {
         [
             (self.episodes.is_some(), "--episodes"),
@@ -148,7 +149,7 @@ impl EvalArgs {
 }
 
 pub fn run(mut args: EvalArgs) -> anyhow::Result<()> {
-    if is_atari_run(&args.ckpt) {
+    if groot_core::train::atari::is_atari_run(&args.ckpt) {
         return run_atari(args);
     }
     anyhow::ensure!(
@@ -212,12 +213,6 @@ pub fn run(mut args: EvalArgs) -> anyhow::Result<()> {
         print!("{}", markdown(&columns, episodes, &args.seeds));
     }
     Ok(())
-}
-
-/// Whether the run was trained on an Atari dataset (its validation.json names one).
-fn is_atari_run(run: &std::path::Path) -> bool {
-    let held = groot_core::train::HeldOut::read(run).ok().flatten();
-    held.is_some_and(|h| groot_core::data::atari::is_atari(std::path::Path::new(&h.dataset)))
 }
 
 #[cfg(feature = "atari")]

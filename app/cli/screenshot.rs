@@ -9,7 +9,7 @@ use crate::inspector::{demo_paths, headless};
 #[derive(Args, Debug)]
 pub struct ScreenshotArgs {
     /// Folder the PNGs go to (one per panel: explorer.png, spectrum.png, rollout.png,
-    /// dataset.png).
+    /// dataset.png, returns.png).
     #[arg(long, default_value = "screenshots")]
     out: PathBuf,
     /// Run directory to open (default: the bundled demo's).

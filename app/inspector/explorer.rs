@@ -362,7 +362,7 @@ impl Explorer {
         }
         let Some(embedding) = self.embedding.clone() else {
             if self.source.is_none() {
-                ui.label("Open a checkpoint and a dataset (File ▸ Open…, or drop them on the window) to map their latents.");
+                ui.label(shared.tabletop_hint("to map their latents"));
             }
             return;
         };
@@ -399,7 +399,9 @@ impl Explorer {
                 .map_or(2 * self.episodes.min(limit), |e| e.points.len());
             let top = ((n.saturating_sub(1)) as f32 / 3.0 - 0.01).max(2.0);
             ui.add(
-                egui::Slider::new(&mut self.perplexity, 2.0..=top.min(100.0)).text("perplexity"),
+                egui::Slider::new(&mut self.perplexity, 2.0..=top.min(100.0))
+                    .max_decimals(1)
+                    .text("perplexity"),
             );
             let ready = self.embedding.is_some() && self.rerun.is_none();
             if ui

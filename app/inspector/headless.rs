@@ -50,7 +50,8 @@ pub fn settle(harness: &mut Harness<'_, Inspector>) -> anyhow::Result<()> {
 /// demonstration (its reference beside the frame), steered halfway to a typed sentence at
 /// step 20 and shown at step 40; the dataset browser 20 frames into its first episode; the
 /// explorer with video and text joined and the pointer on the first video (its clip in the
-/// tooltip), which is selected.
+/// tooltip), which is selected; on an Atari run, the return panel 40 steps into a rollout
+/// told its default target.
 pub fn stage(harness: &mut Harness<'_, Inspector>, tab: Tab) -> anyhow::Result<()> {
     if tab == Tab::Rollout {
         steered_rollout(harness)?;
@@ -65,9 +66,16 @@ pub fn stage(harness: &mut Harness<'_, Inspector>, tab: Tab) -> anyhow::Result<(
             app.explorer.select(0);
         }
         Tab::Spectrum => {}
+        Tab::Returns => {
+            if cfg!(feature = "atari") && app.shared.atari_checkpoint().is_some() {
+                app.returns.play();
+                settle(harness)?;
+                harness.state_mut().returns.seek(40);
+            }
+        }
     }
     settle(harness)?;
-    if tab == Tab::Explorer {
+    if tab == Tab::Explorer && harness.state().explorer.embedding().is_some() {
         hover_marker(harness, 0)?;
     } else {
         // Off every widget: where the explorer's marker lies depends on the t-SNE map, so

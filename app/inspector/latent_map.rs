@@ -139,19 +139,18 @@ pub fn map(
 /// Where a new latent lands: the inverse-distance-weighted mean position of its
 /// `NEIGHBOURS` nearest map latents in z.
 pub fn place(e: &Embedding, mu: &[f32]) -> [f32; 2] {
-    let mut by_distance: Vec<(f32, usize)> = e
-        .points
+    let mus: Vec<&[f32]> = e.points.iter().map(|p| p.mu.as_slice()).collect();
+    place_among(&mus, &e.xy, mu)
+}
+
+/// [`place`] among latents `mus` drawn at `xy`.
+pub fn place_among(mus: &[&[f32]], xy: &[[f32; 2]], mu: &[f32]) -> [f32; 2] {
+    let mut by_distance: Vec<(f32, usize)> = mus
         .iter()
         .enumerate()
-        .map(|(i, p)| {
-            (
-                p.mu.iter()
-                    .zip(mu)
-                    .map(|(a, b)| (a - b).powi(2))
-                    .sum::<f32>()
-                    .sqrt(),
-                i,
-            )
+        .map(|(i, m)| {
+            let d = m.iter().zip(mu).map(|(a, b)| (a - b).powi(2)).sum::<f32>();
+            (d.sqrt(), i)
         })
         .collect();
     by_distance.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -160,8 +159,8 @@ pub fn place(e: &Embedding, mu: &[f32]) -> [f32; 2] {
     let total: f32 = weights.iter().sum();
     let mut at = [0.0; 2];
     for ((_, i), w) in near.iter().zip(&weights) {
-        at[0] += e.xy[*i][0] * w / total;
-        at[1] += e.xy[*i][1] * w / total;
+        at[0] += xy[*i][0] * w / total;
+        at[1] += xy[*i][1] * w / total;
     }
     at
 }

@@ -10,6 +10,7 @@ pub mod job;
 pub mod latent_map;
 pub mod open;
 pub mod paint;
+pub mod returns;
 pub mod rollout;
 pub mod rollout_views;
 pub mod runner;
@@ -19,9 +20,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use groot_core::data::Dataset;
+use groot_core::data::atari::{AtariDataset, is_atari};
 use groot_core::model::Agent;
 use groot_core::model::checkpoint::{Run, read_state};
 use groot_core::model::config::Config;
+use groot_core::train::atari::{TrainedGames, is_atari_run, read_games};
 use groot_core::train::run::{StepMetrics, read_metrics};
 use groot_core::train::validate::{HeldOut, ValidationLine, read_validation};
 
@@ -44,6 +47,10 @@ pub struct Checkpoint {
     pub validation: Vec<ValidationLine>,
     /// The episodes the run held out of training (validation.json), when it wrote them.
     pub held_out: Option<Arc<HeldOut>>,
+    /// Trained on Atari data: the return panel shows it, the tabletop panels do not.
+    pub atari: bool,
+    /// An Atari run's games and their return statistics (games.json), when it keeps them.
+    pub games: Option<TrainedGames>,
 }
 
 impl Checkpoint {
@@ -61,6 +68,8 @@ impl Checkpoint {
             metrics,
             validation: read_validation(dir),
             held_out: HeldOut::read(dir).ok().flatten().map(Arc::new),
+            atari: is_atari_run(dir),
+            games: read_games(dir)?,
         })
     }
 
@@ -82,14 +91,41 @@ pub struct Shared {
     pub checkpoints: Vec<Arc<Checkpoint>>,
     /// Which of them acts, embeds and is scored first.
     pub active: usize,
-    /// The dataset.
+    /// The tabletop dataset.
     pub data: Option<Arc<Dataset>>,
+    /// The Atari dataset.
+    pub atari: Option<Arc<AtariDataset>>,
 }
 
 impl Shared {
-    /// The checkpoint that acts.
+    /// The checkpoint that acts on the tabletop: the active one, unless it is an Atari run.
     pub fn checkpoint(&self) -> Option<&Arc<Checkpoint>> {
-        self.checkpoints.get(self.active)
+        self.checkpoints.get(self.active).filter(|c| !c.atari)
+    }
+
+    /// The active checkpoint when it is an Atari run.
+    pub fn atari_checkpoint(&self) -> Option<&Arc<Checkpoint>> {
+        self.checkpoints.get(self.active).filter(|c| c.atari)
+    }
+
+    /// What a tabletop panel says when it has nothing to show: `what` asks for a tabletop
+    /// checkpoint and dataset, or says the active run is an Atari one.
+    pub fn tabletop_hint(&self, what: &str) -> String {
+        if self.atari_checkpoint().is_some() {
+            return "The active checkpoint is an Atari run: see the Returns (Atari) tab, or pick a tabletop run in the checkpoint menu.".into();
+        }
+        format!(
+            "Open a checkpoint and a dataset (File ▸ Open…, or drop them on the window) {what}."
+        )
+    }
+
+    /// The open tabletop runs (the spectrum compares them).
+    pub fn tabletop_checkpoints(&self) -> Vec<Arc<Checkpoint>> {
+        self.checkpoints
+            .iter()
+            .filter(|c| !c.atari)
+            .cloned()
+            .collect()
     }
 
     /// Frame size the active model expects (64 without one).
@@ -115,11 +151,19 @@ pub enum Tab {
     Rollout,
     /// Episodes and segments of the dataset.
     Browser,
+    /// An Atari run's latents by return, a return-instructed rollout, target against achieved.
+    Returns,
 }
 
 impl Tab {
     /// Every tab, in menu order.
-    pub const ALL: [Tab; 4] = [Tab::Explorer, Tab::Spectrum, Tab::Rollout, Tab::Browser];
+    pub const ALL: [Tab; 5] = [
+        Tab::Explorer,
+        Tab::Spectrum,
+        Tab::Rollout,
+        Tab::Browser,
+        Tab::Returns,
+    ];
 
     /// Its title.
     pub fn title(self) -> &'static str {
@@ -128,6 +172,7 @@ impl Tab {
             Tab::Spectrum => "Spectrum",
             Tab::Rollout => "Rollout",
             Tab::Browser => "Dataset",
+            Tab::Returns => "Returns (Atari)",
         }
     }
 
@@ -138,6 +183,7 @@ impl Tab {
             Tab::Spectrum => "spectrum",
             Tab::Rollout => "rollout",
             Tab::Browser => "dataset",
+            Tab::Returns => "returns",
         }
     }
 }
@@ -161,6 +207,7 @@ pub enum Action {
 enum Loaded {
     Checkpoint(Checkpoint),
     Dataset(Dataset),
+    Atari(AtariDataset),
     Video(Video),
 }
 
@@ -178,6 +225,8 @@ pub struct Inspector {
     pub rollout: rollout::RolloutPanel,
     /// The dataset browser.
     pub browser: browser::Browser,
+    /// The return panel (Atari runs).
+    pub returns: returns::ReturnsPanel,
     open: open::OpenDialog,
     loads: Vec<Job<Loaded>>,
     errors: Vec<String>,
@@ -196,6 +245,7 @@ impl Inspector {
             spectrum: spectrum::SpectrumPanel::default(),
             rollout: rollout::RolloutPanel::default(),
             browser: browser::Browser::default(),
+            returns: returns::ReturnsPanel::default(),
             open: open::OpenDialog::default(),
             loads: Vec::new(),
             errors: Vec::new(),
@@ -220,6 +270,7 @@ impl Inspector {
             || self.spectrum.busy()
             || self.rollout.busy()
             || self.browser.busy()
+            || self.returns.busy()
     }
 
     /// Starts loading whatever `path` is; an unreadable path becomes an error in the window.
@@ -234,6 +285,7 @@ impl Inspector {
             w.stage("reading", 0);
             Ok(match source {
                 Source::Checkpoint(dir) => Loaded::Checkpoint(Checkpoint::load(&dir)?),
+                Source::Dataset(dir) if is_atari(&dir) => Loaded::Atari(AtariDataset::open(&dir)?),
                 Source::Dataset(dir) => Loaded::Dataset(Dataset::open(&dir)?),
                 Source::Video(path) => Loaded::Video(video::load(&path, size)?),
             })
@@ -251,6 +303,7 @@ impl Inspector {
             self.explorer.mark_rollout_z(&steer.said, &steer.z);
         }
         self.browser.poll();
+        self.returns.poll();
         self.take_dropped_files(ui.ctx());
         let mut actions = Vec::new();
         egui::Panel::top("menu").show(ui, |ui| self.top_bar(ui, &mut actions));
@@ -262,6 +315,7 @@ impl Inspector {
                 Tab::Spectrum => self.spectrum.show(ui, &self.shared, &mut actions),
                 Tab::Rollout => self.rollout.show(ui, &self.shared, &mut actions),
                 Tab::Browser => self.browser.show(ui, &self.shared, &mut actions),
+                Tab::Returns => self.returns.show(ui, &self.shared),
             }
         });
         if let Some(path) = self.open.show(ui.ctx()) {
@@ -304,13 +358,21 @@ impl Inspector {
     fn loaded(&mut self, loaded: Loaded) {
         match loaded {
             Loaded::Checkpoint(c) => {
+                let atari = c.atari;
                 self.shared.checkpoints.push(Arc::new(c));
                 self.shared.active = self.shared.checkpoints.len() - 1;
+                if atari {
+                    self.tab = Tab::Returns;
+                }
                 self.changed();
             }
             Loaded::Dataset(d) => {
                 self.shared.data = Some(Arc::new(d));
                 self.changed();
+            }
+            Loaded::Atari(d) => {
+                self.shared.atari = Some(Arc::new(d));
+                self.returns.refresh(&self.shared, self.repaint.clone());
             }
             Loaded::Video(v) => {
                 self.status = format!("loaded video {} ({} frames)", v.name, v.frames.len());
@@ -327,7 +389,8 @@ impl Inspector {
         self.explorer.refresh(&self.shared, repaint.clone());
         self.spectrum.refresh(&self.shared, repaint.clone());
         self.rollout.refresh(&self.shared, repaint.clone());
-        self.browser.refresh(&self.shared, repaint);
+        self.browser.refresh(&self.shared, repaint.clone());
+        self.returns.refresh(&self.shared, repaint);
     }
 
     fn take_dropped_files(&mut self, ctx: &egui::Context) {
@@ -368,6 +431,9 @@ impl Inspector {
                 None => "data: none".into(),
             };
             ui.label(data);
+            if let Some(d) = &self.shared.atari {
+                ui.label(format!("Atari: {} ({} episodes)", short(d.dir()), d.len()));
+            }
         });
     }
 
@@ -426,6 +492,20 @@ impl eframe::App for Inspector {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         self.show(ui);
     }
+}
+
+/// The stepper keys pressed this frame, (space, →, ←); none while a text field has focus.
+pub fn stepper_keys(ui: &egui::Ui) -> (bool, bool, bool) {
+    if ui.ctx().memory(|m| m.focused().is_some()) {
+        return (false, false, false);
+    }
+    ui.input(|i| {
+        (
+            i.key_pressed(egui::Key::Space),
+            i.key_pressed(egui::Key::ArrowRight),
+            i.key_pressed(egui::Key::ArrowLeft),
+        )
+    })
 }
 
 /// Fonts: egui's defaults, with Hack (already bundled for monospace) behind Ubuntu in the

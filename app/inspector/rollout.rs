@@ -466,16 +466,7 @@ impl RolloutPanel {
     }
 
     fn keyboard(&mut self, ui: &egui::Ui) {
-        if ui.ctx().memory(|m| m.focused().is_some()) {
-            return;
-        }
-        let (space, right, left) = ui.input(|i| {
-            (
-                i.key_pressed(Key::Space),
-                i.key_pressed(Key::ArrowRight),
-                i.key_pressed(Key::ArrowLeft),
-            )
-        });
+        let (space, right, left) = super::stepper_keys(ui);
         if space {
             self.toggle_play();
         }

@@ -127,7 +127,7 @@ impl SpectrumPanel {
         if data_changed {
             self.scores.clear();
         }
-        self.checkpoints = shared.checkpoints.clone();
+        self.checkpoints = shared.tabletop_checkpoints();
         self.data = shared.data.clone();
         self.score(false);
     }
@@ -172,7 +172,7 @@ impl SpectrumPanel {
     /// Draws the panel.
     pub fn show(&mut self, ui: &mut egui::Ui, shared: &Shared, actions: &mut Vec<Action>) {
         self.poll();
-        if shared.checkpoints.len() != self.checkpoints.len() {
+        if shared.tabletop_checkpoints().len() != self.checkpoints.len() {
             self.refresh(shared, Some(ui.ctx().clone()));
         }
         ui.horizontal_wrapped(|ui| {
@@ -198,7 +198,9 @@ impl SpectrumPanel {
             ui.colored_label(ui.visuals().error_fg_color, e);
         }
         if self.data.is_none() || self.checkpoints.is_empty() {
-            ui.label("Open a checkpoint and a dataset to score their segments; every checkpoint opened is shown side by side.");
+            ui.label(shared.tabletop_hint(
+                "to score their segments; every checkpoint opened is shown side by side",
+            ));
         }
         egui::ScrollArea::vertical().show(ui, |ui| {
             if !self.scores.is_empty() {

@@ -10,14 +10,15 @@ use anyhow::{Context, ensure};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::returns::{GameResult, REFERENCE_TOLERANCE, ReturnInstruction, TargetResult};
+use super::returns::{
+    GameResult, Played, REFERENCE_TOLERANCE, References, ReturnInstruction, TargetResult,
+};
 use crate::data::atari::{AtariDataset, GameRecord};
 use crate::env::atari::preprocess::{Resizer, STACK, stacked_frame};
 use crate::env::atari::{Atari, AtariConfig, Game, OBSERVATION_SIDE, RomDir};
 use crate::env::{Environment, Frame};
 use crate::model::Agent;
 use crate::seed::derive;
-use crate::train::AtariCorpus;
 
 /// Seed stream of evaluation rollouts (data episodes use the generator's own stream).
 const STREAM_ATARI_EVAL: u64 = 0xa7a2_1e7a;
@@ -87,7 +88,7 @@ pub fn evaluate_returns(
                 lanes.push(LaneSpec {
                     target,
                     group: t,
-                    seed: derive(eval.seed, STREAM_ATARI_EVAL, index),
+                    seed: rollout_seed(eval.seed, index),
                     reference: references
                         .as_ref()
                         .zip(target)
@@ -95,15 +96,13 @@ pub fn evaluate_returns(
                 });
             }
         }
-        let played = play(
-            agent,
-            game,
-            eval,
-            instruction,
-            &lanes,
-            &references,
-            &mut progress,
-        )?;
+        let seeds: Vec<u64> = lanes.iter().map(|l| l.seed).collect();
+        let z = |i: usize, first: &Frame| latent(agent, instruction, &lanes[i], &references, first);
+        let played = play(agent, game, eval, &seeds, z, |_, step| {
+            if step.done {
+                progress();
+            }
+        })?;
         let targets = targets
             .iter()
             .enumerate()
@@ -127,6 +126,12 @@ pub fn evaluate_returns(
     Ok(results)
 }
 
+/// The environment seed of rollout `index` of an evaluation seeded `seed` (rollouts are
+/// numbered game by game, target by target).
+pub fn rollout_seed(seed: u64, index: u64) -> u64 {
+    derive(seed, STREAM_ATARI_EVAL, index)
+}
+
 /// One rollout to play: its target (and which of the targets it is), its environment seed,
 /// its reference (video).
 struct LaneSpec {
@@ -134,12 +139,6 @@ struct LaneSpec {
     group: usize,
     seed: u64,
     reference: Option<usize>,
-}
-
-/// A game's held-out episodes, their levels and their video latents' means.
-struct References {
-    levels: Vec<f64>,
-    latents: Vec<Vec<f32>>,
 }
 
 impl References {
@@ -166,17 +165,7 @@ impl References {
             dataset.dir().display(),
             game.name()
         );
-        let corpus = AtariCorpus::load_episodes(dataset, agent.config(), &episodes)?;
-        let mut latents = Vec::new();
-        for k in 0..episodes.len() {
-            let steps = corpus.steps(k);
-            let frames: Vec<Frame> = (0..=steps).map(|t| corpus.frame(k, t)).collect();
-            latents.push(agent.encode_video(&frames)?.mu);
-        }
-        let levels = (0..episodes.len())
-            .map(|k| corpus.normalised_return(k) as f64)
-            .collect();
-        Ok(Self { levels, latents })
+        Self::embed(agent, dataset, &episodes, || {})
     }
 
     /// The reference of rollout `k` at `target`: the k-th (cyclically) of the episodes within
@@ -223,15 +212,30 @@ impl Lane {
     }
 }
 
-/// Plays `lanes` of `game` together (one batched policy forward per step); their returns.
+/// What one step of a rollout did.
+pub struct Step<'a> {
+    /// The observation acted on (84 x 84 grayscale).
+    pub observation: &'a [u8],
+    /// The action taken, in ALE's numbers.
+    pub action: i32,
+    /// Its reward.
+    pub reward: f32,
+    /// The observation after it.
+    pub next: &'a [u8],
+    /// Whether the episode ended with it.
+    pub done: bool,
+}
+
+/// Plays one rollout per seed of `game` together (one batched policy forward per step),
+/// lane i acting on `z(i, first frame)`; `record` sees every step of every lane. Their
+/// returns.
 fn play(
     agent: &Agent,
     game: Game,
     eval: &ReturnEval,
-    instruction: ReturnInstruction,
-    lanes: &[LaneSpec],
-    references: &Option<References>,
-    progress: &mut impl FnMut(),
+    seeds: &[u64],
+    z: impl Fn(usize, &Frame) -> anyhow::Result<Vec<f32>>,
+    mut record: impl FnMut(usize, Step),
 ) -> anyhow::Result<Vec<f64>> {
     let side = agent.config().image_size;
     let resizer = Resizer::new(
@@ -247,24 +251,24 @@ fn play(
         noop_max: 30,
         max_steps: eval.max_steps,
     };
-    let mut running = Vec::with_capacity(lanes.len());
-    for spec in lanes {
+    let mut running = Vec::with_capacity(seeds.len());
+    for &seed in seeds {
         let mut env = Atari::new(config.clone());
-        env.reset(spec.seed, game)?;
+        env.reset(seed, game)?;
         let mut lane = Lane {
             history: VecDeque::new(),
             episode_return: 0.0,
-            rng: ChaCha8Rng::seed_from_u64(derive(eval.seed, STREAM_ACTIONS, spec.seed)),
+            rng: ChaCha8Rng::seed_from_u64(derive(eval.seed, STREAM_ACTIONS, seed)),
             env,
         };
         let first = lane.env.observation().to_vec();
         lane.observe(&first, &resizer);
         running.push(lane);
     }
-    let zs = lanes
+    let zs = running
         .iter()
-        .zip(&running)
-        .map(|(spec, lane)| latent(agent, instruction, spec, references, &lane.frame(side)))
+        .enumerate()
+        .map(|(i, lane)| z(i, &lane.frame(side)))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let mut batch = agent.lanes(&zs)?;
     // Every lane plays the same game: one minimal set, in ALE's numbers.
@@ -274,8 +278,8 @@ fn play(
         .iter()
         .map(|&a| a as usize)
         .collect();
-    let mut alive: Vec<usize> = (0..lanes.len()).collect();
-    let mut returns = vec![0.0; lanes.len()];
+    let mut alive: Vec<usize> = (0..seeds.len()).collect();
+    let mut returns = vec![0.0; seeds.len()];
     while !alive.is_empty() {
         let frames: Vec<Frame> = alive.iter().map(|&i| running[i].frame(side)).collect();
         let refs: Vec<&Frame> = frames.iter().collect();
@@ -288,13 +292,24 @@ fn play(
                 .iter()
                 .position(|&a| a == number)
                 .expect("an allowed action");
+            let before = lane.env.observation().to_vec();
             let transition = lane.env.step(&index);
-            lane.episode_return += transition.outcome.reward as f64;
+            let (reward, done) = (transition.outcome.reward, transition.outcome.done);
+            lane.episode_return += reward as f64;
             let observation = lane.env.observation().to_vec();
+            record(
+                i,
+                Step {
+                    observation: &before,
+                    action: number as i32,
+                    reward,
+                    next: &observation,
+                    done,
+                },
+            );
             lane.observe(&observation, &resizer);
-            if transition.outcome.done {
+            if done {
                 returns[i] = lane.episode_return;
-                progress();
             } else {
                 keep.push(row);
             }
@@ -303,6 +318,34 @@ fn play(
         batch.keep(&keep);
     }
     Ok(returns)
+}
+
+/// Plays one rollout of `game` from environment `seed`, acting on `z` (the prior of the
+/// first observation when None), as `evaluate_returns` plays each of its rollouts.
+pub fn play_one(
+    agent: &Agent,
+    game: Game,
+    z: Option<Vec<f32>>,
+    eval: &ReturnEval,
+    seed: u64,
+) -> anyhow::Result<Played> {
+    let mut played = Played::default();
+    let z = |_: usize, first: &Frame| match &z {
+        Some(z) => Ok(z.clone()),
+        None => Ok(agent.encode_prior(first)?.mu),
+    };
+    let mut last = Vec::new();
+    let returns = play(agent, game, eval, &[seed], z, |_, step| {
+        played.observations.push(step.observation.to_vec());
+        played.actions.push(step.action);
+        played.rewards.push(step.reward);
+        if step.done {
+            last = step.next.to_vec();
+        }
+    })?;
+    played.observations.push(last);
+    played.episode_return = returns[0];
+    Ok(played)
 }
 
 /// The latent mean a lane acts on.

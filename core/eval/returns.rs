@@ -1,10 +1,15 @@
 //! Results of return-following on Atari (see `eval::atari`, which plays them under the
-//! `atari` feature): plain data, so tables and plots read them without ALE.
+//! `atari` feature): plain data, so tables and plots read them without ALE. Also the
+//! reference episodes a video instruction is drawn from, which need no ALE either.
 
 use serde::{Deserialize, Serialize};
 
 use super::stats::{mean_and_error, spearman};
+use crate::data::atari::AtariDataset;
+use crate::env::Frame;
 use crate::env::atari::Game;
+use crate::model::Agent;
+use crate::train::AtariCorpus;
 
 /// A reference episode is "of level r" when its normalised return is within this of r.
 pub const REFERENCE_TOLERANCE: f64 = 0.05;
@@ -91,4 +96,58 @@ pub struct ReturnColumn {
     pub instruction: ReturnInstruction,
     /// One entry per game.
     pub games: Vec<GameResult>,
+}
+
+/// One rollout as a person watches it: every observation (84 x 84 grayscale, the last one
+/// after the final action), action and reward.
+#[derive(Clone, Debug, Default)]
+pub struct Played {
+    /// Observation t, `steps + 1` of them.
+    pub observations: Vec<Vec<u8>>,
+    /// The action taken at observation t, in ALE's numbers.
+    pub actions: Vec<i32>,
+    /// Its reward.
+    pub rewards: Vec<f32>,
+    /// The episode's return.
+    pub episode_return: f64,
+}
+
+/// Reference episodes, their levels and their video latents' means.
+pub struct References {
+    /// Dataset episodes.
+    pub episodes: Vec<usize>,
+    /// Their games.
+    pub games: Vec<Game>,
+    /// Their normalised returns.
+    pub levels: Vec<f64>,
+    /// e(z | o_1:N) of each whole episode: its mean.
+    pub latents: Vec<Vec<f32>>,
+}
+
+impl References {
+    /// The video latents of dataset `episodes`, each through the frames the posterior saw
+    /// in training; `tick` sees each one embedded.
+    pub fn embed(
+        agent: &Agent,
+        dataset: &AtariDataset,
+        episodes: &[usize],
+        mut tick: impl FnMut(),
+    ) -> anyhow::Result<Self> {
+        let corpus = AtariCorpus::load_episodes(dataset, agent.config(), episodes)?;
+        let mut latents = Vec::new();
+        for k in 0..episodes.len() {
+            let steps = corpus.steps(k);
+            let frames: Vec<Frame> = (0..=steps).map(|t| corpus.frame(k, t)).collect();
+            latents.push(agent.encode_video(&frames)?.mu);
+            tick();
+        }
+        Ok(Self {
+            episodes: episodes.to_vec(),
+            games: (0..episodes.len()).map(|k| corpus.game(k)).collect(),
+            levels: (0..episodes.len())
+                .map(|k| corpus.normalised_return(k) as f64)
+                .collect(),
+            latents,
+        })
+    }
 }

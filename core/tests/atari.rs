@@ -4,19 +4,13 @@
 #![cfg(feature = "atari")]
 
 use groot_core::env::Environment;
-use groot_core::env::atari::{Atari, AtariConfig, Game, OBSERVATION_SIDE, RomDir, players, roms};
+use groot_core::env::atari::{Atari, AtariConfig, Game, OBSERVATION_SIDE, RomDir, players};
 use std::sync::OnceLock;
 
 fn rom_dir() -> RomDir {
     static DIR: OnceLock<RomDir> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let dir = RomDir::resolve(None).unwrap();
-        if Game::ALL.iter().any(|g| dir.rom(*g).is_err()) {
-            roms::fetch(dir.path()).expect("fetching the ROMs from PyPI (or set GROOT_ROM_DIR)");
-        }
-        dir
-    })
-    .clone()
+    DIR.get_or_init(|| RomDir::fetched(&Game::ALL).unwrap())
+        .clone()
 }
 
 fn env(sticky: f32, max_steps: usize) -> Atari {

@@ -8,9 +8,9 @@ use burn::tensor::Device;
 use groot_core::data::atari::generate::{AtariGenConfig, generate};
 use groot_core::data::atari::{AtariDataset, FRAME_BYTES};
 use groot_core::env::atari::preprocess::Resizer;
-use groot_core::env::atari::{Game, OBSERVATION_SIDE, RomDir, roms};
-use groot_core::eval::atari::{ReturnEval, evaluate_returns};
-use groot_core::eval::returns::ReturnInstruction;
+use groot_core::env::atari::{Game, OBSERVATION_SIDE, RomDir};
+use groot_core::eval::atari::{ReturnEval, evaluate_returns, play_one, rollout_seed};
+use groot_core::eval::returns::{References, ReturnInstruction};
 use groot_core::model::backbone::patchify;
 use groot_core::model::{Agent, Config, Labels};
 use groot_core::train::{AtariCorpus, Demonstrations, HeldOut, Segment, TrainOptions, train};
@@ -19,17 +19,8 @@ use std::sync::OnceLock;
 
 fn rom_dir() -> RomDir {
     static DIR: OnceLock<RomDir> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let dir = RomDir::resolve(None).unwrap();
-        if [Game::Breakout, Game::Pong]
-            .iter()
-            .any(|g| dir.rom(*g).is_err())
-        {
-            roms::fetch(dir.path()).expect("fetching the ROMs from PyPI (or set GROOT_ROM_DIR)");
-        }
-        dir
-    })
-    .clone()
+    DIR.get_or_init(|| RomDir::fetched(&[Game::Breakout, Game::Pong]).unwrap())
+        .clone()
 }
 
 /// Ten short Breakout and Pong episodes, generated once per test binary.
@@ -231,4 +222,51 @@ fn return_rollouts_are_seeded_and_normalised_by_the_dataset() {
     let refs = Some((&dataset, held.as_slice()));
     evaluate_returns(&agent, &games, refs, ReturnInstruction::None, &eval, || {}).unwrap();
     assert_eq!(played[0].spearman, None, "no target, no correlation");
+}
+
+#[test]
+fn one_rollout_replays_the_evaluation_and_records_every_step() {
+    let run = trained_run();
+    let agent = Agent::load(run).unwrap();
+    let dataset = AtariDataset::open(dataset()).unwrap();
+    let eval = ReturnEval {
+        roms: rom_dir(),
+        games: vec![Game::Breakout],
+        targets: vec![0.5],
+        rollouts: 1,
+        max_steps: 25,
+        seed: 11,
+        greedy: false,
+    };
+    let games = &dataset.manifest().games;
+    let instruction = ReturnInstruction::Return;
+    let evaluated = evaluate_returns(&agent, games, None, instruction, &eval, || {}).unwrap();
+    let z = Some(agent.encode_return(0.5).mu);
+    let seed = rollout_seed(eval.seed, 0);
+    let played = play_one(&agent, Game::Breakout, z, &eval, seed).unwrap();
+    assert_eq!(played.episode_return, evaluated[0].targets[0].returns[0]);
+    let total: f64 = played.rewards.iter().map(|&r| r as f64).sum();
+    assert_eq!(played.episode_return, total);
+    assert_eq!(played.actions.len(), 25, "the cap ends the episode");
+    assert_eq!(played.observations.len(), played.actions.len() + 1);
+    assert!(played.observations.iter().all(|o| o.len() == FRAME_BYTES));
+    let allowed = &dataset.manifest().game(Game::Breakout).unwrap().actions;
+    assert!(played.actions.iter().all(|a| allowed.contains(a)));
+    let (none, again) = (
+        play_one(&agent, Game::Breakout, None, &eval, seed).unwrap(),
+        play_one(&agent, Game::Breakout, None, &eval, seed).unwrap(),
+    );
+    assert_eq!(
+        none.actions, again.actions,
+        "the prior's rollout follows its seed"
+    );
+    let episodes = [0, 3, 7];
+    let refs = References::embed(&agent, &dataset, &episodes, || {}).unwrap();
+    assert_eq!(refs.latents.len(), 3);
+    for (k, &i) in episodes.iter().enumerate() {
+        let e = &dataset.manifest().episodes[i];
+        assert_eq!(refs.games[k], e.game);
+        let record = dataset.manifest().game(e.game).unwrap();
+        assert!((refs.levels[k] - record.normalise(e.episode_return)).abs() < 1e-5);
+    }
 }

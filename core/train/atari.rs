@@ -54,6 +54,16 @@ pub fn read_games(run: &Path) -> anyhow::Result<Option<TrainedGames>> {
     Ok(Some(games))
 }
 
+/// Whether the run in `run` was trained on Atari data: it keeps its games (games.json), or
+/// its validation.json names an Atari dataset.
+pub fn is_atari_run(run: &Path) -> bool {
+    if run.join(GAMES_FILE).exists() {
+        return true;
+    }
+    let held = super::HeldOut::read(run).ok().flatten();
+    held.is_some_and(|h| crate::data::atari::is_atari(Path::new(&h.dataset)))
+}
+
 /// One episode in memory: its observations already resized to the model's frames.
 struct Episode {
     game: Game,

@@ -1,5 +1,5 @@
-//! What the rollout and inspector tests share: reading Rerun recordings, and an in-process
-//! Rerun gRPC server to stream to.
+//! What the rollout and inspector tests share: reading Rerun recordings, an in-process
+//! Rerun gRPC server to stream to, and an inspector harness without a renderer.
 #![allow(dead_code)]
 
 use std::collections::BTreeMap;
@@ -157,4 +157,19 @@ pub fn mp4(times: &[f64], fps: f64) -> Vec<u8> {
 
 pub fn square(k: usize) -> usize {
     (k * 4) % 48
+}
+
+/// An inspector that opened `paths`, in a harness without a renderer (interaction only),
+/// once everything has loaded.
+pub fn harness(
+    paths: &[std::path::PathBuf],
+) -> egui_kittest::Harness<'static, groot::inspector::Inspector> {
+    use groot::inspector::{Inspector, headless};
+    let inspector = Inspector::new(paths, None);
+    let mut h = egui_kittest::Harness::builder()
+        .with_size(headless::SIZE)
+        .with_context_setup(groot::inspector::install_fonts)
+        .build_ui_state(|ui, app: &mut Inspector| app.show(ui), inspector);
+    headless::settle(&mut h).unwrap();
+    h
 }

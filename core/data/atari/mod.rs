@@ -18,9 +18,7 @@ mod shard;
 #[cfg(feature = "atari")]
 pub mod verify;
 
-use super::manifest::{
-    FORMAT, Placement, ShardRecord, VERSION, check_format, check_placement, check_shard_name,
-};
+use super::manifest::{Placement, ShardRecord, check_format, check_placement, check_shard_name};
 use super::split::{check_fraction, labeled_flags};
 use crate::env::Frame;
 use crate::env::atari::{Game, OBSERVATION_SIDE, preprocess};

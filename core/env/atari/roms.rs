@@ -35,6 +35,16 @@ impl RomDir {
         Ok(Self { path })
     }
 
+    /// The default folder ([`Self::resolve`] of None), first filled from PyPI with
+    /// [`fetch`] when any of `games` has no good ROM there (what the tests start from).
+    pub fn fetched(games: &[Game]) -> anyhow::Result<Self> {
+        let dir = Self::resolve(None)?;
+        if games.iter().any(|g| dir.rom(*g).is_err()) {
+            fetch(dir.path()).context("fetching the ROMs from PyPI (or set GROOT_ROM_DIR)")?;
+        }
+        Ok(dir)
+    }
+
     /// The folder.
     pub fn path(&self) -> &Path {
         &self.path

@@ -1,0 +1,924 @@
+//! The return panel, for Atari runs (DESIGN §7, issue 13): the latent map of reference
+//! episodes coloured by their normalised return, with e(z | r) for a ladder of returns placed
+//! on it; a return slider as the instruction of a rollout played in ALE and stepped frame by
+//! frame; and the target-against-achieved plot of an evaluation run from the panel or read
+//! from `groot eval --json`. Playing needs the `atari` cargo feature; the map does not.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use egui::{Color32, Key, Vec2};
+use egui_plot::{Line, MarkerShape, Plot, PlotPoints, Points};
+use groot_core::data::atari::{AtariDataset, GameRecord};
+use groot_core::env::atari::{Game, OBSERVATION_SIDE};
+use groot_core::eval::returns::{Played, References, ReturnColumn, ReturnInstruction};
+use groot_core::model::Agent;
+
+use super::job::{Job, Worker, progress_ui};
+use super::latent_map::{map, place_among};
+use super::paint::{CachedTexture, PALETTE, ramp};
+use super::{Checkpoint, Shared};
+
+/// Normalised returns the colour ramp spans (beyond them it saturates).
+const LEVELS: (f64, f64) = (-2.0, 2.0);
+/// The returns e(z | r) is drawn at on the map.
+const LADDER: [f32; 9] = [-2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0];
+/// Screen pixels per observation pixel.
+const ZOOM: f32 = 4.0;
+
+/// One reference episode on the map.
+#[derive(Clone, Debug)]
+pub struct ReturnPoint {
+    /// Dataset episode.
+    pub episode: usize,
+    /// Its game.
+    pub game: Game,
+    /// Its normalised return.
+    pub level: f64,
+    /// e(z | o_1:N): the mean.
+    pub mu: Vec<f32>,
+}
+
+/// The map: reference latents, their t-SNE, and where e(z | r) lands for each r of the ladder.
+pub struct ReturnMap {
+    /// The reference episodes.
+    pub points: Vec<ReturnPoint>,
+    /// Their t-SNE coordinates.
+    pub xy: Vec<[f32; 2]>,
+    /// (r, where e(z | r) lands), for each r of [`LADDER`].
+    pub ladder: Vec<(f32, [f32; 2])>,
+    /// Which episodes: the run's held-out ones, or (when it names another dataset) all.
+    pub which: &'static str,
+    /// t-SNE's perplexity and seconds.
+    pub tsne: (f32, f32),
+}
+
+impl ReturnMap {
+    /// Where a latent lands: among its nearest reference latents in z.
+    pub fn place(&self, mu: &[f32]) -> [f32; 2] {
+        let mus: Vec<&[f32]> = self.points.iter().map(|p| p.mu.as_slice()).collect();
+        place_among(&mus, &self.xy, mu)
+    }
+}
+
+/// A rollout played from the panel.
+pub struct Shown {
+    /// Its game.
+    pub game: Game,
+    /// What the agent was told, in words.
+    pub told: String,
+    /// Every observation, action and reward.
+    pub played: Played,
+    /// The achieved return, normalised by the run's statistics of the game.
+    pub normalised: f64,
+}
+
+impl Shown {
+    fn observations(&self) -> usize {
+        self.played.observations.len()
+    }
+}
+
+/// What the panel works from: the active Atari run, its games and the dataset to map.
+#[derive(Clone)]
+struct Source {
+    checkpoint: Arc<Checkpoint>,
+    games: Vec<GameRecord>,
+    max_steps: usize,
+    data: Option<Arc<AtariDataset>>,
+}
+
+/// The panel's state.
+pub struct ReturnsPanel {
+    /// The game played and evaluated (index into the run's games).
+    pub game: usize,
+    /// The desired normalised return of the next rollout.
+    pub target: f32,
+    /// Tell the agent nothing (the prior of the first observation) instead of the target.
+    pub no_instruction: bool,
+    /// Environment seed of the next rollout.
+    pub seed: u64,
+    /// Act on the most probable action instead of sampling.
+    pub greedy: bool,
+    /// Rollouts per game and target of the panel's evaluation.
+    pub rollouts: usize,
+    /// Step cap of the panel's rollouts and evaluation (0: the run's data's cap).
+    pub max_steps: usize,
+    /// A `groot eval --json` file to plot.
+    pub results_path: String,
+    source: Option<Source>,
+    map: Option<Arc<ReturnMap>>,
+    map_job: Option<Job<ReturnMap>>,
+    shown: Option<Shown>,
+    play_job: Option<Job<Shown>>,
+    cursor: usize,
+    playing: bool,
+    last_advance: f64,
+    picture: CachedTexture<(usize, usize)>,
+    generation: usize,
+    results: Vec<ReturnColumn>,
+    eval_job: Option<Job<Vec<ReturnColumn>>>,
+    error: Option<String>,
+    repaint: Option<egui::Context>,
+}
+
+impl Default for ReturnsPanel {
+    fn default() -> Self {
+        Self {
+            game: 0,
+            target: 1.0,
+            no_instruction: false,
+            seed: 0,
+            greedy: false,
+            rollouts: 4,
+            max_steps: 0,
+            results_path: String::new(),
+            source: None,
+            map: None,
+            map_job: None,
+            shown: None,
+            play_job: None,
+            cursor: 0,
+            playing: false,
+            last_advance: 0.0,
+            picture: CachedTexture::default(),
+            generation: 0,
+            results: Vec::new(),
+            eval_job: None,
+            error: None,
+            repaint: None,
+        }
+    }
+}
+
+impl ReturnsPanel {
+    /// Whether the map, a rollout or an evaluation is being computed.
+    pub fn busy(&self) -> bool {
+        self.map_job.is_some() || self.play_job.is_some() || self.eval_job.is_some()
+    }
+
+    /// The map, once computed.
+    pub fn map(&self) -> Option<&ReturnMap> {
+        self.map.as_deref()
+    }
+
+    /// The last rollout played.
+    pub fn shown(&self) -> Option<&Shown> {
+        self.shown.as_ref()
+    }
+
+    /// The step shown.
+    pub fn cursor(&self) -> usize {
+        self.cursor
+    }
+
+    /// The evaluation plotted.
+    pub fn results(&self) -> &[ReturnColumn] {
+        &self.results
+    }
+
+    /// The panel's error, if any.
+    pub fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
+    /// The active checkpoint or the Atari dataset changed: map again.
+    pub fn refresh(&mut self, shared: &Shared, repaint: Option<egui::Context>) {
+        self.repaint = repaint;
+        self.error = None;
+        self.source = match source(shared) {
+            Ok(s) => s,
+            Err(e) => {
+                self.error = Some(format!("{e:#}"));
+                None
+            }
+        };
+        self.map = None;
+        self.shown = None;
+        self.results.clear();
+        if let Some(job) = self.map_job.take() {
+            job.cancel();
+        }
+        let Some(s) = self.source.clone() else { return };
+        self.game = self.game.min(s.games.len().saturating_sub(1));
+        if let Some(data) = s.data.clone() {
+            let (agent, held) = (s.checkpoint.agent.clone(), s.checkpoint.held_out.clone());
+            self.map_job = Some(Job::spawn("return map", self.repaint.clone(), move |w| {
+                build_map(&agent, held.as_deref(), &data, w)
+            }));
+        }
+    }
+
+    /// Takes what worker threads finished.
+    pub fn poll(&mut self) {
+        if let Some(job) = &mut self.map_job
+            && let Some(result) = job.poll()
+        {
+            self.map_job = None;
+            match result {
+                Ok(m) => self.map = Some(Arc::new(m)),
+                Err(e) => self.error = Some(format!("return map: {e:#}")),
+            }
+        }
+        if let Some(job) = &mut self.play_job
+            && let Some(result) = job.poll()
+        {
+            self.play_job = None;
+            match result {
+                Ok(s) => {
+                    self.shown = Some(s);
+                    self.generation += 1;
+                    self.cursor = 0;
+                }
+                Err(e) => self.error = Some(format!("rollout: {e:#}")),
+            }
+        }
+        if let Some(job) = &mut self.eval_job
+            && let Some(result) = job.poll()
+        {
+            self.eval_job = None;
+            match result {
+                Ok(r) => self.results = r,
+                Err(e) => self.error = Some(format!("evaluation: {e:#}")),
+            }
+        }
+    }
+
+    /// Shows rollout step `t` (clamped to the rollout).
+    pub fn seek(&mut self, t: usize) {
+        let len = self.shown.as_ref().map_or(1, Shown::observations).max(1);
+        self.cursor = t.min(len - 1);
+    }
+
+    /// Plays a rollout of the chosen game under the chosen instruction.
+    pub fn play(&mut self) {
+        let Some(s) = self.source.clone() else { return };
+        let (game, z, told) = self.instruction(&s);
+        let (seed, greedy, cap) = (self.seed, self.greedy, self.cap(&s));
+        let record = s.games.iter().find(|g| g.game == game).cloned();
+        self.error = None;
+        self.playing = false;
+        self.play_job = Some(Job::spawn("rollout", self.repaint.clone(), move |w| {
+            w.stage("playing", 0);
+            play(
+                &s.checkpoint.agent,
+                game,
+                z,
+                told,
+                seed,
+                greedy,
+                cap,
+                record,
+            )
+        }));
+    }
+
+    /// Evaluates the chosen game at targets -1, 0 and 1, and with no instruction.
+    pub fn evaluate(&mut self) {
+        let Some(s) = self.source.clone() else { return };
+        let game = s.games[self.game].game;
+        let (rollouts, greedy, cap) = (self.rollouts.max(1), self.greedy, self.cap(&s));
+        self.error = None;
+        self.eval_job = Some(Job::spawn("evaluation", self.repaint.clone(), move |w| {
+            evaluate(&s, game, rollouts, greedy, cap, w)
+        }));
+    }
+
+    /// Reads a `groot eval --json` file of an Atari run into the plot.
+    pub fn load_results(&mut self, path: &Path) {
+        match read_results(path) {
+            Ok(r) => {
+                self.results = r;
+                self.error = None;
+            }
+            Err(e) => self.error = Some(format!("{e:#}")),
+        }
+    }
+
+    fn cap(&self, s: &Source) -> usize {
+        if self.max_steps == 0 {
+            s.max_steps
+        } else {
+            self.max_steps
+        }
+    }
+
+    /// The game, z and words of the next rollout.
+    fn instruction(&self, s: &Source) -> (Game, Option<Vec<f32>>, String) {
+        let game = s.games[self.game].game;
+        if self.no_instruction {
+            return (game, None, "no instruction (the prior)".into());
+        }
+        let z = s.checkpoint.agent.encode_return(self.target).mu;
+        (game, Some(z), format!("return r = {:+.2}", self.target))
+    }
+
+    /// Draws the panel.
+    pub fn show(&mut self, ui: &mut egui::Ui, shared: &Shared) {
+        self.poll();
+        if let Some(e) = &self.error {
+            ui.colored_label(ui.visuals().error_fg_color, e);
+        }
+        let Some(s) = self.source.clone() else {
+            ui.label(no_run_text(shared));
+            return;
+        };
+        self.keyboard(ui);
+        self.advance(ui);
+        self.controls(ui, &s);
+        if let Some(job) = &self.map_job {
+            progress_ui(ui, job);
+        }
+        if let Some(job) = &self.play_job {
+            progress_ui(ui, job);
+        }
+        if let Some(job) = &self.eval_job {
+            progress_ui(ui, job);
+        }
+        ui.separator();
+        let side = ((ui.available_width() - 20.0) / 3.0).clamp(220.0, 420.0);
+        ui.horizontal_top(|ui| {
+            ui.vertical(|ui| {
+                ui.set_width(side);
+                self.map_view(ui, &s, side);
+            });
+            ui.vertical(|ui| {
+                ui.set_width(side);
+                self.rollout_view(ui);
+            });
+            ui.vertical(|ui| {
+                ui.set_width(side);
+                self.plot_view(ui, side);
+            });
+        });
+    }
+
+    fn controls(&mut self, ui: &mut egui::Ui, s: &Source) {
+        ui.horizontal_wrapped(|ui| {
+            let name = ui.label("game").id;
+            egui::ComboBox::from_id_salt("return game")
+                .selected_text(s.games[self.game].game.name())
+                .show_ui(ui, |ui| {
+                    for (i, g) in s.games.iter().enumerate() {
+                        ui.selectable_value(&mut self.game, i, g.game.name());
+                    }
+                })
+                .response
+                .labelled_by(name);
+            ui.add_enabled(
+                !self.no_instruction,
+                egui::Slider::new(&mut self.target, -2.0..=2.0).text("target return r"),
+            )
+            .on_hover_text(
+                "the normalised return (R - mean) / std the agent is told, through e(z | r)",
+            );
+            ui.checkbox(&mut self.no_instruction, "no instruction")
+                .on_hover_text(
+                    "act on the prior e(z | o_1): the baseline every target is compared with",
+                );
+            let name = ui.label("seed").id;
+            ui.add(egui::DragValue::new(&mut self.seed))
+                .labelled_by(name);
+            ui.checkbox(&mut self.greedy, "greedy");
+            let name = ui.label("steps at most").id;
+            ui.add(egui::DragValue::new(&mut self.max_steps).range(0..=100_000))
+                .labelled_by(name)
+                .on_hover_text("0: the cap of the run's data");
+            let can_play = cfg!(feature = "atari") && self.play_job.is_none();
+            if ui
+                .add_enabled(can_play, egui::Button::new("▶ Play"))
+                .on_disabled_hover_text(disabled_reason())
+                .clicked()
+            {
+                self.play();
+            }
+        });
+    }
+
+    fn keyboard(&mut self, ui: &egui::Ui) {
+        let (space, right, left) = super::stepper_keys(ui);
+        if space {
+            self.playing = !self.playing;
+        }
+        if right {
+            self.playing = false;
+            self.seek(self.cursor + 1);
+        }
+        if left {
+            self.playing = false;
+            self.seek(self.cursor.saturating_sub(1));
+        }
+    }
+
+    /// Moves the shown step on at 15 steps/s while playing.
+    fn advance(&mut self, ui: &egui::Ui) {
+        if !self.playing {
+            return;
+        }
+        let len = self.shown.as_ref().map_or(0, Shown::observations);
+        let now = ui.input(|i| i.time);
+        let period = 1.0 / 15.0;
+        if now - self.last_advance >= period {
+            self.last_advance = now;
+            if self.cursor + 1 < len {
+                self.cursor += 1;
+            } else {
+                self.playing = false;
+            }
+        }
+        ui.ctx()
+            .request_repaint_after(std::time::Duration::from_secs_f64(period));
+    }
+
+    fn map_view(&mut self, ui: &mut egui::Ui, s: &Source, side: f32) {
+        ui.label(egui::RichText::new("Reference episodes in z").strong());
+        let Some(m) = self.map.clone() else {
+            if s.data.is_none() {
+                ui.label(
+                    "Open the run's Atari dataset (File ▸ Open…, or drop it) to map its episodes.",
+                );
+            }
+            return;
+        };
+        ui.weak(format!(
+            "{} {}: e(z | o_1:N) by t-SNE (perplexity {:.0}, {:.1} s), coloured by normalised return; ◆ e(z | r) for r = -2 … 2; + the slider's target",
+            m.points.len(),
+            m.which,
+            m.tsne.0,
+            m.tsne.1
+        ));
+        ramp_key(ui);
+        let shapes: Vec<String> = s
+            .games
+            .iter()
+            .enumerate()
+            .map(|(g, r)| format!("{} {}", r.game.name(), SHAPE_NAMES[g % SHAPE_NAMES.len()]))
+            .collect();
+        ui.weak(format!("markers: {}", shapes.join(", ")));
+        let target = (!self.no_instruction).then(|| {
+            let z = s.checkpoint.agent.encode_return(self.target).mu;
+            m.place(&z)
+        });
+        let games: Vec<Game> = s.games.iter().map(|g| g.game).collect();
+        Plot::new("return map")
+            .width(side)
+            .height(side)
+            .data_aspect(1.0)
+            .show_axes(false)
+            .show(ui, |plot| {
+                for (p, xy) in m.points.iter().zip(&m.xy) {
+                    let g = games.iter().position(|&g| g == p.game).unwrap_or(0);
+                    plot.add(
+                        Points::new(p.game.name(), vec![[xy[0].into(), xy[1].into()]])
+                            .shape(game_shape(g))
+                            .color(level_colour(p.level))
+                            .radius(3.5),
+                    );
+                }
+                let ladder: Vec<[f64; 2]> = m
+                    .ladder
+                    .iter()
+                    .map(|(_, xy)| [xy[0].into(), xy[1].into()])
+                    .collect();
+                plot.add(
+                    Line::new("e(z | r)", PlotPoints::from(ladder.clone()))
+                        .color(Color32::from_gray(160)),
+                );
+                for ((r, _), at) in m.ladder.iter().zip(ladder) {
+                    plot.add(
+                        Points::new("e(z | r)", vec![at])
+                            .shape(MarkerShape::Diamond)
+                            .color(level_colour(f64::from(*r)))
+                            .radius(6.0),
+                    );
+                }
+                if let Some(xy) = target {
+                    plot.add(
+                        Points::new("target", vec![[xy[0].into(), xy[1].into()]])
+                            .shape(MarkerShape::Cross)
+                            .color(Color32::from_rgb(230, 0, 120))
+                            .radius(10.0),
+                    );
+                }
+            });
+    }
+
+    fn rollout_view(&mut self, ui: &mut egui::Ui) {
+        ui.label(egui::RichText::new("Rollout").strong());
+        let Some(shown) = &self.shown else {
+            ui.label(if cfg!(feature = "atari") {
+                "Set a target and press ▶ Play: the agent plays one episode in ALE (sticky actions off), told e(z | r)."
+            } else {
+                disabled_reason()
+            });
+            return;
+        };
+        let len = shown.observations();
+        ui.label(format!("{} · {}", shown.game.name(), shown.told));
+        let t = self.cursor.min(len.saturating_sub(1));
+        {
+            let p = &shown.played;
+            let so_far: f32 = p.rewards[..t].iter().sum();
+            ui.label(format!(
+                "return {:.0} (normalised {:+.2}) in {} steps · step {t}: {so_far:.0} so far{}",
+                p.episode_return,
+                shown.normalised,
+                p.actions.len(),
+                p.actions
+                    .get(t)
+                    .map_or(String::new(), |a| format!(", action {a}"))
+            ));
+            let key = (self.generation, t);
+            let frame = &p.observations[t];
+            let texture = self
+                .picture
+                .get(ui.ctx(), "atari frame", &key, || gray_image(frame));
+            ui.image((texture.id(), Vec2::splat(OBSERVATION_SIDE as f32 * ZOOM)));
+        }
+        ui.horizontal(|ui| {
+            let play = if self.playing {
+                "‖ pause"
+            } else {
+                "▶ play"
+            };
+            if ui.button(play).on_hover_text("space").clicked() {
+                self.playing = !self.playing;
+                if self.playing && self.cursor + 1 >= len {
+                    self.cursor = 0;
+                }
+            }
+            let mut at = t;
+            let slider = egui::Slider::new(&mut at, 0..=len.saturating_sub(1)).text("step");
+            if ui.add(slider).changed() {
+                self.playing = false;
+                self.seek(at);
+            }
+        });
+        ui.weak("space plays, ← → step");
+    }
+
+    fn plot_view(&mut self, ui: &mut egui::Ui, side: f32) {
+        ui.label(egui::RichText::new("Target against achieved").strong());
+        ui.horizontal_wrapped(|ui| {
+            let name = ui.label("rollouts").id;
+            ui.add(egui::DragValue::new(&mut self.rollouts).range(1..=100))
+                .labelled_by(name);
+            let can = cfg!(feature = "atari") && self.eval_job.is_none();
+            if ui
+                .add_enabled(can, egui::Button::new("Evaluate this game"))
+                .on_hover_text("targets -1, 0, 1 through e(z | r), and no instruction")
+                .on_disabled_hover_text(disabled_reason())
+                .clicked()
+            {
+                self.evaluate();
+            }
+        });
+        ui.horizontal(|ui| {
+            let name = ui.label("or plot").id;
+            let field = ui
+                .add(
+                    egui::TextEdit::singleline(&mut self.results_path)
+                        .desired_width(side - 90.0)
+                        .hint_text("groot eval --json output"),
+                )
+                .labelled_by(name);
+            let enter = field.lost_focus() && ui.input(|i| i.key_pressed(Key::Enter));
+            if ui.button("Load").clicked() || enter {
+                let path = std::path::PathBuf::from(&self.results_path);
+                self.load_results(&path);
+            }
+        });
+        if self.results.is_empty() {
+            ui.weak("No evaluation yet.");
+            return;
+        }
+        results_plot(ui, &self.results, side);
+        for line in spearman_lines(&self.results) {
+            ui.monospace(line);
+        }
+    }
+}
+
+/// What the panel tells a user when the active checkpoint is not an Atari run.
+fn no_run_text(shared: &Shared) -> &'static str {
+    if shared.checkpoints.iter().any(|c| c.atari) {
+        "Pick an Atari run in the checkpoint menu above."
+    } else {
+        "Open an Atari run (trained with `groot train --config atari` on `groot gen atari` data) and its dataset: this panel maps its reference episodes by return and plays it at the return you ask for."
+    }
+}
+
+fn disabled_reason() -> &'static str {
+    "this build has no ALE: build with `--features atari` to play (ALE is GPL-2.0, see README)"
+}
+
+/// The panel's source: the active Atari run, its games (from games.json, else from its
+/// dataset) and the open Atari dataset.
+fn source(shared: &Shared) -> anyhow::Result<Option<Source>> {
+    let Some(c) = shared.atari_checkpoint() else {
+        return Ok(None);
+    };
+    let data = shared.atari.clone();
+    let (games, max_steps) = match (&c.games, &data) {
+        (Some(g), _) => (g.games.clone(), g.max_steps),
+        (None, Some(d)) => (d.manifest().games.clone(), d.manifest().max_steps),
+        (None, None) => anyhow::bail!(
+            "{}: the run keeps no games.json; open its Atari dataset for the games' statistics",
+            c.dir.display()
+        ),
+    };
+    anyhow::ensure!(!games.is_empty(), "{}: no games", c.dir.display());
+    Ok(Some(Source {
+        checkpoint: c.clone(),
+        games,
+        max_steps,
+        data,
+    }))
+}
+
+/// Embeds the reference episodes (the run's held-out ones when `data` is its dataset, else
+/// every episode) and maps them, with e(z | r) over the ladder placed among them.
+fn build_map(
+    agent: &Agent,
+    held: Option<&groot_core::train::HeldOut>,
+    data: &AtariDataset,
+    w: &Worker,
+) -> anyhow::Result<ReturnMap> {
+    let own = held.filter(|h| same_dir(Path::new(&h.dataset), data.dir()));
+    let (episodes, which) = match own {
+        Some(h) => (h.validation.clone(), "held-out episodes"),
+        None => (
+            (0..data.len()).collect(),
+            "episodes (of a dataset the run does not name)",
+        ),
+    };
+    w.stage("embedding episodes", episodes.len());
+    let refs = References::embed(agent, data, &episodes, || {
+        w.abort_if_cancelled();
+        w.tick();
+    })?;
+    let points: Vec<ReturnPoint> = (0..refs.episodes.len())
+        .map(|k| ReturnPoint {
+            episode: refs.episodes[k],
+            game: refs.games[k],
+            level: refs.levels[k],
+            mu: refs.latents[k].clone(),
+        })
+        .collect();
+    anyhow::ensure!(
+        points.len() >= 4,
+        "{}: fewer than 4 episodes to map",
+        data.dir().display()
+    );
+    let mus: Vec<Vec<f32>> = points.iter().map(|p| p.mu.clone()).collect();
+    let (xy, perplexity, seconds) = map(&mus, 30.0, w)?;
+    let refs: Vec<&[f32]> = mus.iter().map(Vec::as_slice).collect();
+    let ladder = LADDER
+        .iter()
+        .map(|&r| (r, place_among(&refs, &xy, &agent.encode_return(r).mu)))
+        .collect();
+    Ok(ReturnMap {
+        points,
+        xy,
+        ladder,
+        which,
+        tsne: (perplexity, seconds),
+    })
+}
+
+#[cfg(feature = "atari")]
+#[allow(clippy::too_many_arguments)]
+fn play(
+    agent: &Agent,
+    game: Game,
+    z: Option<Vec<f32>>,
+    told: String,
+    seed: u64,
+    greedy: bool,
+    max_steps: usize,
+    record: Option<GameRecord>,
+) -> anyhow::Result<Shown> {
+    use groot_core::eval::atari::{ReturnEval, play_one};
+    let record = record.ok_or_else(|| anyhow::anyhow!("no statistics for {}", game.name()))?;
+    let eval = ReturnEval {
+        roms: groot_core::env::atari::RomDir::resolve(None)?,
+        games: vec![game],
+        targets: Vec::new(),
+        rollouts: 1,
+        max_steps,
+        seed,
+        greedy,
+    };
+    let played = play_one(agent, game, z, &eval, seed)?;
+    Ok(Shown {
+        game,
+        told,
+        normalised: record.normalise(played.episode_return),
+        played,
+    })
+}
+
+#[cfg(not(feature = "atari"))]
+#[allow(clippy::too_many_arguments)]
+fn play(
+    _: &Agent,
+    _: Game,
+    _: Option<Vec<f32>>,
+    _: String,
+    _: u64,
+    _: bool,
+    _: usize,
+    _: Option<GameRecord>,
+) -> anyhow::Result<Shown> {
+    anyhow::bail!(disabled_reason())
+}
+
+#[cfg(feature = "atari")]
+fn evaluate(
+    s: &Source,
+    game: Game,
+    rollouts: usize,
+    greedy: bool,
+    max_steps: usize,
+    w: &Worker,
+) -> anyhow::Result<Vec<ReturnColumn>> {
+    use groot_core::eval::atari::{ReturnEval, evaluate_returns};
+    let eval = ReturnEval {
+        roms: groot_core::env::atari::RomDir::resolve(None)?,
+        games: vec![game],
+        targets: vec![-1.0, 0.0, 1.0],
+        rollouts,
+        max_steps,
+        seed: 0,
+        greedy,
+    };
+    w.stage("rollouts", 4 * rollouts);
+    let agent = &s.checkpoint.agent;
+    [ReturnInstruction::Return, ReturnInstruction::None]
+        .into_iter()
+        .map(|instruction| {
+            let games = evaluate_returns(agent, &s.games, None, instruction, &eval, || {
+                w.abort_if_cancelled();
+                w.tick();
+            })?;
+            Ok(ReturnColumn { instruction, games })
+        })
+        .collect()
+}
+
+#[cfg(not(feature = "atari"))]
+fn evaluate(
+    _: &Source,
+    _: Game,
+    _: usize,
+    _: bool,
+    _: usize,
+    _: &Worker,
+) -> anyhow::Result<Vec<ReturnColumn>> {
+    anyhow::bail!(disabled_reason())
+}
+
+/// The columns of a `groot eval --json` file of an Atari run.
+pub fn read_results(path: &Path) -> anyhow::Result<Vec<ReturnColumn>> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| anyhow::anyhow!("{}: cannot read ({e})", path.display()))?;
+    let columns: Vec<ReturnColumn> = serde_json::from_str(&text).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: not the output of `groot eval --json` on an Atari run ({e})",
+            path.display()
+        )
+    })?;
+    anyhow::ensure!(!columns.is_empty(), "{}: no results", path.display());
+    Ok(columns)
+}
+
+/// Target against achieved mean normalised return, per game and instruction, with the
+/// diagonal and each game's no-instruction level as a dashed line.
+fn results_plot(ui: &mut egui::Ui, columns: &[ReturnColumn], side: f32) {
+    let games: Vec<Game> = columns
+        .iter()
+        .flat_map(|c| c.games.iter().map(|g| g.game))
+        .fold(Vec::new(), |mut v, g| {
+            if !v.contains(&g) {
+                v.push(g);
+            }
+            v
+        });
+    Plot::new("returns plot")
+        .width(side)
+        .height(side * 0.8)
+        .x_axis_label("target r")
+        .y_axis_label("achieved (normalised)")
+        .legend(egui_plot::Legend::default())
+        .show(ui, |plot| {
+            plot.add(
+                Line::new(
+                    "target = achieved",
+                    PlotPoints::from(vec![[-2.0, -2.0], [2.0, 2.0]]),
+                )
+                .color(Color32::from_gray(120)),
+            );
+            for c in columns {
+                for g in &c.games {
+                    let colour = PALETTE
+                        [games.iter().position(|&x| x == g.game).unwrap_or(0) % PALETTE.len()];
+                    let name = format!("{} · {}", g.game.name(), c.instruction.name());
+                    if c.instruction == ReturnInstruction::None {
+                        let level = g.targets.first().map_or(0.0, |t| t.achieved().0);
+                        plot.add(
+                            Line::new(name, PlotPoints::from(vec![[-2.0, level], [2.0, level]]))
+                                .color(colour)
+                                .style(egui_plot::LineStyle::dashed_dense()),
+                        );
+                        continue;
+                    }
+                    let at: Vec<[f64; 2]> = g
+                        .targets
+                        .iter()
+                        .filter_map(|t| t.target.map(|r| [r, t.achieved().0]))
+                        .collect();
+                    plot.add(Line::new(name.clone(), PlotPoints::from(at.clone())).color(colour));
+                    plot.add(Points::new(name, at).color(colour).radius(4.0));
+                }
+            }
+        });
+}
+
+/// "Breakout · return: Spearman +0.12 over 12 rollouts", one line per game and instruction.
+pub fn spearman_lines(columns: &[ReturnColumn]) -> Vec<String> {
+    let mut lines = Vec::new();
+    for c in columns {
+        for g in &c.games {
+            let n: usize = g.targets.iter().map(|t| t.normalised.len()).sum();
+            let rho = g
+                .spearman
+                .map_or("undefined".to_string(), |r| format!("{r:+.2}"));
+            let mean = |t: &groot_core::eval::returns::TargetResult| {
+                let (m, e) = t.achieved();
+                match t.target {
+                    Some(r) => format!("{r:+}: {m:+.2} ± {e:.2}"),
+                    None => format!("{m:+.2} ± {e:.2}"),
+                }
+            };
+            let rows: Vec<String> = g.targets.iter().map(mean).collect();
+            lines.push(format!(
+                "{} · {}: {} (Spearman {rho}, {n} rollouts)",
+                g.game.name(),
+                c.instruction.name(),
+                rows.join(", ")
+            ));
+        }
+    }
+    lines
+}
+
+fn level_colour(level: f64) -> Color32 {
+    ramp(((level - LEVELS.0) / (LEVELS.1 - LEVELS.0)) as f32)
+}
+
+/// A game's marker on the map, by its place in the run's games.
+fn game_shape(g: usize) -> MarkerShape {
+    [
+        MarkerShape::Circle,
+        MarkerShape::Square,
+        MarkerShape::Up,
+        MarkerShape::Down,
+        MarkerShape::Left,
+        MarkerShape::Right,
+    ][g % SHAPE_NAMES.len()]
+}
+
+/// [`game_shape`]'s markers in words, for the key.
+const SHAPE_NAMES: [&str; 6] = [
+    "circles",
+    "squares",
+    "triangles up",
+    "triangles down",
+    "triangles left",
+    "triangles right",
+];
+
+/// The colour ramp's key, -2 to 2.
+fn ramp_key(ui: &mut egui::Ui) {
+    ui.horizontal(|ui| {
+        ui.weak(format!("{:+}", LEVELS.0));
+        for k in 0..=16 {
+            let level = LEVELS.0 + (LEVELS.1 - LEVELS.0) * k as f64 / 16.0;
+            ui.colored_label(level_colour(level), "■");
+        }
+        ui.weak(format!("{:+} normalised return", LEVELS.1));
+    });
+}
+
+fn gray_image(gray: &[u8]) -> egui::ColorImage {
+    let side = OBSERVATION_SIDE as usize;
+    let rgb: Vec<u8> = gray.iter().flat_map(|&v| [v, v, v]).collect();
+    egui::ColorImage::from_rgb([side, side], &rgb)
+}
+
+fn same_dir(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => a == b,
+    }
+}
