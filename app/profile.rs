@@ -107,6 +107,14 @@ const KINDS: &[(&str, &[&str])] = &[
         &["burn_autodiff", "Gradients", "Checkpointer", "graph"],
     ),
     (
+        "tabletop simulation (physics, tasks)",
+        &[
+            "env::tabletop::physics",
+            "env::tabletop::tasks",
+            "env::tabletop::scene",
+        ],
+    ),
+    (
         "batch (sampling, rendering, patchify)",
         &[
             "tiny_skia",

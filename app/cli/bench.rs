@@ -27,6 +27,24 @@ pub enum BenchCommand {
     Video(VideoArgs),
     /// One policy step (`Agent::step`) by its place in the episode, optionally profiled.
     Policy(PolicyArgs),
+    /// `groot eval`'s rollouts (text instructions, every family), timed and optionally profiled.
+    Eval(EvalBenchArgs),
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct EvalBenchArgs {
+    /// The checkpoint (default: the bundled demo's).
+    #[arg(long)]
+    ckpt: Option<PathBuf>,
+    /// Episodes per family (`groot eval --episodes`; 50 is 250 episodes in all).
+    #[arg(long, default_value_t = 50)]
+    episodes: usize,
+    /// Timed rounds (the median is printed).
+    #[arg(long, default_value_t = 3)]
+    rounds: usize,
+    /// Also sample one more round's CPU time by kind of operation (every thread).
+    #[arg(long)]
+    profile: bool,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -87,7 +105,74 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Train(args) => super::bench_train::run(args),
         BenchCommand::Video(args) => video_times(args),
         BenchCommand::Policy(args) => policy_times(args),
+        BenchCommand::Eval(args) => eval_times(args),
     }
+}
+
+/// Seconds of `groot eval --instruction text` on every family, seed 0, round by round, and
+/// optionally a profile of one more round.
+fn eval_times(args: EvalBenchArgs) -> anyhow::Result<()> {
+    use groot_core::env::tabletop::{TabletopConfig, tasks::Family};
+    use groot_core::eval::{Condition, InstructionKind, References, evaluate, overall};
+    anyhow::ensure!(
+        args.episodes >= 1 && args.rounds >= 1,
+        "--episodes and --rounds must be at least 1"
+    );
+    let run = args.ckpt.clone().unwrap_or_else(|| demo_paths()[0].clone());
+    let agent = Agent::load(&run).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
+    let size = agent.config().image_size as u32;
+    let tabletop = TabletopConfig {
+        width: size,
+        height: size,
+        ..TabletopConfig::default()
+    };
+    let condition = Condition {
+        kind: InstructionKind::Text,
+        references: References::Random,
+    };
+    let once = || {
+        evaluate(
+            &agent,
+            &tabletop,
+            condition,
+            &Family::ALL,
+            args.episodes,
+            0,
+            0,
+            &|| {},
+        )
+    };
+    let mut seconds = Vec::new();
+    let mut success = 0.0;
+    for _ in 0..args.rounds {
+        let start = Instant::now();
+        success = overall(&once()?).rate();
+        seconds.push(start.elapsed().as_secs_f64());
+    }
+    seconds.sort_by(f64::total_cmp);
+    println!(
+        "{}: {} episodes (text, seed 0; success {:.1}%) in {:.2} s (median of {}; {:.2}-{:.2} s), on {} threads",
+        run.display(),
+        args.episodes * Family::ALL.len(),
+        100.0 * success,
+        seconds[seconds.len() / 2],
+        seconds.len(),
+        seconds[0],
+        seconds[seconds.len() - 1],
+        rayon::current_num_threads()
+    );
+    if args.profile {
+        let mut profile = crate::profile::Profile::default();
+        crate::profile::sample(&mut profile, once)??;
+        println!("profile, CPU samples by kind:");
+        for (kind, share) in profile.rows() {
+            println!("    {:<38} {:>5.1}%", kind, 100.0 * share);
+            for (symbol, share) in profile.top_symbols(&kind, 3) {
+                println!("        {:>5.1}% {symbol}", 100.0 * share);
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Milliseconds of each `Agent::step` of seeded episodes, indexed by step.
