@@ -64,6 +64,52 @@ impl WordPieces {
         Ok(())
     }
 
+    /// The bundled tokenizer cut to its special pieces ([PAD], [UNK], [CLS], [SEP],
+    /// [MASK]), renumbered 0-4: `tokenizer.json` of a run whose labels are not sentences
+    /// (Atari's are returns), whose embedding table then has 5 rows instead of 30,522.
+    pub fn specials_only_json() -> Vec<u8> {
+        use serde_json::{Value, json};
+        let mut t: Value =
+            serde_json::from_slice(Self::BUNDLED).expect("the bundled tokenizer parses");
+        let mut specials: Vec<(u64, String)> = t["added_tokens"]
+            .as_array()
+            .expect("added_tokens")
+            .iter()
+            .map(|a| {
+                (
+                    a["id"].as_u64().expect("an id"),
+                    a["content"].as_str().expect("a piece").to_string(),
+                )
+            })
+            .collect();
+        specials.sort();
+        let id = |piece: &str| {
+            specials
+                .iter()
+                .position(|(_, p)| p == piece)
+                .expect("a special piece")
+        };
+        t["model"]["vocab"] = specials
+            .iter()
+            .enumerate()
+            .map(|(i, (_, p))| (p.clone(), json!(i)))
+            .collect();
+        for added in t["added_tokens"].as_array_mut().expect("added_tokens") {
+            let piece = added["content"].as_str().expect("a piece").to_string();
+            added["id"] = json!(id(&piece));
+        }
+        let processed = t["post_processor"]["special_tokens"]
+            .as_object_mut()
+            .expect("special tokens");
+        for (piece, entry) in processed.iter_mut() {
+            entry["ids"] = json!([id(piece)]);
+        }
+        if t["padding"].is_object() {
+            t["padding"]["pad_id"] = json!(id("[PAD]"));
+        }
+        serde_json::to_vec(&t).expect("a JSON value serialises")
+    }
+
     /// The bundled tokenizer.
     pub fn load_bundled() -> Self {
         let mut tokenizer =
@@ -153,5 +199,33 @@ mod tests {
         );
         std::fs::write(&path, WordPieces::BUNDLED).unwrap();
         assert_eq!(WordPieces::load(&path).unwrap().vocab_size(), 30_522);
+    }
+
+    #[test]
+    fn the_specials_only_tokenizer_keeps_five_pieces_and_encodes_into_them() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("tokenizer.json");
+        std::fs::write(&path, WordPieces::specials_only_json()).unwrap();
+        let pieces = WordPieces::load(&path).unwrap();
+        assert_eq!(pieces.vocab_size(), 5);
+        let vocab = pieces.tokenizer.get_vocab(true);
+        let id = |p: &str| vocab[p];
+        assert_eq!(
+            [
+                id("[PAD]"),
+                id("[UNK]"),
+                id("[CLS]"),
+                id("[SEP]"),
+                id("[MASK]")
+            ],
+            [0, 1, 2, 3, 4],
+            "BERT's order: 0, 100, 101, 102, 103"
+        );
+        let ids = pieces.encode("push the red moon", 32).unwrap();
+        assert_eq!(
+            ids,
+            vec![2, 1, 1, 1, 1, 3],
+            "[CLS], an [UNK] per word, [SEP]"
+        );
     }
 }

@@ -157,6 +157,14 @@ fn a_run_on_atari_data_learns_and_validates_on_held_out_episodes() {
     );
     let held = HeldOut::read(run).unwrap().unwrap();
     assert_eq!(held.validation.len(), 2);
+    let tokenizer = groot_core::model::checkpoint::Run::open(run)
+        .unwrap()
+        .tokenizer;
+    assert_eq!(
+        tokenizer.vocab_size(),
+        5,
+        "returns, not sentences: the special pieces only"
+    );
     let lines = groot_core::train::read_validation(run);
     let validation: Vec<_> = lines.iter().filter(|l| l.split == "validation").collect();
     assert_eq!(validation.len(), 4, "every 10 steps");

@@ -321,7 +321,12 @@ fn prepare_run(opts: &TrainOptions) -> anyhow::Result<Run> {
         );
     }
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
-    write_atomic(&out.join(TOKENIZER_FILE), WordPieces::BUNDLED)?;
+    // An Atari run's labels are returns: no sentence reaches its text embedding.
+    let tokenizer = match is_atari(&opts.data) {
+        true => WordPieces::specials_only_json(),
+        false => WordPieces::BUNDLED.to_vec(),
+    };
+    write_atomic(&out.join(TOKENIZER_FILE), &tokenizer)?;
     write_atomic(&out.join(CONFIG_FILE), config.to_toml().as_bytes())?;
     Run::open(out)
 }
