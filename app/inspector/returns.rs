@@ -88,6 +88,36 @@ struct Source {
     data: Option<Arc<AtariDataset>>,
 }
 
+/// How the panel plays: the game, the seed (a rollout's environment seed; an evaluation's,
+/// as `groot eval --seed`), sampling or greedy, the step cap.
+#[derive(Clone, Copy)]
+#[cfg_attr(not(feature = "atari"), allow(dead_code))]
+struct How {
+    game: Game,
+    seed: u64,
+    greedy: bool,
+    max_steps: usize,
+}
+
+impl How {
+    #[cfg(feature = "atari")]
+    fn eval(
+        &self,
+        targets: Vec<f64>,
+        rollouts: usize,
+    ) -> anyhow::Result<groot_core::eval::atari::ReturnEval> {
+        Ok(groot_core::eval::atari::ReturnEval {
+            roms: groot_core::env::atari::RomDir::resolve(None)?,
+            games: vec![self.game],
+            targets,
+            rollouts,
+            max_steps: self.max_steps,
+            seed: self.seed,
+            greedy: self.greedy,
+        })
+    }
+}
+
 /// The panel's state.
 pub struct ReturnsPanel {
     /// The game played and evaluated (index into the run's games).
@@ -253,34 +283,23 @@ impl ReturnsPanel {
     /// Plays a rollout of the chosen game under the chosen instruction.
     pub fn play(&mut self) {
         let Some(s) = self.source.clone() else { return };
-        let (game, z, told) = self.instruction(&s);
-        let (seed, greedy, cap) = (self.seed, self.greedy, self.cap(&s));
-        let record = s.games.iter().find(|g| g.game == game).cloned();
+        let (z, told) = self.instruction(&s);
+        let how = self.how(&s);
         self.error = None;
         self.playing = false;
         self.play_job = Some(Job::spawn("rollout", self.repaint.clone(), move |w| {
             w.stage("playing", 0);
-            play(
-                &s.checkpoint.agent,
-                game,
-                z,
-                told,
-                seed,
-                greedy,
-                cap,
-                record,
-            )
+            play(&s, how, z, told)
         }));
     }
 
     /// Evaluates the chosen game at targets -1, 0 and 1, and with no instruction.
     pub fn evaluate(&mut self) {
         let Some(s) = self.source.clone() else { return };
-        let game = s.games[self.game].game;
-        let (rollouts, greedy, cap) = (self.rollouts.max(1), self.greedy, self.cap(&s));
+        let (how, rollouts) = (self.how(&s), self.rollouts.max(1));
         self.error = None;
         self.eval_job = Some(Job::spawn("evaluation", self.repaint.clone(), move |w| {
-            evaluate(&s, game, rollouts, greedy, cap, w)
+            evaluate(&s, how, rollouts, w)
         }));
     }
 
@@ -295,22 +314,26 @@ impl ReturnsPanel {
         }
     }
 
-    fn cap(&self, s: &Source) -> usize {
-        if self.max_steps == 0 {
-            s.max_steps
-        } else {
-            self.max_steps
+    /// How the panel's rollouts are played now.
+    fn how(&self, s: &Source) -> How {
+        How {
+            game: s.games[self.game].game,
+            seed: self.seed,
+            greedy: self.greedy,
+            max_steps: match self.max_steps {
+                0 => s.max_steps,
+                n => n,
+            },
         }
     }
 
-    /// The game, z and words of the next rollout.
-    fn instruction(&self, s: &Source) -> (Game, Option<Vec<f32>>, String) {
-        let game = s.games[self.game].game;
+    /// The z (None: the prior) and words of the next rollout.
+    fn instruction(&self, s: &Source) -> (Option<Vec<f32>>, String) {
         if self.no_instruction {
-            return (game, None, "no instruction (the prior)".into());
+            return (None, "no instruction (the prior)".into());
         }
         let z = s.checkpoint.agent.encode_return(self.target).mu;
-        (game, Some(z), format!("return r = {:+.2}", self.target))
+        (Some(z), format!("return r = {:+.2}", self.target))
     }
 
     /// Draws the panel.
@@ -687,29 +710,12 @@ fn build_map(
 }
 
 #[cfg(feature = "atari")]
-#[allow(clippy::too_many_arguments)]
-fn play(
-    agent: &Agent,
-    game: Game,
-    z: Option<Vec<f32>>,
-    told: String,
-    seed: u64,
-    greedy: bool,
-    max_steps: usize,
-    record: Option<GameRecord>,
-) -> anyhow::Result<Shown> {
-    use groot_core::eval::atari::{ReturnEval, play_one};
+fn play(s: &Source, how: How, z: Option<Vec<f32>>, told: String) -> anyhow::Result<Shown> {
+    let game = how.game;
+    let record = s.games.iter().find(|g| g.game == game);
     let record = record.ok_or_else(|| anyhow::anyhow!("no statistics for {}", game.name()))?;
-    let eval = ReturnEval {
-        roms: groot_core::env::atari::RomDir::resolve(None)?,
-        games: vec![game],
-        targets: Vec::new(),
-        rollouts: 1,
-        max_steps,
-        seed,
-        greedy,
-    };
-    let played = play_one(agent, game, z, &eval, seed)?;
+    let eval = how.eval(Vec::new(), 1)?;
+    let played = groot_core::eval::atari::play_one(&s.checkpoint.agent, game, z, &eval, how.seed)?;
     Ok(Shown {
         game,
         told,
@@ -719,39 +725,19 @@ fn play(
 }
 
 #[cfg(not(feature = "atari"))]
-#[allow(clippy::too_many_arguments)]
-fn play(
-    _: &Agent,
-    _: Game,
-    _: Option<Vec<f32>>,
-    _: String,
-    _: u64,
-    _: bool,
-    _: usize,
-    _: Option<GameRecord>,
-) -> anyhow::Result<Shown> {
+fn play(_: &Source, _: How, _: Option<Vec<f32>>, _: String) -> anyhow::Result<Shown> {
     anyhow::bail!(disabled_reason())
 }
 
 #[cfg(feature = "atari")]
 fn evaluate(
     s: &Source,
-    game: Game,
+    how: How,
     rollouts: usize,
-    greedy: bool,
-    max_steps: usize,
     w: &Worker,
 ) -> anyhow::Result<Vec<ReturnColumn>> {
-    use groot_core::eval::atari::{ReturnEval, evaluate_returns};
-    let eval = ReturnEval {
-        roms: groot_core::env::atari::RomDir::resolve(None)?,
-        games: vec![game],
-        targets: vec![-1.0, 0.0, 1.0],
-        rollouts,
-        max_steps,
-        seed: 0,
-        greedy,
-    };
+    use groot_core::eval::atari::evaluate_returns;
+    let eval = how.eval(vec![-1.0, 0.0, 1.0], rollouts)?;
     w.stage("rollouts", 4 * rollouts);
     let agent = &s.checkpoint.agent;
     [ReturnInstruction::Return, ReturnInstruction::None]
@@ -767,14 +753,7 @@ fn evaluate(
 }
 
 #[cfg(not(feature = "atari"))]
-fn evaluate(
-    _: &Source,
-    _: Game,
-    _: usize,
-    _: bool,
-    _: usize,
-    _: &Worker,
-) -> anyhow::Result<Vec<ReturnColumn>> {
+fn evaluate(_: &Source, _: How, _: usize, _: &Worker) -> anyhow::Result<Vec<ReturnColumn>> {
     anyhow::bail!(disabled_reason())
 }
 
