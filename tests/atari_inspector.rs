@@ -127,6 +127,13 @@ fn the_slider_s_return_instructs_a_rollout_that_steps_frame_by_frame() {
     headless::settle(&mut h).unwrap();
     let shown = h.state().returns.shown().unwrap();
     assert_eq!(shown.told, "no instruction (the prior)");
+    // A tabletop dataset opened beside it changes nothing here.
+    h.state_mut()
+        .open_path(groot::inspector::demo_paths()[1].clone());
+    headless::settle(&mut h).unwrap();
+    assert!(h.state().shared.data.is_some());
+    let shown = h.state().returns.shown().expect("the rollout stays");
+    assert_eq!(shown.told, "no instruction (the prior)");
 }
 
 #[test]
@@ -193,17 +200,25 @@ fn the_return_panel_renders_an_atari_run_with_its_frame() {
         .len();
     assert_eq!(panel.cursor(), 40.min(steps));
     let observation = panel.shown().unwrap().played.observations[panel.cursor()].clone();
+    let rect = panel.frame_rect().expect("the frame is drawn");
+    assert_eq!(rect.size(), egui::vec2(336.0, 336.0), "84 x 84 drawn 4x");
     let image = h.render().unwrap();
     assert_eq!(image.dimensions(), (1440, 900));
-    // The frame is drawn 4x: the observation's own grays fill a 336-pixel square.
-    let grays: std::collections::BTreeSet<u8> = observation.iter().copied().collect();
-    let drawn = image
-        .pixels()
-        .filter(|p| p[0] == p[1] && p[1] == p[2] && grays.contains(&p[0]))
-        .count();
+    // The centre of each 4 x 4 block is the observation's pixel, within texture filtering.
+    let (left, top) = (rect.min.x as u32, rect.min.y as u32);
+    let mut off = 0;
+    for y in 0..84 {
+        for x in 0..84 {
+            let p = image.get_pixel(left + 4 * x + 2, top + 4 * y + 2);
+            let want = observation[(y * 84 + x) as usize];
+            if (0..3).any(|c| p[c].abs_diff(want) > 2) {
+                off += 1;
+            }
+        }
+    }
     assert!(
-        drawn >= 336 * 336 / 2,
-        "{drawn} pixels of the frame's grays"
+        off <= 84 * 84 / 100,
+        "{off} of 7,056 pixels differ from the observation"
     );
     if let Some(dir) = std::env::var_os("GROOT_SCREENSHOT_DIR") {
         image

@@ -119,6 +119,11 @@ fn eval_times(args: EvalBenchArgs) -> anyhow::Result<()> {
         "--episodes and --rounds must be at least 1"
     );
     let run = args.ckpt.clone().unwrap_or_else(|| demo_paths()[0].clone());
+    anyhow::ensure!(
+        !groot_core::train::atari::is_atari_run(&run),
+        "--ckpt: {} is an Atari run; this times tabletop evaluation",
+        run.display()
+    );
     let agent = Agent::load(&run).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
     let size = agent.config().image_size as u32;
     let tabletop = TabletopConfig {

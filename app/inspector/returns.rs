@@ -126,7 +126,8 @@ pub struct ReturnsPanel {
     pub target: f32,
     /// Tell the agent nothing (the prior of the first observation) instead of the target.
     pub no_instruction: bool,
-    /// Environment seed of the next rollout.
+    /// Environment seed of the next rollout; an evaluation's seed (`groot eval --seed`),
+    /// whose k-th rollout is played from `rollout_seed(seed, k)`.
     pub seed: u64,
     /// Act on the most probable action instead of sampling.
     pub greedy: bool,
@@ -150,6 +151,14 @@ pub struct ReturnsPanel {
     eval_job: Option<Job<Vec<ReturnColumn>>>,
     error: Option<String>,
     repaint: Option<egui::Context>,
+    /// The run and dataset the panel was last refreshed on (`opened`: refreshed at all).
+    opened: bool,
+    run: Option<Arc<Checkpoint>>,
+    data: Option<Arc<AtariDataset>>,
+    /// Where the slider's target lands on the map, for the target it was computed at.
+    target_at: Option<(f32, [f32; 2])>,
+    /// Where the rollout's frame was drawn in the last frame (screen points).
+    frame_rect: Option<egui::Rect>,
 }
 
 impl Default for ReturnsPanel {
@@ -177,6 +186,11 @@ impl Default for ReturnsPanel {
             eval_job: None,
             error: None,
             repaint: None,
+            opened: false,
+            run: None,
+            data: None,
+            target_at: None,
+            frame_rect: None,
         }
     }
 }
@@ -212,9 +226,27 @@ impl ReturnsPanel {
         self.error.as_deref()
     }
 
+    /// Where the rollout's frame was drawn in the last frame (screen points).
+    pub fn frame_rect(&self) -> Option<egui::Rect> {
+        self.frame_rect
+    }
+
     /// The active checkpoint or the Atari dataset changed: map again.
     pub fn refresh(&mut self, shared: &Shared, repaint: Option<egui::Context>) {
         self.repaint = repaint;
+        let same = |a: Option<&Arc<Checkpoint>>, b: Option<&Arc<Checkpoint>>| match (a, b) {
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            (a, b) => a.is_none() && b.is_none(),
+        };
+        let same_data = match (&self.data, &shared.atari) {
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            (a, b) => a.is_none() && b.is_none(),
+        };
+        if self.opened && same_data && same(self.run.as_ref(), shared.atari_checkpoint()) {
+            return; // a tabletop run or dataset changed: nothing here depends on it
+        }
+        (self.opened, self.run) = (true, shared.atari_checkpoint().cloned());
+        self.data = shared.atari.clone();
         self.error = None;
         self.source = match source(shared) {
             Ok(s) => s,
@@ -226,9 +258,10 @@ impl ReturnsPanel {
         self.map = None;
         self.shown = None;
         self.results.clear();
-        if let Some(job) = self.map_job.take() {
-            job.cancel();
-        }
+        self.target_at = None;
+        self.map_job.take().inspect(Job::cancel);
+        self.play_job.take().inspect(Job::cancel);
+        self.eval_job.take().inspect(Job::cancel);
         let Some(s) = self.source.clone() else { return };
         self.game = self.game.min(s.games.len().saturating_sub(1));
         if let Some(data) = s.data.clone() {
@@ -288,8 +321,8 @@ impl ReturnsPanel {
         self.error = None;
         self.playing = false;
         self.play_job = Some(Job::spawn("rollout", self.repaint.clone(), move |w| {
-            w.stage("playing", 0);
-            play(&s, how, z, told)
+            w.stage("playing", how.max_steps);
+            play(&s, how, z, told, w)
         }));
     }
 
@@ -343,20 +376,24 @@ impl ReturnsPanel {
             ui.colored_label(ui.visuals().error_fg_color, e);
         }
         let Some(s) = self.source.clone() else {
-            ui.label(no_run_text(shared));
+            let text = no_run_text(shared);
+            if !text.is_empty() {
+                ui.label(text);
+            }
             return;
         };
         self.keyboard(ui);
         self.advance(ui);
         self.controls(ui, &s);
-        if let Some(job) = &self.map_job {
-            progress_ui(ui, job);
+        // progress_ui is true when its Cancel was clicked: the job is dropped.
+        if self.map_job.as_ref().is_some_and(|j| progress_ui(ui, j)) {
+            self.map_job = None;
         }
-        if let Some(job) = &self.play_job {
-            progress_ui(ui, job);
+        if self.play_job.as_ref().is_some_and(|j| progress_ui(ui, j)) {
+            self.play_job = None;
         }
-        if let Some(job) = &self.eval_job {
-            progress_ui(ui, job);
+        if self.eval_job.as_ref().is_some_and(|j| progress_ui(ui, j)) {
+            self.eval_job = None;
         }
         ui.separator();
         let side = ((ui.available_width() - 20.0) / 3.0).clamp(220.0, 420.0);
@@ -409,7 +446,8 @@ impl ReturnsPanel {
                 .on_hover_text("0: the cap of the run's data");
             let can_play = cfg!(feature = "atari") && self.play_job.is_none();
             if ui
-                .add_enabled(can_play, egui::Button::new("▶ Play"))
+                .add_enabled(can_play, egui::Button::new("New rollout"))
+                .on_hover_text("plays one episode in ALE told the target (or nothing)")
                 .on_disabled_hover_text(disabled_reason())
                 .clicked()
             {
@@ -421,7 +459,7 @@ impl ReturnsPanel {
     fn keyboard(&mut self, ui: &egui::Ui) {
         let (space, right, left) = super::stepper_keys(ui);
         if space {
-            self.playing = !self.playing;
+            self.toggle_play();
         }
         if right {
             self.playing = false;
@@ -430,6 +468,15 @@ impl ReturnsPanel {
         if left {
             self.playing = false;
             self.seek(self.cursor.saturating_sub(1));
+        }
+    }
+
+    /// Plays or pauses the frames; playing from the last frame starts again at the first.
+    fn toggle_play(&mut self) {
+        self.playing = !self.playing;
+        let len = self.shown.as_ref().map_or(0, Shown::observations);
+        if self.playing && self.cursor + 1 >= len {
+            self.cursor = 0;
         }
     }
 
@@ -478,10 +525,7 @@ impl ReturnsPanel {
             .map(|(g, r)| format!("{} {}", r.game.name(), SHAPE_NAMES[g % SHAPE_NAMES.len()]))
             .collect();
         ui.weak(format!("markers: {}", shapes.join(", ")));
-        let target = (!self.no_instruction).then(|| {
-            let z = s.checkpoint.agent.encode_return(self.target).mu;
-            m.place(&z)
-        });
+        let target = (!self.no_instruction).then(|| self.target_on(&m, s));
         let games: Vec<Game> = s.games.iter().map(|g| g.game).collect();
         Plot::new("return map")
             .width(side)
@@ -518,7 +562,7 @@ impl ReturnsPanel {
                 if let Some(xy) = target {
                     plot.add(
                         Points::new("target", vec![[xy[0].into(), xy[1].into()]])
-                            .shape(MarkerShape::Cross)
+                            .shape(MarkerShape::Plus)
                             .color(Color32::from_rgb(230, 0, 120))
                             .radius(10.0),
                     );
@@ -526,11 +570,23 @@ impl ReturnsPanel {
             });
     }
 
+    /// Where e(z | target) lands on the map, computed once per target.
+    fn target_on(&mut self, m: &ReturnMap, s: &Source) -> [f32; 2] {
+        match self.target_at {
+            Some((r, xy)) if r == self.target => xy,
+            _ => {
+                let xy = m.place(&s.checkpoint.agent.encode_return(self.target).mu);
+                self.target_at = Some((self.target, xy));
+                xy
+            }
+        }
+    }
+
     fn rollout_view(&mut self, ui: &mut egui::Ui) {
         ui.label(egui::RichText::new("Rollout").strong());
         let Some(shown) = &self.shown else {
             ui.label(if cfg!(feature = "atari") {
-                "Set a target and press ▶ Play: the agent plays one episode in ALE (sticky actions off), told e(z | r)."
+                "Set a target and press New rollout: the agent plays one episode in ALE (sticky actions off), told e(z | r)."
             } else {
                 disabled_reason()
             });
@@ -549,14 +605,15 @@ impl ReturnsPanel {
                 p.actions.len(),
                 p.actions
                     .get(t)
-                    .map_or(String::new(), |a| format!(", action {a}"))
+                    .map_or(String::new(), |&a| format!(", then {}", action_name(a)))
             ));
             let key = (self.generation, t);
             let frame = &p.observations[t];
             let texture = self
                 .picture
                 .get(ui.ctx(), "atari frame", &key, || gray_image(frame));
-            ui.image((texture.id(), Vec2::splat(OBSERVATION_SIDE as f32 * ZOOM)));
+            let drawn = ui.image((texture.id(), Vec2::splat(OBSERVATION_SIDE as f32 * ZOOM)));
+            self.frame_rect = Some(drawn.rect);
         }
         ui.horizontal(|ui| {
             let play = if self.playing {
@@ -565,10 +622,7 @@ impl ReturnsPanel {
                 "▶ play"
             };
             if ui.button(play).on_hover_text("space").clicked() {
-                self.playing = !self.playing;
-                if self.playing && self.cursor + 1 >= len {
-                    self.cursor = 0;
-                }
+                self.toggle_play();
             }
             let mut at = t;
             let slider = egui::Slider::new(&mut at, 0..=len.saturating_sub(1)).text("step");
@@ -622,9 +676,11 @@ impl ReturnsPanel {
     }
 }
 
-/// What the panel tells a user when the active checkpoint is not an Atari run.
+/// What the panel tells a user when it has no run to work from.
 fn no_run_text(shared: &Shared) -> &'static str {
-    if shared.checkpoints.iter().any(|c| c.atari) {
+    if shared.atari_checkpoint().is_some() {
+        "" // the active run is an Atari one that could not be read: its error says why
+    } else if shared.checkpoints.iter().any(|c| c.atari) {
         "Pick an Atari run in the checkpoint menu above."
     } else {
         "Open an Atari run (trained with `groot train --config atari` on `groot gen atari` data) and its dataset: this panel maps its reference episodes by return and plays it at the return you ask for."
@@ -710,12 +766,22 @@ fn build_map(
 }
 
 #[cfg(feature = "atari")]
-fn play(s: &Source, how: How, z: Option<Vec<f32>>, told: String) -> anyhow::Result<Shown> {
+fn play(
+    s: &Source,
+    how: How,
+    z: Option<Vec<f32>>,
+    told: String,
+    w: &Worker,
+) -> anyhow::Result<Shown> {
     let game = how.game;
     let record = s.games.iter().find(|g| g.game == game);
     let record = record.ok_or_else(|| anyhow::anyhow!("no statistics for {}", game.name()))?;
     let eval = how.eval(Vec::new(), 1)?;
-    let played = groot_core::eval::atari::play_one(&s.checkpoint.agent, game, z, &eval, how.seed)?;
+    let agent = &s.checkpoint.agent;
+    let played = groot_core::eval::atari::play_one(agent, game, z, &eval, how.seed, || {
+        w.abort_if_cancelled();
+        w.tick();
+    })?;
     Ok(Shown {
         game,
         told,
@@ -725,7 +791,7 @@ fn play(s: &Source, how: How, z: Option<Vec<f32>>, told: String) -> anyhow::Resu
 }
 
 #[cfg(not(feature = "atari"))]
-fn play(_: &Source, _: How, _: Option<Vec<f32>>, _: String) -> anyhow::Result<Shown> {
+fn play(_: &Source, _: How, _: Option<Vec<f32>>, _: String, _: &Worker) -> anyhow::Result<Shown> {
     anyhow::bail!(disabled_reason())
 }
 
@@ -849,6 +915,14 @@ pub fn spearman_lines(columns: &[ReturnColumn]) -> Vec<String> {
         }
     }
     lines
+}
+
+/// An ALE action number by its name ("FIRE", "UPLEFT").
+fn action_name(action: i32) -> String {
+    let name = usize::try_from(action)
+        .ok()
+        .and_then(|a| groot_core::env::atari::ACTION_NAMES.get(a));
+    name.map_or(format!("action {action}"), |n| n.to_string())
 }
 
 fn level_colour(level: f64) -> Color32 {

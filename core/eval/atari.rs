@@ -116,7 +116,7 @@ pub fn evaluate_returns(
                     references: mine
                         .iter()
                         .filter_map(|&i| lanes[i].reference)
-                        .map(|r| references.as_ref().map_or(0.0, |refs| refs.level(r)))
+                        .map(|r| references.as_ref().map_or(0.0, |refs| refs.levels[r]))
                         .collect(),
                 }
             })
@@ -183,10 +183,6 @@ impl References {
             close[k % close.len()]
         }
     }
-
-    fn level(&self, i: usize) -> f64 {
-        self.levels[i]
-    }
 }
 
 /// One running rollout.
@@ -213,17 +209,17 @@ impl Lane {
 }
 
 /// What one step of a rollout did.
-pub struct Step<'a> {
+struct Step<'a> {
     /// The observation acted on (84 x 84 grayscale).
-    pub observation: &'a [u8],
+    observation: &'a [u8],
     /// The action taken, in ALE's numbers.
-    pub action: i32,
+    action: i32,
     /// Its reward.
-    pub reward: f32,
+    reward: f32,
     /// The observation after it.
-    pub next: &'a [u8],
+    next: &'a [u8],
     /// Whether the episode ended with it.
-    pub done: bool,
+    done: bool,
 }
 
 /// Plays one rollout per seed of `game` together (one batched policy forward per step),
@@ -321,13 +317,16 @@ fn play(
 }
 
 /// Plays one rollout of `game` from environment `seed`, acting on `z` (the prior of the
-/// first observation when None), as `evaluate_returns` plays each of its rollouts.
+/// first observation when None), as `evaluate_returns` plays each of its rollouts (the
+/// `index`-th of an evaluation is seeded [`rollout_seed`]`(eval.seed, index)`); `on_step`
+/// sees each step taken.
 pub fn play_one(
     agent: &Agent,
     game: Game,
     z: Option<Vec<f32>>,
     eval: &ReturnEval,
     seed: u64,
+    mut on_step: impl FnMut(),
 ) -> anyhow::Result<Played> {
     let mut played = Played::default();
     let z = |_: usize, first: &Frame| match &z {
@@ -336,6 +335,7 @@ pub fn play_one(
     };
     let mut last = Vec::new();
     let returns = play(agent, game, eval, &[seed], z, |_, step| {
+        on_step();
         played.observations.push(step.observation.to_vec());
         played.actions.push(step.action);
         played.rewards.push(step.reward);

@@ -237,32 +237,50 @@ fn one_rollout_replays_the_evaluation_and_records_every_step() {
     let run = trained_run();
     let agent = Agent::load(run).unwrap();
     let dataset = AtariDataset::open(dataset()).unwrap();
+    // Pong scores a point against a poor player within a few hundred steps: the returns
+    // compared are not the zero any unscored episode has.
     let eval = ReturnEval {
         roms: rom_dir(),
-        games: vec![Game::Breakout],
+        games: vec![Game::Pong],
         targets: vec![0.5],
-        rollouts: 1,
-        max_steps: 25,
+        rollouts: 3,
+        max_steps: 300,
         seed: 11,
         greedy: false,
     };
     let games = &dataset.manifest().games;
     let instruction = ReturnInstruction::Return;
     let evaluated = evaluate_returns(&agent, games, None, instruction, &eval, || {}).unwrap();
-    let z = Some(agent.encode_return(0.5).mu);
-    let seed = rollout_seed(eval.seed, 0);
-    let played = play_one(&agent, Game::Breakout, z, &eval, seed).unwrap();
-    assert_eq!(played.episode_return, evaluated[0].targets[0].returns[0]);
+    let z = agent.encode_return(0.5).mu;
+    let mut steps = 0;
+    let alone: Vec<_> = (0..3)
+        .map(|k| {
+            let seed = rollout_seed(eval.seed, k);
+            play_one(&agent, Game::Pong, Some(z.clone()), &eval, seed, || {
+                steps += 1
+            })
+            .unwrap()
+        })
+        .collect();
+    let returns: Vec<f64> = alone.iter().map(|p| p.episode_return).collect();
+    assert_eq!(
+        returns, evaluated[0].targets[0].returns,
+        "each rollout alone plays as it did in the evaluation's batch of three"
+    );
+    assert!(returns.iter().all(|&r| r != 0.0), "{returns:?}");
+    let played = &alone[0];
     let total: f64 = played.rewards.iter().map(|&r| r as f64).sum();
     assert_eq!(played.episode_return, total);
-    assert_eq!(played.actions.len(), 25, "the cap ends the episode");
+    assert_eq!(steps, alone.iter().map(|p| p.actions.len()).sum::<usize>());
+    assert_eq!(played.actions.len(), 300, "the cap ends the episode");
     assert_eq!(played.observations.len(), played.actions.len() + 1);
     assert!(played.observations.iter().all(|o| o.len() == FRAME_BYTES));
-    let allowed = &dataset.manifest().game(Game::Breakout).unwrap().actions;
+    let allowed = &dataset.manifest().game(Game::Pong).unwrap().actions;
     assert!(played.actions.iter().all(|a| allowed.contains(a)));
+    let seed = rollout_seed(eval.seed, 0);
     let (none, again) = (
-        play_one(&agent, Game::Breakout, None, &eval, seed).unwrap(),
-        play_one(&agent, Game::Breakout, None, &eval, seed).unwrap(),
+        play_one(&agent, Game::Pong, None, &eval, seed, || {}).unwrap(),
+        play_one(&agent, Game::Pong, None, &eval, seed, || {}).unwrap(),
     );
     assert_eq!(
         none.actions, again.actions,

@@ -321,10 +321,15 @@ fn prepare_run(opts: &TrainOptions) -> anyhow::Result<Run> {
         );
     }
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
-    // An Atari run's labels are returns: no sentence reaches its text embedding.
-    let tokenizer = match is_atari(&opts.data) {
-        true => WordPieces::specials_only_json(),
-        false => WordPieces::BUNDLED.to_vec(),
+    // A run started from another's weights keeps its vocabulary; an Atari run's labels are
+    // returns, so no sentence reaches its text embedding.
+    let tokenizer = if let Some(init) = &opts.init {
+        let path = init.join(TOKENIZER_FILE);
+        std::fs::read(&path).with_context(|| format!("--init: cannot read {}", path.display()))?
+    } else if is_atari(&opts.data) {
+        WordPieces::specials_only_json()
+    } else {
+        WordPieces::BUNDLED.to_vec()
     };
     write_atomic(&out.join(TOKENIZER_FILE), &tokenizer)?;
     write_atomic(&out.join(CONFIG_FILE), config.to_toml().as_bytes())?;

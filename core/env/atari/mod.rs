@@ -29,3 +29,25 @@ pub const OBSERVATION_SIDE: u32 = 84;
 /// ALE's full action set: a game's minimal set is a subset of these numbers, so a model that
 /// acts in ALE's numbers plays every game with one head.
 pub const ALE_ACTIONS: usize = 18;
+
+/// ALE's names of its action numbers.
+pub const ACTION_NAMES: [&str; ALE_ACTIONS] = [
+    "NOOP",
+    "FIRE",
+    "UP",
+    "RIGHT",
+    "LEFT",
+    "DOWN",
+    "UPRIGHT",
+    "UPLEFT",
+    "DOWNRIGHT",
+    "DOWNLEFT",
+    "UPFIRE",
+    "RIGHTFIRE",
+    "LEFTFIRE",
+    "DOWNFIRE",
+    "UPRIGHTFIRE",
+    "UPLEFTFIRE",
+    "DOWNRIGHTFIRE",
+    "DOWNLEFTFIRE",
+];
