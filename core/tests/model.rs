@@ -1137,3 +1137,18 @@ fn the_parameter_estimate_bounds_the_built_model_closely() {
         "{err}"
     );
 }
+
+#[test]
+fn the_demo_s_second_stage_changes_only_the_schedule_of_cpu_toml() {
+    let cpu = Config::parse(include_str!("../../assets/configs/cpu.toml")).unwrap();
+    let next = Config::parse(include_str!("../../assets/configs/cpu_continue.toml")).unwrap();
+    assert_eq!(next.model, cpu.model);
+    let mut expected = cpu.train.clone();
+    (expected.lr, expected.lr_final) = (5e-4, 5e-5);
+    (expected.decay_steps, expected.beta_warmup) = (6000, 0);
+    assert_eq!(next.train, expected);
+    let demo =
+        Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/demo/run/config.toml"))
+            .unwrap();
+    assert_eq!(demo, next, "the bundled demo is that stage's run");
+}
