@@ -219,6 +219,19 @@ impl Profile {
         rows
     }
 
+    /// Each kind's share, largest first, with its `symbols` commonest symbols beneath it:
+    /// the table the bench commands print.
+    pub fn table(&self, symbols: usize) -> String {
+        let mut out = String::new();
+        for (kind, share) in self.rows() {
+            out += &format!("    {:<38} {:>5.1}%\n", kind, 100.0 * share);
+            for (symbol, share) in self.top_symbols(&kind, symbols) {
+                out += &format!("        {:>5.1}% {symbol}\n", 100.0 * share);
+            }
+        }
+        out
+    }
+
     /// The symbols that took the most samples of `kind`, with their share of all samples.
     pub fn top_symbols(&self, kind: &str, count: usize) -> Vec<(String, f64)> {
         let total = self.samples.max(1) as f64;

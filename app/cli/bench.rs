@@ -170,12 +170,7 @@ fn eval_times(args: EvalBenchArgs) -> anyhow::Result<()> {
         let mut profile = crate::profile::Profile::default();
         crate::profile::sample(&mut profile, once)??;
         println!("profile, CPU samples by kind:");
-        for (kind, share) in profile.rows() {
-            println!("    {:<38} {:>5.1}%", kind, 100.0 * share);
-            for (symbol, share) in profile.top_symbols(&kind, 3) {
-                println!("        {:>5.1}% {symbol}", 100.0 * share);
-            }
-        }
+        print!("{}", profile.table(3));
     }
     Ok(())
 }
@@ -244,12 +239,7 @@ fn policy_times(args: PolicyArgs) -> anyhow::Result<()> {
             "profile on one thread ({:.2} ms a step with the environment), CPU samples by kind:",
             ms(start.elapsed()) / steps
         );
-        for (kind, share) in profile.rows() {
-            println!("    {:<38} {:>5.1}%", kind, 100.0 * share);
-            for (symbol, share) in profile.top_symbols(&kind, 3) {
-                println!("        {:>5.1}% {symbol}", 100.0 * share);
-            }
-        }
+        print!("{}", profile.table(3));
     }
     Ok(())
 }

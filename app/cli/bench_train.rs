@@ -329,12 +329,7 @@ fn print_profiles(profiles: &[Profile], seconds: &[f64; 4], symbols: usize) {
             100.0 * s / total.max(1e-9),
             profile.samples
         );
-        for (kind, share) in profile.rows() {
-            println!("    {:<38} {:>5.1}%", kind, 100.0 * share);
-            for (symbol, share) in profile.top_symbols(&kind, symbols) {
-                println!("        {:>5.1}% {symbol}", 100.0 * share);
-            }
-        }
+        print!("{}", profile.table(symbols));
     }
     let mut overall = Profile::default();
     for p in profiles {

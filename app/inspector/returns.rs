@@ -736,25 +736,26 @@ fn build_map(
         w.abort_if_cancelled();
         w.tick();
     })?;
-    let points: Vec<ReturnPoint> = (0..refs.episodes.len())
-        .map(|k| ReturnPoint {
-            episode: refs.episodes[k],
-            game: refs.games[k],
-            level: refs.levels[k],
-            mu: refs.latents[k].clone(),
-        })
-        .collect();
     anyhow::ensure!(
-        points.len() >= 4,
+        refs.latents.len() >= 4,
         "{}: fewer than 4 episodes to map",
         data.dir().display()
     );
-    let mus: Vec<Vec<f32>> = points.iter().map(|p| p.mu.clone()).collect();
-    let (xy, perplexity, seconds) = map(&mus, 30.0, w)?;
-    let refs: Vec<&[f32]> = mus.iter().map(Vec::as_slice).collect();
+    let (xy, perplexity, seconds) = map(&refs.latents, 30.0, w)?;
+    let mus: Vec<&[f32]> = refs.latents.iter().map(Vec::as_slice).collect();
     let ladder = LADDER
         .iter()
-        .map(|&r| (r, place_among(&refs, &xy, &agent.encode_return(r).mu)))
+        .map(|&r| (r, place_among(&mus, &xy, &agent.encode_return(r).mu)))
+        .collect();
+    let ids = refs.episodes.iter().zip(&refs.games).zip(&refs.levels);
+    let points: Vec<ReturnPoint> = ids
+        .zip(refs.latents)
+        .map(|(((&episode, &game), &level), mu)| ReturnPoint {
+            episode,
+            game,
+            level,
+            mu,
+        })
         .collect();
     Ok(ReturnMap {
         points,

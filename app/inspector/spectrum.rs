@@ -172,7 +172,7 @@ impl SpectrumPanel {
     /// Draws the panel.
     pub fn show(&mut self, ui: &mut egui::Ui, shared: &Shared, actions: &mut Vec<Action>) {
         self.poll();
-        if shared.tabletop_checkpoints().len() != self.checkpoints.len() {
+        if shared.checkpoints.iter().filter(|c| !c.atari).count() != self.checkpoints.len() {
             self.refresh(shared, Some(ui.ctx().clone()));
         }
         ui.horizontal_wrapped(|ui| {

@@ -188,6 +188,8 @@ impl References {
 /// One running rollout.
 struct Lane {
     env: Atari,
+    /// The observation now, as ALE gives it (84 x 84).
+    raw: Vec<u8>,
     history: VecDeque<Vec<u8>>,
     episode_return: f64,
     rng: ChaCha8Rng,
@@ -251,14 +253,16 @@ fn play(
     for &seed in seeds {
         let mut env = Atari::new(config.clone());
         env.reset(seed, game)?;
+        let raw = env.observation().to_vec();
         let mut lane = Lane {
+            raw: Vec::new(),
             history: VecDeque::new(),
             episode_return: 0.0,
             rng: ChaCha8Rng::seed_from_u64(derive(eval.seed, STREAM_ACTIONS, seed)),
             env,
         };
-        let first = lane.env.observation().to_vec();
-        lane.observe(&first, &resizer);
+        lane.observe(&raw, &resizer);
+        lane.raw = raw;
         running.push(lane);
     }
     let zs = running
@@ -288,7 +292,6 @@ fn play(
                 .iter()
                 .position(|&a| a == number)
                 .expect("an allowed action");
-            let before = lane.env.observation().to_vec();
             let transition = lane.env.step(&index);
             let (reward, done) = (transition.outcome.reward, transition.outcome.done);
             lane.episode_return += reward as f64;
@@ -296,7 +299,7 @@ fn play(
             record(
                 i,
                 Step {
-                    observation: &before,
+                    observation: &lane.raw,
                     action: number as i32,
                     reward,
                     next: &observation,
@@ -304,6 +307,7 @@ fn play(
                 },
             );
             lane.observe(&observation, &resizer);
+            lane.raw = observation;
             if done {
                 returns[i] = lane.episode_return;
             } else {
