@@ -29,9 +29,15 @@ const KINDS: &[(&str, &[&str])] = &[
     ),
     (
         "global-norm clip",
-        &["clip_global_norm", "SumSquares", "optim::Scale"],
+        &[
+            "clip_global_norm",
+            "SumSquares",
+            "optim::Scale",
+            "sum_squares",
+            "TakeGrads",
+        ],
     ),
-    ("AdamW", &["burn_optim", "AdaptiveMomentumW"]),
+    ("AdamW", &["burn_optim", "AdaptiveMomentumW", "adamw::"]),
     (
         "reshape / permute / copy",
         &[

@@ -210,8 +210,9 @@ fn an_exported_half_precision_run_loads_and_a_slice_keeps_labels() {
         ),
     )
     .unwrap();
+    assert!(run.join("checkpoint/optimizer.safetensors").is_file());
     ok(groot(&["export", p(&run), "--out", p(&half), "--half"]));
-    assert!(!half.join("checkpoint/optimizer.bpk").exists());
+    assert!(!half.join("checkpoint/optimizer.safetensors").exists());
     let exported = std::fs::read_to_string(half.join("metrics.jsonl")).unwrap();
     assert_eq!(
         exported.lines().count(),

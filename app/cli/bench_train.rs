@@ -13,8 +13,7 @@ use clap::Args;
 use groot_core::data::Dataset;
 use groot_core::data::generate::{GenConfig, generate};
 use groot_core::model::{Config, Groot, WordPieces};
-use groot_core::train::optim::{adamw, clip_global_norm};
-use groot_core::train::{Corpus, Demonstrations, terms};
+use groot_core::train::{AdamW, Corpus, Demonstrations, terms};
 
 use crate::profile::{Profile, sample};
 
@@ -176,7 +175,7 @@ struct Bench {
     config: Config,
     corpus: Corpus,
     model: Option<Groot>,
-    optimizer: burn::optim::ModuleOptimizer,
+    optimizer: AdamW,
     device: Device,
     step: usize,
     /// Wall seconds spent in each phase while profiling.
@@ -221,7 +220,7 @@ impl Bench {
         let device = Device::flex().autodiff();
         device.seed(config.train.seed);
         let model = Groot::init(&config.model, vocab, &device);
-        let optimizer = adamw(&config.train);
+        let optimizer = AdamW::new(&config.train);
         Self {
             config,
             corpus,
@@ -277,13 +276,10 @@ impl Bench {
         })??;
         let model = self.model.take().expect("a model between steps");
         let out = timer.phase(1, || terms(&model, &batch, t.objective, &t, self.step))?;
-        let mut grads = timer.phase(2, || {
+        let grads = timer.phase(2, || {
             GradientsParams::from_grads(out.loss.backward(), &model)
         })?;
-        let next = timer.phase(3, || {
-            clip_global_norm(&model, &mut grads, t.clip_norm);
-            self.optimizer.step(t.lr, model, grads)
-        })?;
+        let (next, _) = timer.phase(3, || self.optimizer.step(t.lr, model, grads, t.clip_norm))?;
         self.model = Some(next);
         self.step += 1;
         if timer.profiles.is_some() {

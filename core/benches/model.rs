@@ -11,7 +11,7 @@ use groot_core::data::Dataset;
 use groot_core::data::generate::{GenConfig, generate};
 use groot_core::env::Frame;
 use groot_core::model::{Agent, Config, Groot, Memory, WordPieces};
-use groot_core::train::optim::{adamw, clip_global_norm};
+use groot_core::train::AdamW;
 use groot_core::train::{Corpus, Demonstrations, terms};
 
 fn cpu_config() -> Config {
@@ -43,7 +43,7 @@ fn training(c: &mut Criterion) {
         WordPieces::load_bundled().vocab_size(),
         &device,
     );
-    let mut optimizer = adamw(&config.train);
+    let mut optimizer = AdamW::new(&config.train);
     let t = &config.train;
     let mut step = 0;
     let mut group = c.benchmark_group("train_step");
@@ -66,9 +66,8 @@ fn training(c: &mut Criterion) {
             step += 1;
             let batch = corpus.batch(segments, labeled, &eps, t.segment, &config.model, &device);
             let out = terms(&model, &batch, t.objective, t, usize::MAX);
-            let mut grads = GradientsParams::from_grads(out.loss.backward(), &model);
-            clip_global_norm(&model, &mut grads, t.clip_norm);
-            model = optimizer.step(t.lr, model.clone(), grads);
+            let grads = GradientsParams::from_grads(out.loss.backward(), &model);
+            model = optimizer.step(t.lr, model.clone(), grads, t.clip_norm).0;
         })
     });
     group.finish();

@@ -3,7 +3,6 @@
 use burn::module::{Module, Param};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{Linear, LinearConfig, PaddingConfig2d};
-use burn::tensor::activation::relu;
 use burn::tensor::{Device, Distribution, Tensor};
 
 use super::block::Stack;
@@ -73,7 +72,7 @@ impl Backbone {
         // Frames arrive channels-last (H x W x 3), which is the layout conv2d_nhwc takes.
         let mut x = patches.reshape([frames, size, size, 3]);
         for conv in &self.conv {
-            x = relu(conv2d_nhwc(conv, x, conv.kernel_size[0] / 2));
+            x = conv2d_nhwc(conv, x, conv.kernel_size[0] / 2, true);
         }
         let [_, h, w, d] = x.dims();
         x.reshape([frames, h * w, d]) // raster order

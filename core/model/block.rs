@@ -1,11 +1,12 @@
 //! The pre-norm transformer block every transformer here is built from, and its MLP.
 
 use burn::module::Module;
-use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::nn::{LayerNorm, Linear, LinearConfig};
 use burn::tensor::activation::relu;
 use burn::tensor::{Bool, Device, Tensor};
 
 use super::attention::Attention;
+use super::norm::{layer_norm, layer_norm_config};
 
 /// Two linear layers with a ReLU between. ReLU, not GELU: burn's erf-based GELU costs more
 /// than the matmuls around it on the CPU (DESIGN §2).
@@ -45,9 +46,9 @@ impl Block {
     /// A block of width `d_model`.
     pub fn new(d_model: usize, heads: usize, mlp_ratio: usize, device: &Device) -> Self {
         Self {
-            norm_attn: LayerNormConfig::new(d_model).init(device),
+            norm_attn: layer_norm_config(d_model).init(device),
             attn: Attention::new(d_model, heads, device),
-            norm_mlp: LayerNormConfig::new(d_model).init(device),
+            norm_mlp: layer_norm_config(d_model).init(device),
             mlp: Mlp::new(d_model, d_model * mlp_ratio, d_model, device),
         }
     }
@@ -57,14 +58,14 @@ impl Block {
     /// # Shapes
     /// - x: `[batch, time, d_model]`; mask: `[batch, time, time]`, true = hidden
     pub fn forward(&self, x: Tensor<3>, mask: Option<Tensor<3, Bool>>) -> Tensor<3> {
-        let h = self.norm_attn.forward(x.clone());
+        let h = layer_norm(&self.norm_attn, x.clone());
         let x = x + self.attn.forward(h.clone(), h, mask);
         self.feed_forward(x)
     }
 
     /// The second half of the block, for callers that do their own attention.
     pub fn feed_forward(&self, x: Tensor<3>) -> Tensor<3> {
-        x.clone() + self.mlp.forward(self.norm_mlp.forward(x))
+        x.clone() + self.mlp.forward(layer_norm(&self.norm_mlp, x))
     }
 }
 
@@ -88,7 +89,7 @@ impl Stack {
             blocks: (0..layers)
                 .map(|_| Block::new(d_model, heads, mlp_ratio, device))
                 .collect(),
-            norm: LayerNormConfig::new(d_model).init(device),
+            norm: layer_norm_config(d_model).init(device),
         }
     }
 
@@ -97,7 +98,7 @@ impl Stack {
         for block in &self.blocks {
             x = block.forward(x, mask.clone());
         }
-        self.norm.forward(x)
+        layer_norm(&self.norm, x)
     }
 }
 

@@ -1,15 +1,14 @@
 //! Runs and checkpoints on disk (DESIGN §5).
 //!
 //! A run directory holds `config.toml`, `tokenizer.json`, `metrics.jsonl` and `checkpoint/`:
-//! `model.safetensors` (readable from Python), `optimizer.bpk` (burn's AdamW state, absent
-//! in exported checkpoints) and `state.json` (the step it was taken at). `checkpoint/` is
+//! `model.safetensors` (readable from Python), `optimizer.safetensors` (the AdamW state,
+//! absent in exported checkpoints) and `state.json` (the step it was taken at). `checkpoint/` is
 //! replaced as a whole: written under a hidden name, then renamed into place.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail, ensure};
 use burn::module::{Module, ModuleMapper, Param, ParamId};
-use burn::optim::ModuleOptimizer;
 use burn::store::{FloatCastAdapter, ModuleSnapshot, SafetensorsStore};
 use burn::tensor::{DType, Device, Tensor};
 use serde::{Deserialize, Serialize};
@@ -18,6 +17,7 @@ use super::Groot;
 use super::config::{Config, one_line};
 use super::text::{TOKENIZER_FILE, WordPieces};
 use crate::data::write::PendingDir;
+use crate::train::AdamW;
 use crate::train::validate::{HELD_OUT_FILE, VALIDATION_LOG};
 
 /// The run's config.
@@ -29,7 +29,9 @@ pub const CHECKPOINT_DIR: &str = "checkpoint";
 /// Weights inside a checkpoint.
 pub const WEIGHTS_FILE: &str = "model.safetensors";
 /// Optimiser state inside a checkpoint.
-pub const OPTIMIZER_FILE: &str = "optimizer.bpk";
+pub const OPTIMIZER_FILE: &str = "optimizer.safetensors";
+/// What burn's AdamW wrote before groot had its own (issue 10).
+const BURN_OPTIMIZER_FILE: &str = "optimizer.bpk";
 /// Step counter inside a checkpoint.
 pub const STATE_FILE: &str = "state.json";
 
@@ -131,21 +133,22 @@ impl Groot {
 }
 
 /// Loads a checkpoint's optimiser state into `optimizer`.
-pub fn load_optimizer(optimizer: ModuleOptimizer, ckpt: &Path) -> anyhow::Result<ModuleOptimizer> {
+pub fn load_optimizer(optimizer: &mut AdamW, ckpt: &Path) -> anyhow::Result<()> {
     let path = ckpt.join(OPTIMIZER_FILE);
+    if !path.is_file() && ckpt.join(BURN_OPTIMIZER_FILE).is_file() {
+        bail!(
+            "{}: burn's AdamW state, from before groot had its own optimiser; it cannot be resumed (start a new run with --init {})",
+            ckpt.join(BURN_OPTIMIZER_FILE).display(),
+            ckpt.parent().unwrap_or(ckpt).display()
+        );
+    }
     if !path.is_file() {
         bail!(
             "{}: missing optimiser state (an exported checkpoint cannot be resumed)",
             path.display()
         );
     }
-    optimizer.load(&path).map_err(|e| {
-        anyhow::anyhow!(
-            "{}: unreadable optimiser state: {}",
-            path.display(),
-            one_line(&e.to_string())
-        )
-    })
+    optimizer.load(&path)
 }
 
 /// Reads a checkpoint's `state.json`.
@@ -254,16 +257,13 @@ pub fn load_weights(mut model: Groot, path: &Path) -> anyhow::Result<Groot> {
 pub fn write_checkpoint(
     run: &Path,
     model: &Groot,
-    optimizer: Option<&ModuleOptimizer>,
+    optimizer: Option<&AdamW>,
     state: &TrainState,
 ) -> anyhow::Result<()> {
     let pending = PendingDir::create(&run.join(CHECKPOINT_DIR), true, STATE_FILE, "checkpoint")?;
     save_weights(model, &pending.path().join(WEIGHTS_FILE), false)?;
     if let Some(optimizer) = optimizer {
-        let path = pending.path().join(OPTIMIZER_FILE);
-        optimizer
-            .save(&path)
-            .map_err(|e| anyhow::anyhow!("{}: cannot write: {e}", path.display()))?;
+        optimizer.save(&pending.path().join(OPTIMIZER_FILE))?;
     }
     pending.write_file(STATE_FILE, serde_json::to_string_pretty(state)?.as_bytes())?;
     pending.commit()

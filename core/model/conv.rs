@@ -127,35 +127,44 @@ pub fn col2im(cols: &[f32], g: Geometry) -> Vec<f32> {
     x
 }
 
+/// A convolution's kernel side, stride and padding, and whether a ReLU follows it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Stride {
+    pub kernel: usize,
+    pub stride: usize,
+    pub padding: usize,
+    pub relu: bool,
+}
+
 /// The channels-last convolution as a burn backend extension.
 #[backend_extension(Autodiff, Flex)]
 pub trait ConvBackend: Backend {
     /// `x [frames, height, width, channels]`, `weight [k * k * channels, out]` (rows in
-    /// kernel-row, kernel-column, channel order), `bias [out]` -> `[frames, oh, ow, out]`.
+    /// kernel-row, kernel-column, channel order), `bias [out]` -> `[frames, oh, ow, out]`,
+    /// through a ReLU when `relu`.
     fn conv_nhwc(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
-        kernel: usize,
-        stride: usize,
-        padding: usize,
+        conv: Stride,
     ) -> FloatTensor<Self>;
 }
 
-fn geometry(x: &FloatTensor<Flex>, kernel: usize, stride: usize, padding: usize) -> Geometry {
+fn geometry(x: &FloatTensor<Flex>, conv: Stride) -> Geometry {
     let shape = x.layout().shape();
     Geometry {
         frames: shape[0],
         height: shape[1],
         width: shape[2],
         channels: shape[3],
-        kernel,
-        stride,
-        padding,
+        kernel: conv.kernel,
+        stride: conv.stride,
+        padding: conv.padding,
     }
 }
 
-fn contiguous_f32(x: &FloatTensor<Flex>) -> &[f32] {
+/// The values of a contiguous Flex tensor.
+pub(crate) fn contiguous_f32(x: &FloatTensor<Flex>) -> &[f32] {
     let (start, end) = x
         .layout()
         .contiguous_offsets()
@@ -163,7 +172,8 @@ fn contiguous_f32(x: &FloatTensor<Flex>) -> &[f32] {
     &x.storage::<f32>()[start..end]
 }
 
-fn flex_tensor(values: Vec<f32>, shape: Vec<usize>) -> FloatTensor<Flex> {
+/// A Flex tensor of `values` shaped `shape`.
+pub(crate) fn flex_tensor(values: Vec<f32>, shape: Vec<usize>) -> FloatTensor<Flex> {
     Flex::float_from_data(TensorData::new(values, shape), &Default::default())
 }
 
@@ -174,17 +184,74 @@ fn columns(x: &FloatTensor<Flex>, g: Geometry) -> FloatTensor<Flex> {
     flex_tensor(cols, vec![g.frames * g.pixels(), g.row()])
 }
 
-/// `cols @ weight + bias`, shaped `[frames, oh, ow, out]`.
+/// Output rows per parallel task of the bias, ReLU and column-sum passes. Fixed, so that
+/// the column sums add in the same order whatever the threads.
+const ROWS: usize = 1024;
+
+/// `cols @ weight + bias`, through a ReLU when `relu`, shaped `[frames, oh, ow, out]`: the
+/// bias and the ReLU are one parallel pass over the matmul's output.
 fn from_columns(
     cols: FloatTensor<Flex>,
     weight: FloatTensor<Flex>,
     bias: FloatTensor<Flex>,
     g: Geometry,
+    relu: bool,
 ) -> FloatTensor<Flex> {
     let out = weight.layout().shape()[1];
-    let y = Flex::float_matmul(cols, weight);
-    let y = Flex::float_add(y, Flex::float_reshape(bias, [1, out].into()));
+    let mut y = Flex::float_matmul(cols, weight).to_contiguous();
+    let bias = bias.to_contiguous();
+    let b = contiguous_f32(&bias);
+    y.storage_mut::<f32>()
+        .par_chunks_mut(ROWS * out)
+        .for_each(|rows| {
+            for row in rows.chunks_exact_mut(out) {
+                for (v, b) in row.iter_mut().zip(b) {
+                    *v = if relu { (*v + b).max(0.0) } else { *v + b };
+                }
+            }
+        });
     Flex::float_reshape(y, [g.frames, g.out_height(), g.out_width(), out].into())
+}
+
+/// The gradient before the ReLU (zero where its output `y` is zero) when there is one,
+/// `[rows, out]`, and its column sums (the bias's gradient), in one parallel pass.
+fn masked_grad(
+    grad: FloatTensor<Flex>,
+    y: Option<&FloatTensor<Flex>>,
+    out: usize,
+) -> (FloatTensor<Flex>, Vec<f32>) {
+    let mut grad = grad.to_contiguous();
+    let y = y.map(|y| y.to_contiguous());
+    let y = y.as_ref().map(contiguous_f32);
+    let sums: Vec<Vec<f32>> = grad
+        .storage_mut::<f32>()
+        .par_chunks_mut(ROWS * out)
+        .enumerate()
+        .map(|(i, rows)| {
+            let mut sum = vec![0.0f32; out];
+            let kept = y.map(|y| &y[i * ROWS * out..][..rows.len()]);
+            for (r, row) in rows.chunks_exact_mut(out).enumerate() {
+                if let Some(kept) = kept {
+                    for (v, y) in row.iter_mut().zip(&kept[r * out..]) {
+                        if *y <= 0.0 {
+                            *v = 0.0;
+                        }
+                    }
+                }
+                for (s, v) in sum.iter_mut().zip(row.iter()) {
+                    *s += v;
+                }
+            }
+            sum
+        })
+        .collect();
+    let mut total = vec![0.0f32; out];
+    for part in &sums {
+        for (t, s) in total.iter_mut().zip(part) {
+            *t += s;
+        }
+    }
+    (grad, total)
 }
 
 impl ConvBackend for Flex {
@@ -192,12 +259,10 @@ impl ConvBackend for Flex {
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
-        kernel: usize,
-        stride: usize,
-        padding: usize,
+        conv: Stride,
     ) -> FloatTensor<Self> {
-        let g = geometry(&x, kernel, stride, padding);
-        from_columns(columns(&x, g), weight, bias, g)
+        let g = geometry(&x, conv);
+        from_columns(columns(&x, g), weight, bias, g, conv.relu)
     }
 }
 
@@ -206,8 +271,13 @@ impl ConvBackend for Flex {
 struct ConvNhwcBackward;
 
 impl Backward<Flex, 3> for ConvNhwcBackward {
-    /// The im2col matrix, the weight and the geometry.
-    type State = (FloatTensor<Flex>, FloatTensor<Flex>, Geometry);
+    /// The im2col matrix, the weight, the geometry, and the output when a ReLU made it.
+    type State = (
+        FloatTensor<Flex>,
+        FloatTensor<Flex>,
+        Geometry,
+        Option<FloatTensor<Flex>>,
+    );
 
     fn backward(
         self,
@@ -217,16 +287,16 @@ impl Backward<Flex, 3> for ConvNhwcBackward {
     ) {
         let [node_x, node_weight, node_bias] = ops.parents;
         let grad = grads.consume::<Flex>(&ops.node);
-        let (cols, weight, g) = ops.state;
+        let (cols, weight, g, relu_out) = ops.state;
         let out = weight.layout().shape()[1];
+        let (grad, d_bias) = masked_grad(grad, relu_out.as_ref(), out);
         let grad = Flex::float_reshape(grad, [g.frames * g.pixels(), out].into());
         if let Some(node) = node_weight {
             let d_weight = Flex::float_matmul(Flex::float_transpose(cols), grad.clone());
             grads.register::<Flex>(node.id, d_weight);
         }
         if let Some(node) = node_bias {
-            let d_bias = Flex::float_sum_dim(grad.clone(), 0);
-            grads.register::<Flex>(node.id, Flex::float_reshape(d_bias, [out].into()));
+            grads.register::<Flex>(node.id, flex_tensor(d_bias, vec![out]));
         }
         if let Some(node) = node_x {
             let d_cols = Flex::float_matmul(grad, Flex::float_transpose(weight)).to_contiguous();
@@ -242,9 +312,7 @@ impl<C: CheckpointStrategy> ConvBackend for Autodiff<Flex, C> {
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
-        kernel: usize,
-        stride: usize,
-        padding: usize,
+        conv: Stride,
     ) -> FloatTensor<Self> {
         let prepared = ConvNhwcBackward
             .prepare::<C>([x.node(), weight.node(), bias.node()])
@@ -252,19 +320,18 @@ impl<C: CheckpointStrategy> ConvBackend for Autodiff<Flex, C> {
             .stateful();
         match prepared {
             OpsKind::Tracked(prep) => {
-                let g = geometry(x.primitive(), kernel, stride, padding);
+                let g = geometry(x.primitive(), conv);
                 let cols = columns(x.primitive(), g);
-                let w = weight.primitive().clone();
-                let y = from_columns(cols.clone(), w.clone(), bias.primitive().clone(), g);
-                prep.finish((cols, w, g), y)
+                let (w, b) = (weight.primitive().clone(), bias.primitive().clone());
+                let y = from_columns(cols.clone(), w.clone(), b, g, conv.relu);
+                let relu_out = conv.relu.then(|| y.clone());
+                prep.finish((cols, w, g, relu_out), y)
             }
             OpsKind::UnTracked(prep) => prep.finish(Flex::conv_nhwc(
                 x.into_primitive(),
                 weight.into_primitive(),
                 bias.into_primitive(),
-                kernel,
-                stride,
-                padding,
+                conv,
             )),
         }
     }
@@ -274,7 +341,7 @@ thread_local! {
     static PLAIN_BURN: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
-/// Runs `work` with burn's own conv2d in place of the extension on this thread: the plain
+/// Runs `work` with burn's own conv2d and layer norm in place of the extensions on this thread: the plain
 /// burn version of the model, which the exactness tests compare the optimised one with.
 pub fn with_plain_burn<T>(work: impl FnOnce() -> T) -> T {
     let before = PLAIN_BURN.replace(true);
@@ -284,14 +351,15 @@ pub fn with_plain_burn<T>(work: impl FnOnce() -> T) -> T {
 }
 
 /// Whether the tensor extension runs on `device` (Flex, with or without autodiff).
-fn on_flex(device: &Device) -> bool {
+pub(crate) fn on_flex(device: &Device) -> bool {
     !PLAIN_BURN.get() && device.clone().without_autodiff() == Device::flex()
 }
 
 /// `conv` applied to channels-last frames `[frames, height, width, channels]`, giving
-/// `[frames, oh, ow, out]`: through [`ConvBackend::conv_nhwc`] on Flex, through burn's conv2d
-/// elsewhere. The kernel must be square with equal strides and symmetric explicit padding.
-pub fn conv2d_nhwc(conv: &Conv2d, x: Tensor<4>, padding: usize) -> Tensor<4> {
+/// `[frames, oh, ow, out]`, through a ReLU when `relu`: through [`ConvBackend::conv_nhwc`] on
+/// Flex, through burn's conv2d (and relu) elsewhere. The kernel must be square with equal
+/// strides and symmetric explicit padding.
+pub fn conv2d_nhwc(conv: &Conv2d, x: Tensor<4>, padding: usize, relu: bool) -> Tensor<4> {
     let [out, channels, kh, kw] = conv.weight.dims();
     assert!(
         kh == kw && conv.stride[0] == conv.stride[1] && conv.groups == 1,
@@ -302,8 +370,12 @@ pub fn conv2d_nhwc(conv: &Conv2d, x: Tensor<4>, padding: usize) -> Tensor<4> {
         None => Tensor::zeros([out], &x.device()),
     };
     if !on_flex(&x.device()) {
-        let y = conv.forward(x.permute([0, 3, 1, 2]));
-        return y.permute([0, 2, 3, 1]);
+        let y = conv.forward(x.permute([0, 3, 1, 2])).permute([0, 2, 3, 1]);
+        return if relu {
+            burn::tensor::activation::relu(y)
+        } else {
+            y
+        };
     }
     // [out, channels, kh, kw] -> [kh, kw, channels, out] -> rows of the im2col matrix.
     let weight = conv
@@ -315,21 +387,24 @@ pub fn conv2d_nhwc(conv: &Conv2d, x: Tensor<4>, padding: usize) -> Tensor<4> {
         x.into_dispatch(),
         weight.into_dispatch(),
         bias.into_dispatch(),
-        kh,
-        conv.stride[0],
-        padding,
+        Stride {
+            kernel: kh,
+            stride: conv.stride[0],
+            padding,
+            relu,
+        },
     ))
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use burn::nn::PaddingConfig2d;
     use burn::nn::conv::Conv2dConfig;
     use burn::tensor::Distribution;
 
     /// The largest |a - b| relative to the largest |b|.
-    fn relative_error(a: Tensor<4>, b: Tensor<4>) -> f32 {
+    pub(crate) fn relative_error<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> f32 {
         let (a, b) = (
             a.try_into_vec_as::<f32>().unwrap(),
             b.try_into_vec_as::<f32>().unwrap(),
@@ -342,35 +417,43 @@ mod tests {
         worst / scale
     }
 
-    /// Forward and every gradient against burn's conv2d, for the stem's three shapes and one
-    /// with stride 1 and a kernel wider than the padding allows.
+    /// Forward and every gradient against burn's conv2d (and relu), for the stem's three
+    /// shapes and one with stride 1 and a kernel wider than the padding allows; with 70
+    /// frames the bias, ReLU and column-sum passes split into several tasks.
     #[test]
     fn conv_nhwc_matches_burns_conv2d_forward_and_backward() {
         let device = Device::flex().autodiff();
-        for (c, out, k, s, p, side) in [
+        let shapes = [
             (3, 16, 5, 2, 2, 16),
             (16, 32, 3, 2, 1, 8),
             (32, 128, 3, 2, 1, 4),
             (4, 5, 3, 1, 0, 7),
-        ] {
+        ];
+        for ((c, out, k, s, p, side), relu) in shapes
+            .into_iter()
+            .flat_map(|shape| [(shape, false), (shape, true)])
+        {
             let conv = Conv2dConfig::new([c, out], [k, k])
                 .with_stride([s, s])
                 .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
                 .init(&device);
             let x =
-                Tensor::<4>::random([3, side, side, c], Distribution::Normal(0.0, 1.0), &device)
+                Tensor::<4>::random([70, side, side, c], Distribution::Normal(0.0, 1.0), &device)
                     .require_grad();
-            let reference = conv
+            let mut reference = conv
                 .forward(x.clone().permute([0, 3, 1, 2]))
                 .permute([0, 2, 3, 1]);
-            let ours = conv2d_nhwc(&conv, x.clone(), p);
+            if relu {
+                reference = burn::tensor::activation::relu(reference);
+            }
+            let ours = conv2d_nhwc(&conv, x.clone(), p, relu);
             assert_eq!(ours.dims(), reference.dims());
             // A loss that weighs every output differently, so each gradient is exercised.
             let weights = Tensor::<4>::random(ours.dims(), Distribution::Normal(0.0, 1.0), &device);
             let grads_ours = (ours.clone() * weights.clone()).sum().backward();
             let grads_ref = (reference.clone() * weights).sum().backward();
             let e = relative_error(ours.clone(), reference.clone());
-            assert!(e < 1e-5, "forward of {c}->{out} k{k}: {e}");
+            assert!(e < 1e-5, "forward of {c}->{out} k{k} relu {relu}: {e}");
             let pairs = [
                 (x.grad(&grads_ours).unwrap(), x.grad(&grads_ref).unwrap()),
                 (
@@ -380,7 +463,7 @@ mod tests {
             ];
             for (i, (a, b)) in pairs.into_iter().enumerate() {
                 let e = relative_error(a, b);
-                assert!(e < 1e-4, "gradient {i} of {c}->{out} k{k}: {e}");
+                assert!(e < 1e-4, "gradient {i} of {c}->{out} k{k} relu {relu}: {e}");
             }
             let bias = conv.bias.as_ref().unwrap();
             let (a, b) = (
@@ -388,7 +471,10 @@ mod tests {
                 bias.grad(&grads_ref).unwrap(),
             );
             let e = relative_error(a.reshape([1, 1, 1, out]), b.reshape([1, 1, 1, out]));
-            assert!(e < 1e-4, "bias gradient of {c}->{out} k{k}: {e}");
+            assert!(
+                e < 1e-4,
+                "bias gradient of {c}->{out} k{k} relu {relu}: {e}"
+            );
         }
     }
 

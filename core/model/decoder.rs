@@ -5,13 +5,14 @@
 //! each step sees only its own observation (no history to copy the last action from).
 
 use burn::module::{Module, Param};
-use burn::nn::{LayerNorm, LayerNormConfig};
+use burn::nn::LayerNorm;
 use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
 
 use super::attention::KeyValue;
 use super::backbone::learned;
 use super::block::Block;
 use super::config::ModelConfig;
+use super::norm::{layer_norm, layer_norm_config};
 
 /// One decoder layer: a block and its relative-position bias `[heads, memory + 1]`.
 #[derive(Module, Debug)]
@@ -84,7 +85,7 @@ impl Decoder {
         };
         Self {
             layers: (0..config.decoder_layers).map(|_| layer()).collect(),
-            norm: LayerNormConfig::new(d).init(device),
+            norm: layer_norm_config(d).init(device),
             memory: config.memory,
         }
     }
@@ -105,11 +106,11 @@ impl Decoder {
     /// is exactly `W_o W_v h` (see `Attention::attend_self`): no scores, bias or mask.
     fn forward_own_step(&self, mut x: Tensor<3>) -> Tensor<3> {
         for layer in &self.layers {
-            let h = layer.block.norm_attn.forward(x.clone());
+            let h = layer_norm(&layer.block.norm_attn, x.clone());
             x = x + layer.block.attn.attend_self(h);
             x = layer.block.feed_forward(x);
         }
-        self.norm.forward(x)
+        layer_norm(&self.norm, x)
     }
 
     fn forward_with_memory(&self, mut x: Tensor<3>, memory: &Memory) -> (Tensor<3>, Memory) {
@@ -118,7 +119,7 @@ impl Decoder {
         let (distance, mask) = self.window(past, chunk, batch, &x.device());
         let mut next = Memory::default();
         for (l, layer) in self.layers.iter().enumerate() {
-            let h = layer.block.norm_attn.forward(x.clone());
+            let h = layer_norm(&layer.block.norm_attn, x.clone());
             let fresh = layer.block.attn.key_value(h.clone());
             let kv = match memory.layers.get(l) {
                 Some(old) => KeyValue {
@@ -143,7 +144,7 @@ impl Decoder {
                 next.layers.push(self.keep_last(kv));
             }
         }
-        (self.norm.forward(x), next)
+        (layer_norm(&self.norm, x), next)
     }
 
     /// Clamped distances (flattened `[chunk, keys]`) and the mask `[batch, chunk, keys]`

@@ -2,11 +2,12 @@
 //! frame's patch tokens as keys and values pools the frame into one latent-fused token.
 
 use burn::module::Module;
-use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::nn::{LayerNorm, Linear, LinearConfig};
 use burn::tensor::{Device, Tensor};
 
 use super::attention::Attention;
 use super::config::ModelConfig;
+use super::norm::{layer_norm, layer_norm_config};
 
 /// x^z_t = XATTN(q = z; kv = x^o_t), with the query kept as a residual and, when the config
 /// asks for them, a linear readout of the whole patch grid added (see `spatial_readout`) and
@@ -65,13 +66,13 @@ impl PreFusion {
         let d = config.d_model;
         Self {
             query: LinearConfig::new(config.z_dim, d).init(device),
-            norm_kv: LayerNormConfig::new(d).init(device),
+            norm_kv: layer_norm_config(d).init(device),
             attn: Attention::new(d, config.heads, device),
             spatial: config
                 .spatial_readout
                 .then(|| LinearConfig::new(config.patches() * d, d).init(device)),
             film: config.film.then(|| Film::new(config.z_dim, d, device)),
-            norm: LayerNormConfig::new(d).init(device),
+            norm: layer_norm_config(d).init(device),
         }
     }
 
@@ -91,7 +92,7 @@ impl PreFusion {
             .expand([batch, time, d]);
         let q = q.reshape([frames, 1, d]);
         let [_, patches, _] = patch_tokens.dims();
-        let mut kv = self.norm_kv.forward(patch_tokens);
+        let mut kv = layer_norm(&self.norm_kv, patch_tokens);
         if let Some(film) = &self.film {
             kv = film.forward(z, kv);
         }
@@ -99,6 +100,6 @@ impl PreFusion {
         if let Some(spatial) = &self.spatial {
             x = x + spatial.forward(kv.reshape([frames, 1, patches * d]));
         }
-        self.norm.forward(x.reshape([batch, time, d]))
+        layer_norm(&self.norm, x.reshape([batch, time, d]))
     }
 }

@@ -14,6 +14,7 @@ pub mod decoder;
 pub mod encoder;
 pub mod fusion;
 pub mod gaussian;
+pub mod norm;
 pub mod text;
 
 use burn::module::Module;

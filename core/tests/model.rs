@@ -14,8 +14,8 @@ use groot_core::env::tabletop::TabletopConfig;
 use groot_core::model::checkpoint::{self, Run, TrainState, WEIGHTS_FILE};
 use groot_core::model::{Agent, Config, Gaussian, Groot, Memory, Objective, WordPieces};
 use groot_core::train::batch::moved_block;
-use groot_core::train::optim::{adamw, grad_norms};
-use groot_core::train::{Corpus, Segment, TrainOptions, terms, train};
+use groot_core::train::optim::grad_norms;
+use groot_core::train::{AdamW, Corpus, Segment, TrainOptions, terms, train};
 
 fn tiny() -> Config {
     Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/configs/tiny.toml"))
@@ -359,7 +359,7 @@ fn a_tiny_model_overfits_a_handful_of_segments() {
     let corpus = corpus(&config);
     let batch = batch(&config, &corpus, 2, &device);
     let steps: usize = batch.segments.iter().map(|s| s.len).sum();
-    let mut optimizer = adamw(&config.train);
+    let mut optimizer = AdamW::new(&config.train);
     let mut bc = f32::INFINITY;
     let first = values(terms(&model, &batch, Objective::Full, &config.train, 0).bc)
         .iter()
@@ -369,7 +369,7 @@ fn a_tiny_model_overfits_a_handful_of_segments() {
         let out = terms(&model, &batch, Objective::Full, &config.train, 0);
         bc = values(out.bc.clone()).iter().sum::<f32>() / steps as f32;
         let grads = GradientsParams::from_grads(out.loss.backward(), &model);
-        model = optimizer.step(1e-3, model, grads);
+        model = optimizer.step(1e-3, model, grads, f32::INFINITY).0;
     }
     assert!(
         first > 3.0,

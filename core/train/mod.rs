@@ -1,6 +1,7 @@
 //! Training GROOT-2: batches, the objectives, the optimiser, and the resumable loop that
 //! writes checkpoints and metrics.jsonl.
 
+pub mod adamw;
 pub mod atari;
 pub mod batch;
 pub mod objective;
@@ -8,6 +9,7 @@ pub mod optim;
 pub mod run;
 pub mod validate;
 
+pub use adamw::AdamW;
 pub use atari::AtariCorpus;
 pub use batch::{Batch, Corpus, Demonstrations, Segment};
 pub use objective::{Terms, r_ratio, terms};

@@ -1,23 +1,11 @@
-//! AdamW with the paper's weight decay, a linear warm-up, and a global gradient-norm clip.
-//! burn's own `GradientClippingConfig::Norm` clips each tensor separately; PyTorch's
-//! `clip_grad_norm_`, which the paper's code uses, clips the norm over all of them.
+//! The learning-rate and beta schedules, and per-parameter gradient norms. The optimiser,
+//! AdamW with the global gradient-norm clip, is `super::adamw`.
 
 use burn::module::{Module, ModuleVisitor, Param};
-use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::GradientsParams;
 use burn::tensor::Tensor;
 
 use crate::model::{Groot, TrainConfig};
-
-/// AdamW as configured (PyTorch's betas; weight decay and epsilon set explicitly, since
-/// burn's defaults differ).
-pub fn adamw(train: &TrainConfig) -> ModuleOptimizer {
-    AdamWConfig::new()
-        .with_beta_1(0.9)
-        .with_beta_2(0.999)
-        .with_epsilon(train.epsilon)
-        .with_weight_decay(train.weight_decay)
-        .init()
-}
 
 /// The share of beta1 and beta2 in force at `step` (0-based): linear from 0 to 1 over
 /// `beta_warmup` steps.
@@ -38,48 +26,6 @@ pub fn learning_rate(train: &TrainConfig, step: usize) -> f64 {
     let progress = ((step - train.warmup) as f64 / span).min(1.0);
     let cosine = 0.5 * (1.0 + (std::f64::consts::PI * progress).cos());
     train.lr_final + (train.lr - train.lr_final) * cosine
-}
-
-/// Scales all gradients together so that their global L2 norm is at most `max_norm`;
-/// returns the norm before clipping.
-pub fn clip_global_norm(model: &Groot, grads: &mut GradientsParams, max_norm: f32) -> f32 {
-    let mut squares = SumSquares { grads, total: 0.0 };
-    model.visit(&mut squares);
-    let norm = squares.total.sqrt() as f32;
-    if norm > max_norm {
-        let mut scale = Scale {
-            grads,
-            factor: max_norm / (norm + 1e-6),
-        };
-        model.visit(&mut scale);
-    }
-    norm
-}
-
-struct SumSquares<'a> {
-    grads: &'a GradientsParams,
-    total: f64,
-}
-
-impl ModuleVisitor for SumSquares<'_> {
-    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        if let Some(g) = self.grads.get::<D>(param.id) {
-            self.total += g.square().sum().into_scalar::<f32>() as f64;
-        }
-    }
-}
-
-struct Scale<'a> {
-    grads: &'a mut GradientsParams,
-    factor: f32,
-}
-
-impl ModuleVisitor for Scale<'_> {
-    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        if let Some(g) = self.grads.remove::<D>(param.id) {
-            self.grads.register(param.id, g.mul_scalar(self.factor));
-        }
-    }
 }
 
 /// The L2 norm of each parameter's gradient, by module path (`backbone.stack...weight`);

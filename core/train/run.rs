@@ -7,14 +7,15 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, bail, ensure};
-use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::optim::GradientsParams;
 use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
+use super::adamw::AdamW;
 use super::atari::AtariCorpus;
 use super::batch::{Corpus, Demonstrations};
 use super::objective::{Terms, r_ratio, terms};
-use super::optim::{adamw, clip_global_norm, learning_rate};
+use super::optim::learning_rate;
 use super::validate::{HeldOut, VALIDATION_LOG, Validation};
 use crate::data::atari::{AtariDataset, is_atari};
 use crate::data::dataset::Dataset;
@@ -98,12 +99,12 @@ pub fn train(
     device.seed(config.train.seed);
     config.model.check_size(run.tokenizer.vocab_size())?;
     let mut model = Groot::init(&config.model, run.tokenizer.vocab_size(), &device);
-    let mut optimizer = adamw(&config.train);
+    let mut optimizer = AdamW::new(&config.train);
     let mut state = TrainState::default();
     match (run.checkpoint(), &opts.init) {
         (Some(ckpt), _) => {
             model = load_weights(model, &ckpt.join(WEIGHTS_FILE))?;
-            optimizer = load_optimizer(optimizer, &ckpt)?;
+            load_optimizer(&mut optimizer, &ckpt)?;
             state = read_state(&ckpt)?;
         }
         (None, Some(init)) => model = init_from(model, init, &run.dir)?,
@@ -232,17 +233,9 @@ fn init_from(model: Groot, init: &Path, dir: &Path) -> anyhow::Result<Groot> {
     Ok(model)
 }
 
-fn update(
-    model: Groot,
-    optimizer: &mut ModuleOptimizer,
-    terms: &Terms,
-    lr: f64,
-    clip: f32,
-) -> (Groot, f32) {
-    let grads = terms.loss.backward();
-    let mut grads = GradientsParams::from_grads(grads, &model);
-    let norm = clip_global_norm(&model, &mut grads, clip);
-    (optimizer.step(lr, model, grads), norm)
+fn update(model: Groot, optimizer: &mut AdamW, terms: &Terms, lr: f64, clip: f32) -> (Groot, f32) {
+    let grads = GradientsParams::from_grads(terms.loss.backward(), &model);
+    optimizer.step(lr, model, grads, clip)
 }
 
 fn summarise(
