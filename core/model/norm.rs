@@ -73,28 +73,32 @@ pub fn layer_norm_backward(
         .zip(x.par_chunks(ROWS * d).zip(dy.par_chunks(ROWS * d)))
         .map(|(dx, (x, dy))| {
             let (mut d_gamma, mut d_beta) = (vec![0.0f32; d], vec![0.0f32; d]);
-            let mut g = vec![0.0f32; d];
+            let (mut xhat, mut g) = (vec![0.0f32; d], vec![0.0f32; d]);
             for ((dx, x), dy) in dx
                 .chunks_exact_mut(d)
                 .zip(x.chunks_exact(d))
                 .zip(dy.chunks_exact(d))
             {
-                let mean = x.iter().sum::<f32>() / d as f32;
-                let var = x.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d as f32;
-                let rstd = 1.0 / (var + epsilon).sqrt();
-                let (mut mean_g, mut mean_gx) = (0.0f32, 0.0f32);
-                for j in 0..d {
-                    let xhat = (x[j] - mean) * rstd;
-                    g[j] = dy[j] * gamma[j];
-                    mean_g += g[j];
-                    mean_gx += g[j] * xhat;
-                    d_gamma[j] += dy[j] * xhat;
-                    d_beta[j] += dy[j];
+                let mean = sum8(x) / d as f32;
+                for (c, x) in xhat.iter_mut().zip(x) {
+                    *c = x - mean;
                 }
-                let (mean_g, mean_gx) = (mean_g / d as f32, mean_gx / d as f32);
-                for j in 0..d {
-                    let xhat = (x[j] - mean) * rstd;
-                    dx[j] = (g[j] - mean_g - xhat * mean_gx) * rstd;
+                let rstd = 1.0 / (dot8(&xhat, &xhat) / d as f32 + epsilon).sqrt();
+                for (c, ((g, dy), gamma)) in xhat.iter_mut().zip(g.iter_mut().zip(dy).zip(gamma)) {
+                    *c *= rstd;
+                    *g = dy * gamma;
+                }
+                let mean_g = sum8(&g) / d as f32;
+                let mean_gx = dot8(&g, &xhat) / d as f32;
+                for (((dx, g), c), (dy, (dg, db))) in dx
+                    .iter_mut()
+                    .zip(&g)
+                    .zip(&xhat)
+                    .zip(dy.iter().zip(d_gamma.iter_mut().zip(d_beta.iter_mut())))
+                {
+                    *dx = (g - mean_g - c * mean_gx) * rstd;
+                    *dg += dy * c;
+                    *db += dy;
                 }
             }
             (d_gamma, d_beta)
@@ -108,6 +112,38 @@ pub fn layer_norm_backward(
         }
     }
     (dx, d_gamma, d_beta)
+}
+
+/// The sum of `a[i] * b[i]`, in eight interleaved partial sums so that it vectorises (one
+/// running sum must keep its order).
+pub(crate) fn dot8(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let (a8, b8) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = a8
+        .remainder()
+        .iter()
+        .zip(b8.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (a, b) in a8.zip(b8) {
+        for k in 0..8 {
+            acc[k] += a[k] * b[k];
+        }
+    }
+    acc.iter().sum::<f32>() + tail
+}
+
+/// The sum of `a`, as [`dot8`] sums.
+pub(crate) fn sum8(a: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let a8 = a.chunks_exact(8);
+    let tail: f32 = a8.remainder().iter().sum();
+    for a in a8 {
+        for k in 0..8 {
+            acc[k] += a[k];
+        }
+    }
+    acc.iter().sum::<f32>() + tail
 }
 
 /// The backward of [`NormBackend::layer_norm_last`] on Flex: parents x, gamma, beta.

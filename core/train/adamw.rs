@@ -107,12 +107,14 @@ impl AdamW {
             .zip(state.m.par_chunks_mut(CHUNK))
             .zip(state.v.par_chunks_mut(CHUNK))
             .for_each(|(((p, g), m), v)| {
-                for i in 0..p.len() {
-                    let g = factor.map_or(g[i], |f| g[i] * f);
-                    m[i] = m[i] * b1 + g * (1.0 - b1);
-                    v[i] = v[i] * b2 + g * g * (1.0 - b2);
-                    let delta = (m[i] / c1) / ((v[i] / c2).sqrt() + eps);
-                    p[i] = p[i] * decay - delta * lr;
+                let scale = factor.unwrap_or(1.0);
+                for (((p, g), m), v) in p.iter_mut().zip(g).zip(m).zip(v) {
+                    // Unclipped, g * 1 is g exactly.
+                    let g = g * scale;
+                    *m = *m * b1 + g * (1.0 - b1);
+                    *v = *v * b2 + g * g * (1.0 - b2);
+                    let delta = (*m / c1) / ((*v / c2).sqrt() + eps);
+                    *p = *p * decay - delta * lr;
                 }
             });
     }
@@ -198,7 +200,7 @@ impl AdamW {
 fn sum_squares(g: &[f32]) -> f64 {
     let parts: Vec<f64> = g
         .par_chunks(CHUNK)
-        .map(|c| c.iter().map(|x| x * x).sum::<f32>() as f64)
+        .map(|c| crate::model::norm::dot8(c, c) as f64)
         .collect();
     parts.iter().sum()
 }
