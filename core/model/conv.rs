@@ -22,6 +22,7 @@ use burn::backend::{Autodiff, Backend, Dispatch, Flex, backend_extension};
 use burn::nn::conv::Conv2d;
 use burn::tensor::{Device, Tensor, TensorData};
 use rayon::prelude::*;
+use std::sync::Arc;
 
 /// The convolution's shape: square kernel, equal stride and zero padding on every side.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -139,9 +140,8 @@ pub struct Stride {
 /// The channels-last convolution as a burn backend extension.
 #[backend_extension(Autodiff, Flex)]
 pub trait ConvBackend: Backend {
-    /// `x [frames, height, width, channels]`, `weight [k * k * channels, out]` (rows in
-    /// kernel-row, kernel-column, channel order), `bias [out]` -> `[frames, oh, ow, out]`,
-    /// through a ReLU when `relu`.
+    /// `x [frames, height, width, channels]`, `weight [out, channels, k, k]` (burn's
+    /// layout), `bias [out]` -> `[frames, oh, ow, out]`, through a ReLU when `relu`.
     fn conv_nhwc(
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
@@ -254,6 +254,74 @@ fn masked_grad(
     (grad, total)
 }
 
+/// burn's weight `[out, channels, k, k]` as the im2col matrix's `[k * k * channels, out]`
+/// (rows in kernel-row, kernel-column, channel order). Each row is written whole, reading
+/// one tap of every filter, so the copy stays in L1; burn's permute and reshape went through
+/// its strided iterator (a quarter of a policy step's time).
+pub fn weight_rows(w: &[f32], out: usize, channels: usize, k: usize) -> Vec<f32> {
+    let taps = k * k;
+    let mut rows = vec![0.0f32; w.len()];
+    for c in 0..channels {
+        for tap in 0..taps {
+            let row = &mut rows[(tap * channels + c) * out..][..out];
+            for (o, v) in row.iter_mut().enumerate() {
+                *v = w[(o * channels + c) * taps + tap];
+            }
+        }
+    }
+    rows
+}
+
+/// The inverse of [`weight_rows`]: `[k * k * channels, out]` back to `[out, channels, k, k]`.
+pub fn weight_from_rows(rows: &[f32], out: usize, channels: usize, k: usize) -> Vec<f32> {
+    let mut w = vec![0.0f32; rows.len()];
+    for (o, filter) in w.chunks_exact_mut(channels * k * k).enumerate() {
+        for (c, plane) in filter.chunks_exact_mut(k * k).enumerate() {
+            for (tap, v) in plane.iter_mut().enumerate() {
+                *v = rows[(tap * channels + c) * out + o];
+            }
+        }
+    }
+    w
+}
+
+/// Weights this thread has laid out as rows lately, with their rows: a policy step or an
+/// evaluation reuses them instead of copying each conv's weight again.
+const CACHED_WEIGHTS: usize = 6;
+
+thread_local! {
+    static WEIGHT_ROWS: std::cell::RefCell<Vec<(FloatTensor<Flex>, FloatTensor<Flex>)>> =
+        const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// The im2col matrix's weight, `[k * k * channels, out]`, of burn's `[out, channels, k, k]`.
+/// A weight is recognised by its buffer, which the cache's clone keeps alive and shared, so
+/// the buffer can neither be freed and reused nor changed in place while it is cached.
+fn rows_of(weight: &FloatTensor<Flex>) -> FloatTensor<Flex> {
+    let same = |w: &FloatTensor<Flex>| {
+        Arc::ptr_eq(&w.data_arc(), &weight.data_arc()) && w.layout() == weight.layout()
+    };
+    if let Some(rows) =
+        WEIGHT_ROWS.with_borrow(|c| c.iter().find(|(w, _)| same(w)).map(|(_, r)| r.clone()))
+    {
+        return rows;
+    }
+    let shape = weight.layout().shape().to_vec();
+    let (out, channels, k) = (shape[0], shape[1], shape[2]);
+    let w = weight.to_contiguous();
+    let rows = flex_tensor(
+        weight_rows(contiguous_f32(&w), out, channels, k),
+        vec![k * k * channels, out],
+    );
+    WEIGHT_ROWS.with_borrow_mut(|c| {
+        if c.len() == CACHED_WEIGHTS {
+            c.remove(0);
+        }
+        c.push((weight.clone(), rows.clone()));
+    });
+    rows
+}
+
 impl ConvBackend for Flex {
     fn conv_nhwc(
         x: FloatTensor<Self>,
@@ -262,7 +330,7 @@ impl ConvBackend for Flex {
         conv: Stride,
     ) -> FloatTensor<Self> {
         let g = geometry(&x, conv);
-        from_columns(columns(&x, g), weight, bias, g, conv.relu)
+        from_columns(columns(&x, g), rows_of(&weight), bias, g, conv.relu)
     }
 }
 
@@ -271,7 +339,8 @@ impl ConvBackend for Flex {
 struct ConvNhwcBackward;
 
 impl Backward<Flex, 3> for ConvNhwcBackward {
-    /// The im2col matrix, the weight, the geometry, and the output when a ReLU made it.
+    /// The im2col matrix, the weight as its rows, the geometry, and the output when a ReLU
+    /// made it.
     type State = (
         FloatTensor<Flex>,
         FloatTensor<Flex>,
@@ -292,8 +361,11 @@ impl Backward<Flex, 3> for ConvNhwcBackward {
         let (grad, d_bias) = masked_grad(grad, relu_out.as_ref(), out);
         let grad = Flex::float_reshape(grad, [g.frames * g.pixels(), out].into());
         if let Some(node) = node_weight {
-            let d_weight = Flex::float_matmul(Flex::float_transpose(cols), grad.clone());
-            grads.register::<Flex>(node.id, d_weight);
+            let d_rows =
+                Flex::float_matmul(Flex::float_transpose(cols), grad.clone()).to_contiguous();
+            let d_weight = weight_from_rows(contiguous_f32(&d_rows), out, g.channels, g.kernel);
+            let shape = vec![out, g.channels, g.kernel, g.kernel];
+            grads.register::<Flex>(node.id, flex_tensor(d_weight, shape));
         }
         if let Some(node) = node_bias {
             grads.register::<Flex>(node.id, flex_tensor(d_bias, vec![out]));
@@ -322,7 +394,7 @@ impl<C: CheckpointStrategy> ConvBackend for Autodiff<Flex, C> {
             OpsKind::Tracked(prep) => {
                 let g = geometry(x.primitive(), conv);
                 let cols = columns(x.primitive(), g);
-                let (w, b) = (weight.primitive().clone(), bias.primitive().clone());
+                let (w, b) = (rows_of(weight.primitive()), bias.primitive().clone());
                 let y = from_columns(cols.clone(), w.clone(), b, g, conv.relu);
                 let relu_out = conv.relu.then(|| y.clone());
                 prep.finish((cols, w, g, relu_out), y)
@@ -360,7 +432,7 @@ pub(crate) fn on_flex(device: &Device) -> bool {
 /// Flex, through burn's conv2d (and relu) elsewhere. The kernel must be square with equal
 /// strides and symmetric explicit padding.
 pub fn conv2d_nhwc(conv: &Conv2d, x: Tensor<4>, padding: usize, relu: bool) -> Tensor<4> {
-    let [out, channels, kh, kw] = conv.weight.dims();
+    let [out, _, kh, kw] = conv.weight.dims();
     assert!(
         kh == kw && conv.stride[0] == conv.stride[1] && conv.groups == 1,
         "conv2d_nhwc needs a square, ungrouped kernel"
@@ -377,15 +449,9 @@ pub fn conv2d_nhwc(conv: &Conv2d, x: Tensor<4>, padding: usize, relu: bool) -> T
             y
         };
     }
-    // [out, channels, kh, kw] -> [kh, kw, channels, out] -> rows of the im2col matrix.
-    let weight = conv
-        .weight
-        .val()
-        .permute([2, 3, 1, 0])
-        .reshape([kh * kw * channels, out]);
     Tensor::from_dispatch(<Dispatch as ConvBackend>::conv_nhwc(
         x.into_dispatch(),
-        weight.into_dispatch(),
+        conv.weight.val().into_dispatch(),
         bias.into_dispatch(),
         Stride {
             kernel: kh,
@@ -476,6 +542,46 @@ pub(crate) mod tests {
                 "bias gradient of {c}->{out} k{k} relu {relu}: {e}"
             );
         }
+    }
+
+    /// The cache of weight rows: a conv whose weight is replaced, one after another with the
+    /// same shape and the old one dropped, follows each new weight.
+    #[test]
+    fn a_replaced_weight_is_never_served_from_the_cache() {
+        let device = Device::flex();
+        let mut conv = Conv2dConfig::new([4, 6], [3, 3])
+            .with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1))
+            .init(&device);
+        let x = Tensor::<4>::random([2, 5, 5, 4], Distribution::Normal(0.0, 1.0), &device);
+        for round in 0..10 {
+            let reference = conv
+                .forward(x.clone().permute([0, 3, 1, 2]))
+                .permute([0, 2, 3, 1]);
+            let ours = conv2d_nhwc(&conv, x.clone(), 1, false);
+            assert!(
+                relative_error(ours.clone(), reference) < 1e-5,
+                "round {round}"
+            );
+            let again = conv2d_nhwc(&conv, x.clone(), 1, false);
+            assert_eq!(again.into_data(), ours.into_data(), "round {round}: cached");
+            let fresh = Tensor::<4>::random([6, 4, 3, 3], Distribution::Normal(0.0, 1.0), &device);
+            conv.weight = burn::module::Param::from_tensor(fresh);
+        }
+    }
+
+    #[test]
+    fn weight_rows_are_burns_permute_and_reshape_and_invert() {
+        let (out, c, k) = (5, 3, 3);
+        let w = Tensor::<4>::random(
+            [out, c, k, k],
+            Distribution::Normal(0.0, 1.0),
+            &Device::flex(),
+        );
+        let values = w.clone().into_data().try_to_vec::<f32>().unwrap();
+        let burn = w.permute([2, 3, 1, 0]).reshape([k * k * c, out]);
+        let rows = weight_rows(&values, out, c, k);
+        assert_eq!(rows, burn.into_data().try_to_vec::<f32>().unwrap());
+        assert_eq!(weight_from_rows(&rows, out, c, k), values);
     }
 
     #[test]
