@@ -564,6 +564,28 @@ fn bad_checkpoints_give_a_clear_error() {
 }
 
 #[test]
+fn resuming_from_an_unreadable_or_burn_written_optimiser_state_is_a_clear_error() {
+    let _turn = seeding();
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    train(&train_options(&run, 1, false), |_| {}).unwrap();
+    let ckpt = run.join("checkpoint");
+    let state = ckpt.join("optimizer.safetensors");
+    assert!(state.is_file());
+    std::fs::write(&state, b"truncated").unwrap();
+    let e = error(train(&train_options(&run, 2, true), |_| {}));
+    assert!(
+        e.contains("optimizer.safetensors") && e.contains("not an AdamW state"),
+        "{e}"
+    );
+    // What runs trained before groot had its own AdamW hold.
+    std::fs::remove_file(&state).unwrap();
+    std::fs::write(ckpt.join("optimizer.bpk"), b"burn's record").unwrap();
+    let e = error(train(&train_options(&run, 2, true), |_| {}));
+    assert!(e.contains("optimizer.bpk") && e.contains("--init"), "{e}");
+}
+
+#[test]
 fn the_training_posterior_sees_what_encode_video_sees_of_the_whole_episode() {
     training_posterior_matches_encode_video(tiny());
 }
