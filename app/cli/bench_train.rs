@@ -40,6 +40,35 @@ pub struct TrainBenchArgs {
     /// A Python with torch: also time the PyTorch mirror of the config, alternately.
     #[arg(long)]
     peer: Option<PathBuf>,
+    /// burn's CPU backend: flex (groot's), or ndarray (with the cargo feature `ndarray`;
+    /// burn's own ops throughout, since groot's kernels extend Flex only).
+    #[arg(long, value_enum, default_value = "flex")]
+    device: CpuBackend,
+}
+
+/// `--device` values.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum CpuBackend {
+    Flex,
+    Ndarray,
+}
+
+impl CpuBackend {
+    fn device(self) -> anyhow::Result<Device> {
+        match self {
+            CpuBackend::Flex => Ok(Device::flex()),
+            // Deprecated in burn 0.22 (burn-ndarray is to be removed); kept to measure it.
+            #[cfg(feature = "ndarray")]
+            #[allow(deprecated)]
+            CpuBackend::Ndarray => Ok(Device::ndarray()),
+            #[cfg(not(feature = "ndarray"))]
+            CpuBackend::Ndarray => {
+                anyhow::bail!(
+                    "--device ndarray: this groot was built without the cargo feature ndarray"
+                )
+            }
+        }
+    }
 }
 
 /// The phases of one step.
@@ -59,7 +88,12 @@ pub fn run(args: TrainBenchArgs) -> anyhow::Result<()> {
     generate(&episodes, &data, false, &|| {})?;
     let tokenizer = WordPieces::load_bundled();
     let corpus = Corpus::load(&Dataset::open(&data)?, &tokenizer, &config.model)?;
-    let mut bench = Bench::new(config, corpus, tokenizer.vocab_size());
+    let mut bench = Bench::new(
+        config,
+        corpus,
+        tokenizer.vocab_size(),
+        args.device.device()?,
+    );
     let script = mirror_script();
     if args.peer.is_some() {
         anyhow::ensure!(
@@ -69,10 +103,11 @@ pub fn run(args: TrainBenchArgs) -> anyhow::Result<()> {
         );
     }
     println!(
-        "training step of {} ({} segments x {} steps), median of {} steps after {} warm-up, {} rayon threads",
+        "training step of {} ({} segments x {} steps) on {:?}, median of {} steps after {} warm-up, {} rayon threads",
         args.config,
         bench.config.train.batch,
         bench.config.train.segment,
+        args.device,
         args.steps,
         args.warmup,
         rayon::current_num_threads()
@@ -216,8 +251,8 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 impl Bench {
-    fn new(config: Config, corpus: Corpus, vocab: usize) -> Self {
-        let device = Device::flex().autodiff();
+    fn new(config: Config, corpus: Corpus, vocab: usize, device: Device) -> Self {
+        let device = device.autodiff();
         device.seed(config.train.seed);
         let model = Groot::init(&config.model, vocab, &device);
         let optimizer = AdamW::new(&config.train);
