@@ -176,15 +176,22 @@ fn eval_times(args: EvalBenchArgs) -> anyhow::Result<()> {
 }
 
 /// Milliseconds of each `Agent::step` of seeded episodes, indexed by step.
-fn time_steps(agent: &mut Agent, args: &PolicyArgs) -> anyhow::Result<Vec<Vec<f64>>> {
+/// Milliseconds of `Agent::step` at each place of each episode, and of recomputing the
+/// policy over the first frame's one-step history without memory (observe + policy, the
+/// log-probabilities read out), timed on the same frame just before the episode's first step.
+fn time_steps(agent: &mut Agent, args: &PolicyArgs) -> anyhow::Result<(Vec<Vec<f64>>, Vec<f64>)> {
     use groot_core::env::Environment;
     use groot_core::env::tabletop::{Tabletop, TabletopConfig, TaskSpec, tasks::Family};
     let mut env = Tabletop::new(TabletopConfig::default())?;
     let mut times = vec![Vec::new(); args.steps];
+    let mut recomputed = Vec::new();
     for seed in 0..args.episodes {
         let family = Family::ALL[seed as usize % Family::ALL.len()];
         let mut observation = env.reset(seed, TaskSpec::Family(family))?;
         let z = agent.encode_prior(&observation)?.mu;
+        let start = Instant::now();
+        recompute(agent, &observation, &z)?;
+        recomputed.push(ms(start.elapsed()));
         agent.reset(&z)?;
         for slot in times.iter_mut() {
             let start = Instant::now();
@@ -193,7 +200,20 @@ fn time_steps(agent: &mut Agent, args: &PolicyArgs) -> anyhow::Result<Vec<Vec<f6
             observation = env.step(&action).observation;
         }
     }
-    Ok(times)
+    Ok((times, recomputed))
+}
+
+/// The policy at `frame` recomputed from its one-frame history, as a model without memory
+/// would act (criterion's `recompute/t=1`).
+fn recompute(agent: &Agent, frame: &groot_core::env::Frame, z: &[f32]) -> anyhow::Result<()> {
+    use burn::tensor::{Tensor, TensorData};
+    let tokens = agent.model().observe(agent.patches(&[frame])?);
+    let z = Tensor::<2>::from_data(TensorData::new(z.to_vec(), [1, z.len()]), &tokens.device());
+    let (log_probs, _) = agent
+        .model()
+        .policy(z, tokens, &groot_core::model::Memory::default());
+    log_probs.into_data();
+    Ok(())
 }
 
 fn policy_times(args: PolicyArgs) -> anyhow::Result<()> {
@@ -211,7 +231,7 @@ fn policy_times(args: PolicyArgs) -> anyhow::Result<()> {
             ..args
         },
     )?; // warm-up
-    let times = time_steps(&mut agent, &args)?;
+    let (times, recomputed) = time_steps(&mut agent, &args)?;
     println!(
         "{}: {} episodes of {} steps",
         run.display(),
@@ -229,6 +249,11 @@ fn policy_times(args: PolicyArgs) -> anyhow::Result<()> {
         50.min(args.steps - 1)..args.steps,
     );
     report("every step", 0..args.steps);
+    println!(
+        "  {:<14} {}",
+        "t = 1, recomputed",
+        summary(&mut recomputed.clone())
+    );
     if args.profile {
         let mut profile = crate::profile::Profile::default();
         let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
