@@ -130,7 +130,7 @@ pub fn col2im(cols: &[f32], g: Geometry) -> Vec<f32> {
 
 /// A convolution's kernel side, stride and padding, and whether a ReLU follows it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Stride {
+pub struct ConvOp {
     pub kernel: usize,
     pub stride: usize,
     pub padding: usize,
@@ -146,11 +146,11 @@ pub trait ConvBackend: Backend {
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
-        conv: Stride,
+        conv: ConvOp,
     ) -> FloatTensor<Self>;
 }
 
-fn geometry(x: &FloatTensor<Flex>, conv: Stride) -> Geometry {
+fn geometry(x: &FloatTensor<Flex>, conv: ConvOp) -> Geometry {
     let shape = x.layout().shape();
     Geometry {
         frames: shape[0],
@@ -245,13 +245,19 @@ fn masked_grad(
             sum
         })
         .collect();
-    let mut total = vec![0.0f32; out];
-    for part in &sums {
+    (grad, add_in_order(&sums, out))
+}
+
+/// The element-wise sum of the parallel tasks' partial column sums, in task order, so that
+/// it is the same whatever the threads.
+pub(crate) fn add_in_order(parts: &[Vec<f32>], n: usize) -> Vec<f32> {
+    let mut total = vec![0.0f32; n];
+    for part in parts {
         for (t, s) in total.iter_mut().zip(part) {
             *t += s;
         }
     }
-    (grad, total)
+    total
 }
 
 /// burn's weight `[out, channels, k, k]` as the im2col matrix's `[k * k * channels, out]`
@@ -327,7 +333,7 @@ impl ConvBackend for Flex {
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
-        conv: Stride,
+        conv: ConvOp,
     ) -> FloatTensor<Self> {
         let g = geometry(&x, conv);
         from_columns(columns(&x, g), rows_of(&weight), bias, g, conv.relu)
@@ -384,7 +390,7 @@ impl<C: CheckpointStrategy> ConvBackend for Autodiff<Flex, C> {
         x: FloatTensor<Self>,
         weight: FloatTensor<Self>,
         bias: FloatTensor<Self>,
-        conv: Stride,
+        conv: ConvOp,
     ) -> FloatTensor<Self> {
         let prepared = ConvNhwcBackward
             .prepare::<C>([x.node(), weight.node(), bias.node()])
@@ -413,8 +419,9 @@ thread_local! {
     static PLAIN_BURN: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
-/// Runs `work` with burn's own conv2d and layer norm in place of the extensions on this thread: the plain
-/// burn version of the model, which the exactness tests compare the optimised one with.
+/// Runs `work` with burn's own conv2d and layer norm in place of the extensions on this
+/// thread: the plain burn version of the model, which the exactness tests compare the
+/// optimised one with.
 pub fn with_plain_burn<T>(work: impl FnOnce() -> T) -> T {
     let before = PLAIN_BURN.replace(true);
     let out = work();
@@ -453,7 +460,7 @@ pub fn conv2d_nhwc(conv: &Conv2d, x: Tensor<4>, padding: usize, relu: bool) -> T
         x.into_dispatch(),
         conv.weight.val().into_dispatch(),
         bias.into_dispatch(),
-        Stride {
+        ConvOp {
             kernel: kh,
             stride: conv.stride[0],
             padding,

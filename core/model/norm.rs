@@ -21,7 +21,7 @@ use burn::nn::{LayerNorm, LayerNormConfig};
 use burn::tensor::Tensor;
 use rayon::prelude::*;
 
-use super::conv::{contiguous_f32, flex_tensor, on_flex};
+use super::conv::{add_in_order, contiguous_f32, flex_tensor, on_flex};
 
 /// Every layer norm's epsilon (burn's default), which burn's `LayerNorm` keeps private.
 pub const EPSILON: f64 = 1e-5;
@@ -68,7 +68,7 @@ pub fn layer_norm_backward(
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let d = gamma.len();
     let mut dx = vec![0.0f32; x.len()];
-    let parts: Vec<(Vec<f32>, Vec<f32>)> = dx
+    let (gammas, betas): (Vec<Vec<f32>>, Vec<Vec<f32>>) = dx
         .par_chunks_mut(ROWS * d)
         .zip(x.par_chunks(ROWS * d).zip(dy.par_chunks(ROWS * d)))
         .map(|(dx, (x, dy))| {
@@ -103,15 +103,8 @@ pub fn layer_norm_backward(
             }
             (d_gamma, d_beta)
         })
-        .collect();
-    let (mut d_gamma, mut d_beta) = (vec![0.0f32; d], vec![0.0f32; d]);
-    for (pg, pb) in &parts {
-        for j in 0..d {
-            d_gamma[j] += pg[j];
-            d_beta[j] += pb[j];
-        }
-    }
-    (dx, d_gamma, d_beta)
+        .unzip();
+    (dx, add_in_order(&gammas, d), add_in_order(&betas, d))
 }
 
 /// The sum of `a[i] * b[i]`, in eight interleaved partial sums so that it vectorises (one

@@ -71,10 +71,10 @@ impl AdamW {
         let mut taken = TakeGrads {
             grads: &mut grads,
             out: HashMap::new(),
+            squares: 0.0,
         };
         model.visit(&mut taken);
-        let total: f64 = taken.out.values().map(|g| sum_squares(g)).sum();
-        let norm = total.sqrt() as f32;
+        let norm = taken.squares.sqrt() as f32;
         let factor = (norm > clip).then(|| clip / (norm + 1e-6));
         let mut update = Update {
             optim: self,
@@ -205,16 +205,19 @@ fn sum_squares(g: &[f32]) -> f64 {
     parts.iter().sum()
 }
 
-/// Takes every parameter's gradient out of `grads` as f32 values.
+/// Takes every parameter's gradient out of `grads` as f32 values, summing their squares in
+/// the model's order (a map's order would change the norm's last bits from run to run).
 struct TakeGrads<'a> {
     grads: &'a mut GradientsParams,
     out: HashMap<ParamId, Vec<f32>>,
+    squares: f64,
 }
 
 impl ModuleVisitor for TakeGrads<'_> {
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
         if let Some(g) = self.grads.remove::<D>(param.id) {
             let values = g.into_data().try_into_vec::<f32>().expect("f32 gradients");
+            self.squares += sum_squares(&values);
             self.out.insert(param.id, values);
         }
     }
