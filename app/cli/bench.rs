@@ -9,6 +9,7 @@ use clap::{Args, Subcommand};
 use groot_core::data::Dataset;
 use groot_core::latent::{TsneOptions, embed_dataset, knn_preservation, ten_clusters, tsne};
 use groot_core::model::Agent;
+use groot_core::model::agent::Decoding;
 use groot_core::train::batch::{Corpus, normal};
 use rand::SeedableRng;
 
@@ -143,7 +144,7 @@ fn eval_times(args: EvalBenchArgs) -> anyhow::Result<()> {
             &Family::ALL,
             args.episodes,
             0,
-            0,
+            (0, Decoding::Mode),
             &|| {},
         )
     };

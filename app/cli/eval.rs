@@ -7,6 +7,7 @@ use clap::{Args, ValueEnum};
 use groot_core::env::tabletop::TabletopConfig;
 use groot_core::eval::{self, Column, Condition, InstructionKind, References, Summary};
 use groot_core::model::Agent;
+use groot_core::model::agent::Decoding;
 
 use super::table::TableArgs;
 use crate::progress;
@@ -63,6 +64,10 @@ pub struct EvalArgs {
     /// every core busy, at most 64; 1: each alone). Results agree up to float rounding.
     #[arg(long)]
     lanes: Option<usize>,
+    /// How an action is read off pi on each axis: the most probable bin (mode) or the
+    /// expected bin centre (mean). Default: mode.
+    #[arg(long, value_enum)]
+    decode: Option<DecodeArg>,
     #[command(flatten)]
     table: TableArgs,
     /// Print one JSON object: condition, then family (and "overall"), to the mean rate, its
@@ -78,6 +83,12 @@ enum Instruction {
     None,
     All,
     Return,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, ValueEnum)]
+enum DecodeArg {
+    Mode,
+    Mean,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, ValueEnum)]
@@ -108,6 +119,7 @@ impl EvalArgs {
         [
             (self.episodes.is_some(), "--episodes"),
             (self.lanes.is_some(), "--lanes"),
+            (self.decode.is_some(), "--decode"),
             (!self.references.is_empty(), "--references"),
         ]
         .into_iter()
@@ -173,6 +185,10 @@ pub fn run(mut args: EvalArgs) -> anyhow::Result<()> {
     anyhow::ensure!(episodes > 0, "--episodes must be at least 1");
     let families = args.table.families()?;
     let conditions = args.conditions();
+    let decoding = match args.decode {
+        Some(DecodeArg::Mean) => Decoding::Mean,
+        Some(DecodeArg::Mode) | None => Decoding::Mode,
+    };
     let agent = Agent::load(&args.ckpt).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
     let size = agent.config().image_size as u32;
     let tabletop = TabletopConfig {
@@ -197,7 +213,7 @@ pub fn run(mut args: EvalArgs) -> anyhow::Result<()> {
                         &families,
                         episodes,
                         seed,
-                        args.lanes.unwrap_or(0),
+                        (args.lanes.unwrap_or(0), decoding),
                         &|| bar.inc(1),
                     )
                 })

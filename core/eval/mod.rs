@@ -16,7 +16,7 @@ use crate::env::tabletop::tasks::Family;
 use crate::env::tabletop::{MAX_STEPS, Tabletop, TabletopConfig, TaskSpec};
 use crate::env::{Environment, Frame};
 use crate::model::Agent;
-use crate::model::agent::Latent;
+use crate::model::agent::{Decoding, Latent};
 use crate::seed::derive;
 use rayon::prelude::*;
 
@@ -178,8 +178,9 @@ pub fn eval_seed(seed: u64, family: Family, index: usize) -> u64 {
 }
 
 /// Rolls out `episodes` per family under `condition`, in parallel, `lanes` episodes at a time
-/// through one batched policy step (0: chosen from the job count); `progress` is called after
-/// each episode.
+/// through one batched policy step (0: chosen from the job count), each action read off pi by
+/// `decoding`; `progress` is called after each episode.
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate(
     agent: &Agent,
     tabletop: &TabletopConfig,
@@ -187,7 +188,7 @@ pub fn evaluate(
     families: &[Family],
     episodes: usize,
     seed: u64,
-    lanes: usize,
+    (lanes, decoding): (usize, Decoding),
     progress: &(dyn Fn() + Sync),
 ) -> anyhow::Result<Vec<FamilyResult>> {
     Tabletop::new(tabletop.clone())?;
@@ -220,7 +221,8 @@ pub fn evaluate(
                 firsts.push(first);
                 envs.push(e);
             }
-            let success = rollout_lanes(agent, &mut envs, firsts, &zs, MAX_STEPS, progress)?;
+            let episodes = (firsts, zs.as_slice());
+            let success = rollout_lanes(agent, &mut envs, episodes, MAX_STEPS, decoding, progress)?;
             Ok(success
                 .into_iter()
                 .zip(&envs)

@@ -3,7 +3,7 @@
 use crate::env::tabletop::Tabletop;
 use crate::env::{Environment, Frame};
 use crate::model::Agent;
-use crate::model::agent::ActionDistribution;
+use crate::model::agent::{ActionDistribution, Decoding};
 
 /// What happened at one step of a rollout.
 #[derive(Clone, Debug)]
@@ -75,15 +75,15 @@ pub fn rollout(
     })
 }
 
-/// Rolls out one episode per environment together, greedy as [`rollout`] without recording:
-/// one batched policy step for all the episodes still running, each with its own z. Returns
-/// each episode's success.
+/// Rolls out one episode per environment together without recording, the action read off pi
+/// by `decoding` (greedy, as [`rollout`], with [`Decoding::Mode`]): one batched policy step
+/// for all the episodes still running, each with its own z. Returns each episode's success.
 pub fn rollout_lanes(
     agent: &Agent,
     envs: &mut [Tabletop],
-    firsts: Vec<Frame>,
-    zs: &[Vec<f32>],
+    (firsts, zs): (Vec<Frame>, &[Vec<f32>]),
     max_steps: usize,
+    decoding: Decoding,
     on_done: &(dyn Fn() + Sync),
 ) -> anyhow::Result<Vec<bool>> {
     anyhow::ensure!(
@@ -100,7 +100,7 @@ pub fn rollout_lanes(
         let distributions = lanes.step(&frames)?;
         let (mut kept, mut next) = (Vec::new(), Vec::new());
         for (lane, (&e, distribution)) in running.iter().zip(distributions).enumerate() {
-            let transition = envs[e].step(&distribution.mode());
+            let transition = envs[e].step(&distribution.decode(decoding));
             if transition.outcome.done {
                 success[e] = transition.outcome.success;
                 on_done();

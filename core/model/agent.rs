@@ -39,10 +39,39 @@ pub struct ActionDistribution {
     pub bins: Bins,
 }
 
+/// How a tabletop action is read off pi(a_t | o_<=t, z) in a rollout.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Decoding {
+    /// The most probable bin's centre on each axis.
+    #[default]
+    Mode,
+    /// The expected bin centre on each axis.
+    Mean,
+}
+
 impl ActionDistribution {
     /// The most probable bin's centre on each tabletop axis.
     pub fn mode(&self) -> [f32; AXES] {
         std::array::from_fn(|a| self.bins.center(argmax(&self.probs[a])))
+    }
+
+    /// The expected bin centre on each tabletop axis.
+    pub fn mean(&self) -> [f32; AXES] {
+        std::array::from_fn(|a| {
+            let p = &self.probs[a];
+            p.iter()
+                .enumerate()
+                .map(|(i, q)| q * self.bins.center(i))
+                .sum()
+        })
+    }
+
+    /// The action `how` reads off the distribution.
+    pub fn decode(&self, how: Decoding) -> [f32; AXES] {
+        match how {
+            Decoding::Mode => self.mode(),
+            Decoding::Mean => self.mean(),
+        }
     }
 
     /// A sampled bin's centre on each tabletop axis.
@@ -349,6 +378,30 @@ fn argmax(p: &[f32]) -> usize {
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    fn tabletop(probs: [Vec<f32>; 2]) -> ActionDistribution {
+        ActionDistribution {
+            log_probs: probs
+                .iter()
+                .map(|p| p.iter().map(|q| q.ln()).collect())
+                .collect(),
+            probs: probs.to_vec(),
+            bins: Bins {
+                count: 5,
+                range: 1.0,
+            },
+        }
+    }
+
+    #[test]
+    fn the_mean_action_is_the_expected_bin_centre_and_the_mode_the_likeliest() {
+        // Centres -1, -0.5, 0, 0.5, 1.
+        let d = tabletop([vec![0.6, 0.0, 0.0, 0.0, 0.4], vec![0.0, 0.1, 0.2, 0.7, 0.0]]);
+        let mean = d.decode(Decoding::Mean);
+        assert!((mean[0] - -0.2).abs() < 1e-6, "{mean:?}");
+        assert!((mean[1] - 0.3).abs() < 1e-6, "{mean:?}");
+        assert_eq!(d.decode(Decoding::Mode), [-1.0, 0.5]);
+    }
 
     #[test]
     fn choosing_among_allowed_actions_never_leaves_them() {

@@ -1161,16 +1161,23 @@ fn the_parameter_estimate_bounds_the_built_model_closely() {
 }
 
 #[test]
-fn the_demo_s_second_stage_changes_only_the_schedule_of_cpu_toml() {
+fn the_demo_s_later_stages_change_only_the_schedule_of_cpu_toml() {
     let cpu = Config::parse(include_str!("../../assets/configs/cpu.toml")).unwrap();
-    let next = Config::parse(include_str!("../../assets/configs/cpu_continue.toml")).unwrap();
-    assert_eq!(next.model, cpu.model);
-    let mut expected = cpu.train.clone();
-    (expected.lr, expected.lr_final) = (5e-4, 5e-5);
-    (expected.decay_steps, expected.beta_warmup) = (6000, 0);
-    assert_eq!(next.train, expected);
+    let stage = |text: &str, (lr, lr_final): (f64, f64), decay_steps: usize| {
+        let next = Config::parse(text).unwrap();
+        assert_eq!(next.model, cpu.model);
+        let mut expected = cpu.train.clone();
+        (expected.lr, expected.lr_final) = (lr, lr_final);
+        (expected.decay_steps, expected.beta_warmup) = (decay_steps, 0);
+        assert_eq!(next.train, expected);
+        next
+    };
+    let second = include_str!("../../assets/configs/cpu_continue.toml");
+    stage(second, (5e-4, 5e-5), 6000);
+    let third = include_str!("../../assets/configs/cpu_third.toml");
+    let third = stage(third, (1.5e-4, 1.5e-5), 4500);
     let demo =
         Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/demo/run/config.toml"))
             .unwrap();
-    assert_eq!(demo, next, "the bundled demo is that stage's run");
+    assert_eq!(demo, third, "the bundled demo is the third stage's run");
 }
