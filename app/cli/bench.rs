@@ -144,7 +144,8 @@ fn eval_times(args: EvalBenchArgs) -> anyhow::Result<()> {
             &Family::ALL,
             args.episodes,
             0,
-            (0, Decoding::Mode),
+            0,
+            Decoding::Mode,
             &|| {},
         )
     };

@@ -213,7 +213,8 @@ pub fn run(mut args: EvalArgs) -> anyhow::Result<()> {
                         &families,
                         episodes,
                         seed,
-                        (args.lanes.unwrap_or(0), decoding),
+                        args.lanes.unwrap_or(0),
+                        decoding,
                         &|| bar.inc(1),
                     )
                 })

@@ -188,7 +188,8 @@ pub fn evaluate(
     families: &[Family],
     episodes: usize,
     seed: u64,
-    (lanes, decoding): (usize, Decoding),
+    lanes: usize,
+    decoding: Decoding,
     progress: &(dyn Fn() + Sync),
 ) -> anyhow::Result<Vec<FamilyResult>> {
     Tabletop::new(tabletop.clone())?;
@@ -221,8 +222,8 @@ pub fn evaluate(
                 firsts.push(first);
                 envs.push(e);
             }
-            let episodes = (firsts, zs.as_slice());
-            let success = rollout_lanes(agent, &mut envs, episodes, MAX_STEPS, decoding, progress)?;
+            let success =
+                rollout_lanes(agent, &mut envs, firsts, &zs, MAX_STEPS, decoding, progress)?;
             Ok(success
                 .into_iter()
                 .zip(&envs)

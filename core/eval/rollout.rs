@@ -81,7 +81,8 @@ pub fn rollout(
 pub fn rollout_lanes(
     agent: &Agent,
     envs: &mut [Tabletop],
-    (firsts, zs): (Vec<Frame>, &[Vec<f32>]),
+    firsts: Vec<Frame>,
+    zs: &[Vec<f32>],
     max_steps: usize,
     decoding: Decoding,
     on_done: &(dyn Fn() + Sync),
