@@ -336,7 +336,7 @@ fn first_mismatch(message: &str) -> Option<String> {
 }
 
 /// Copies a run's latest checkpoint into a new run directory for sharing: config,
-/// tokenizer, metrics and validation logs, the held-out list, and weights (in f16 when
+/// tokenizer, metrics and validation logs, the held-out list, an Atari run's games, and weights (in f16 when
 /// `half`), without the optimiser state, so it loads and steps but does not resume.
 pub fn export(run: &Run, out: &Path, half: bool) -> anyhow::Result<TrainState> {
     let ckpt = run.require_checkpoint()?;
@@ -364,8 +364,14 @@ pub fn export(run: &Run, out: &Path, half: bool) -> anyhow::Result<TrainState> {
         pending.write_file(name, &bytes)?;
     }
     // Runs trained before held-out validation have neither file; only runs started from
-    // another run's weights have init.json.
-    for name in [HELD_OUT_FILE, VALIDATION_LOG, crate::train::run::INIT_FILE] {
+    // another run's weights have init.json; only Atari runs keep their games.
+    let optional = [
+        HELD_OUT_FILE,
+        VALIDATION_LOG,
+        crate::train::run::INIT_FILE,
+        crate::train::atari::GAMES_FILE,
+    ];
+    for name in optional {
         let from = run.dir.join(name);
         if let Ok(bytes) = std::fs::read(&from) {
             let text = String::from_utf8_lossy(&bytes);

@@ -233,6 +233,31 @@ fn return_rollouts_are_seeded_and_normalised_by_the_dataset() {
 }
 
 #[test]
+fn an_exported_atari_run_keeps_its_games_and_plays_without_the_dataset() {
+    let run = trained_run();
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("half");
+    let opened = groot_core::model::checkpoint::Run::open(run).unwrap();
+    groot_core::model::checkpoint::export(&opened, &out, true).unwrap();
+    let read = groot_core::train::atari::read_games;
+    let kept = read(&out).unwrap().expect("the export keeps games.json");
+    assert_eq!(Some(&kept), read(run).unwrap().as_ref());
+    let eval = ReturnEval {
+        roms: rom_dir(),
+        games: vec![Game::Breakout],
+        targets: vec![1.0],
+        rollouts: 1,
+        max_steps: 10,
+        seed: 1,
+        greedy: false,
+    };
+    let agent = Agent::load(&out).unwrap();
+    let r = ReturnInstruction::Return;
+    let played = evaluate_returns(&agent, &kept.games, None, r, &eval, || {}).unwrap();
+    assert_eq!(played[0].targets[0].returns.len(), 1);
+}
+
+#[test]
 fn one_rollout_replays_the_evaluation_and_records_every_step() {
     let run = trained_run();
     let agent = Agent::load(run).unwrap();

@@ -1,0 +1,96 @@
+//! The bundled Atari demo (assets/demo-atari/, feature `atari`): a WSL checkpoint `groot
+//! train` wrote on four games, with its games' statistics and no frame of a game. With the
+//! ROMs fetched it plays every game at a return, deterministically from a seed, and the
+//! inspector opens it on the return panel.
+#![cfg(feature = "atari")]
+
+use std::path::{Path, PathBuf};
+
+use groot::inspector::Tab;
+use groot_core::env::atari::{Game, RomDir};
+use groot_core::eval::atari::{ReturnEval, evaluate_returns};
+use groot_core::eval::returns::ReturnInstruction;
+use groot_core::model::Agent;
+use groot_core::train::atari::read_games;
+
+mod common;
+
+fn run() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo-atari/run")
+}
+
+const GAMES: [Game; 4] = [
+    Game::Breakout,
+    Game::Pong,
+    Game::DemonAttack,
+    Game::NameThisGame,
+];
+
+#[test]
+fn the_bundled_atari_run_keeps_its_four_games_and_no_frames() {
+    let kept = read_games(&run()).unwrap().expect("games.json");
+    let games: Vec<Game> = kept.games.iter().map(|g| g.game).collect();
+    assert_eq!(games, GAMES);
+    assert!(
+        kept.games
+            .iter()
+            .all(|g| g.return_std > 0.0 && g.return_mean.is_finite())
+    );
+    let agent = Agent::load(&run()).unwrap();
+    assert_eq!(agent.config().action_bins, 18, "ALE's action numbers");
+    // Shipped: weights, config, tokenizer, statistics and logs; never a shard of frames.
+    for entry in walk(&run()) {
+        let name = entry.to_string_lossy().into_owned();
+        assert!(!name.contains("episodes-"), "{name}: a dataset shard");
+        let size = std::fs::metadata(&entry).unwrap().len();
+        assert!(size < 10 << 20, "{name}: {size} bytes");
+    }
+}
+
+#[test]
+fn the_bundled_atari_run_plays_every_game_at_a_return_from_its_seed() {
+    let agent = Agent::load(&run()).unwrap();
+    let kept = read_games(&run()).unwrap().unwrap();
+    let eval = ReturnEval {
+        roms: RomDir::fetched(&GAMES).unwrap(),
+        games: GAMES.to_vec(),
+        targets: vec![-1.0, 1.0],
+        rollouts: 1,
+        max_steps: 25,
+        seed: 2,
+        greedy: false,
+    };
+    let instruction = ReturnInstruction::Return;
+    let one = evaluate_returns(&agent, &kept.games, None, instruction, &eval, || {}).unwrap();
+    let two = evaluate_returns(&agent, &kept.games, None, instruction, &eval, || {}).unwrap();
+    assert_eq!(one, two);
+    assert_eq!(one.len(), 4);
+    for game in &one {
+        let record = kept.games.iter().find(|g| g.game == game.game).unwrap();
+        for t in &game.targets {
+            assert_eq!(t.returns.len(), 1);
+            assert!((record.normalise(t.returns[0]) - t.normalised[0]).abs() < 1e-12);
+        }
+    }
+}
+
+#[test]
+fn the_inspector_opens_the_bundled_atari_run_on_the_return_panel() {
+    let h = common::harness(&[run()]);
+    let app = h.state();
+    assert!(app.errors().is_empty(), "{:?}", app.errors());
+    assert_eq!(app.tab, Tab::Returns);
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            files.extend(walk(&path));
+        } else {
+            files.push(path);
+        }
+    }
+    files
+}
