@@ -336,8 +336,9 @@ fn first_mismatch(message: &str) -> Option<String> {
 }
 
 /// Copies a run's latest checkpoint into a new run directory for sharing: config,
-/// tokenizer, metrics and validation logs, the held-out list, an Atari run's games, and weights (in f16 when
-/// `half`), without the optimiser state, so it loads and steps but does not resume.
+/// tokenizer, metrics and validation logs, the held-out list, an Atari run's games, and
+/// weights (in f16 when `half`), without the optimiser state, so it loads and steps but does
+/// not resume.
 pub fn export(run: &Run, out: &Path, half: bool) -> anyhow::Result<TrainState> {
     let ckpt = run.require_checkpoint()?;
     let state = read_state(&ckpt)?;
