@@ -1,6 +1,7 @@
 //! The inspector's return panel on an Atari run (feature `atari`): reference episodes mapped
 //! by return, a rollout told a return and stepped, an evaluation plotted, a results file read;
-//! the tabletop panels leave the Atari run alone.
+//! the tabletop panels leave the Atari run alone; `groot spectrum` scores the same run per
+//! game.
 #![cfg(feature = "atari")]
 
 use std::path::{Path, PathBuf};
@@ -225,4 +226,53 @@ fn the_return_panel_renders_an_atari_run_with_its_frame() {
             .save(Path::new(&dir).join("returns-atari.png"))
             .unwrap();
     }
+}
+
+#[test]
+fn spectrum_scores_an_atari_run_per_game_against_its_actions_frequencies() {
+    let (_, run, data) = fixture();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_groot"))
+        .args(["spectrum", "--ckpt"])
+        .arg(run)
+        .arg("--data")
+        .arg(data)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("4 held-out episodes"), "{text}");
+    let row = |name: &str| -> Vec<f32> {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(name))
+            .unwrap_or_else(|| panic!("{text}"));
+        line.split_whitespace()
+            .skip(1)
+            .map(|v| v.parse().unwrap())
+            .collect()
+    };
+    let held = HeldOut::read(run).unwrap().unwrap();
+    let dataset = AtariDataset::open(data).unwrap();
+    let games = |g: &str| {
+        let of = |i: &&usize| dataset.manifest().episodes[**i].game.name() == g;
+        held.validation.iter().filter(of).count()
+    };
+    for (game, actions) in [("breakout", 4f32), ("pong", 6f32)] {
+        if games(game) == 0 {
+            continue;
+        }
+        // count, posterior, prior, shuffled, return, shuffled, actions' frequencies, ...
+        let cells = row(game);
+        assert!(cells[0] > 0.0 && cells[1].is_finite(), "{game}: {cells:?}");
+        assert!(
+            cells[6] > 0.0 && cells[6] <= actions.ln() + 1e-3,
+            "{game}: {cells:?}"
+        );
+    }
+    let all = row("all");
+    assert!(all[6] > 0.0, "the pooled frequencies: {all:?}");
 }

@@ -7,9 +7,11 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
 use groot_core::data::Dataset;
+use groot_core::data::atari::{AtariDataset, is_atari};
+use groot_core::latent::spectrum::by_group;
 use groot_core::latent::{Coverage, SegmentPoint, SpectrumSummary, spectrum};
 use groot_core::model::checkpoint::Run;
-use groot_core::train::{Corpus, HeldOut};
+use groot_core::train::{AtariCorpus, Corpus, Demonstrations, HeldOut};
 
 #[derive(Args, Debug)]
 pub struct SpectrumArgs {
@@ -100,96 +102,140 @@ pub fn run(args: SpectrumArgs) -> anyhow::Result<()> {
     let device = burn::tensor::Device::flex();
     let (model, state) = run.load_model(&device)?;
     let (data, held) = scored_dataset(&args.ckpt, args.data.as_deref())?;
-    let dataset = Dataset::open(&data).map_err(|e| anyhow::anyhow!("--data: {e:#}"))?;
-    let dataset = match run.config.train.label_fraction {
-        Some(f) => dataset.with_label_fraction(f)?,
-        None => dataset,
-    };
-    let (mut indices, what) = choose_episodes(held.as_ref(), &data, args.split, dataset.len());
-    anyhow::ensure!(
-        !indices.is_empty(),
-        "{}: no {what} to score",
-        data.display()
-    );
-    indices.truncate(args.episodes);
-    let corpus = Corpus::load_episodes(&dataset, &run.tokenizer, &run.config.model, &indices)?;
-    let all: Vec<usize> = (0..corpus.len()).collect();
+    let scored = load_scored(&run, &data, held.as_ref(), args.split, args.episodes)?;
+    let corpus = scored.corpus.as_ref();
+    let all: Vec<usize> = (0..corpus.episodes()).collect();
     let len = run.config.train.segment;
-    let mut points = spectrum(
+    let points = spectrum(
         &model,
         &run.config.model,
-        &corpus,
+        corpus,
         &all,
         len,
         Coverage::Whole,
         32,
         &device,
     );
-    for p in &mut points {
-        p.episode = indices[p.episode]; // the dataset's index, not the corpus's
-    }
     if args.json {
         for p in &points {
-            println!("{}", serde_json::to_string(p)?);
+            let episode = scored.indices[p.episode]; // the dataset's index, not the corpus's
+            println!(
+                "{}",
+                serde_json::to_string(&SegmentPoint {
+                    episode,
+                    ..p.clone()
+                })?
+            );
         }
         return Ok(());
     }
     println!(
-        "{} at step {}: {} {len}-step segments covering {} {what} of {}",
+        "{} at step {}: {} {len}-step segments covering {} {} of {}",
         args.ckpt.display(),
         state.step,
         points.len(),
-        indices.len(),
+        scored.indices.len(),
+        scored.what,
         data.display()
     );
-    print_summary(&points);
+    print_summary(&points, corpus, scored.label);
     Ok(())
 }
 
-/// The labeled / unlabeled / all table.
-pub fn print_summary(points: &[SegmentPoint]) {
+/// The episodes a spectrum scores, in memory.
+struct Scored {
+    corpus: Box<dyn Demonstrations>,
+    /// The dataset's index of each corpus episode.
+    indices: Vec<usize>,
+    /// What they are, in words.
+    what: &'static str,
+    /// What the label is: a sentence, or an Atari return.
+    label: &'static str,
+}
+
+/// Loads at most `most` of the episodes of `data` that `split` chooses, tabletop or Atari,
+/// with the run's label fraction.
+fn load_scored(
+    run: &Run,
+    data: &Path,
+    held: Option<&HeldOut>,
+    split: Split,
+    most: usize,
+) -> anyhow::Result<Scored> {
+    let fraction = run.config.train.label_fraction;
+    let chosen = |len: usize| -> anyhow::Result<(Vec<usize>, &'static str)> {
+        let (mut indices, what) = choose_episodes(held, data, split, len);
+        anyhow::ensure!(
+            !indices.is_empty(),
+            "{}: no {what} to score",
+            data.display()
+        );
+        indices.truncate(most);
+        Ok((indices, what))
+    };
+    if is_atari(data) {
+        let mut dataset = AtariDataset::open(data).map_err(|e| anyhow::anyhow!("--data: {e:#}"))?;
+        if let Some(f) = fraction {
+            dataset = dataset.with_label_fraction(f)?;
+        }
+        let (indices, what) = chosen(dataset.len())?;
+        let corpus = AtariCorpus::load_episodes(&dataset, &run.config.model, &indices)?;
+        let corpus = Box::new(corpus);
+        return Ok(Scored {
+            corpus,
+            indices,
+            what,
+            label: "return",
+        });
+    }
+    let mut dataset = Dataset::open(data).map_err(|e| anyhow::anyhow!("--data: {e:#}"))?;
+    if let Some(f) = fraction {
+        dataset = dataset.with_label_fraction(f)?;
+    }
+    let (indices, what) = chosen(dataset.len())?;
+    let corpus = Corpus::load_episodes(&dataset, &run.tokenizer, &run.config.model, &indices)?;
+    let corpus = Box::new(corpus);
+    Ok(Scored {
+        corpus,
+        indices,
+        what,
+        label: "sentence",
+    })
+}
+
+/// The labeled / unlabeled / all table, then one row per group (an Atari game) when the
+/// corpus has groups; `label` names the label (sentence or return). The points' episodes are
+/// the corpus's indices.
+pub fn print_summary(points: &[SegmentPoint], corpus: &dyn Demonstrations, label: &str) {
     println!(
         "BC in nats per action under z = the posterior's mean, the prior's mean (no instruction),"
     );
-    println!("another episode's posterior mean (shuffled), the episode's own sentence's mean, and");
-    println!("another episode's sentence's mean.");
+    println!("another episode's posterior mean (shuffled), the episode's own {label}'s mean, and");
+    println!("another episode's {label}'s mean; on Atari also the actions' own frequencies (what");
+    println!("a policy that reads nothing reaches).");
     println!(
-        "{:<10} {:>6} {:>9} {:>7} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9} {:>7}",
+        "{:<15} {:>6} {:>9} {:>7} {:>9} {:>9} {:>9} {:>8} {:>8} {:>8} {:>9} {:>7}",
         "segments",
         "count",
         "posterior",
         "prior",
         "shuffled",
-        "sentence",
-        "shuf.sent",
+        label,
+        "shuffled",
+        "actions",
         "BC t=0",
         "KL",
         "KL(w||o)",
         "R"
     );
-    let rows: [(&str, fn(&SegmentPoint) -> bool); 3] = [
-        ("labeled", |p| p.labeled),
-        ("unlabeled", |p| !p.labeled),
-        ("all", |_| true),
+    let mut rows: Vec<(&str, Vec<&SegmentPoint>)> = vec![
+        ("labeled", points.iter().filter(|p| p.labeled).collect()),
+        ("unlabeled", points.iter().filter(|p| !p.labeled).collect()),
+        ("all", points.iter().collect()),
     ];
-    for (name, keep) in rows {
-        let s = SpectrumSummary::of(points.iter().filter(|p| keep(p)));
-        if s.segments == 0 {
-            continue;
-        }
-        println!(
-            "{name:<10} {:>6} {:>9.3} {:>7.3} {:>9.3} {:>9.3} {:>9.3} {:>8.3} {:>8.2} {:>9.2} {:>7.4}",
-            s.segments,
-            s.bc,
-            s.bc_prior,
-            s.bc_shuffled,
-            s.bc_text,
-            s.bc_text_shuffled,
-            s.bc_first,
-            s.kl,
-            s.kl_text,
-            s.r
-        );
+    rows.extend(by_group(points, corpus));
+    for (name, kept) in rows.into_iter().filter(|(_, kept)| !kept.is_empty()) {
+        print_row(name, &SpectrumSummary::scored(&kept, corpus));
     }
     let s = SpectrumSummary::of(points);
     println!(
@@ -198,8 +244,25 @@ pub fn print_summary(points: &[SegmentPoint]) {
         s.bc_shuffled - s.bc
     );
     println!(
-        "BC gain of the sentence: {:.3} nats per action over the prior, {:.3} over another sentence",
+        "BC gain of the {label}: {:.3} nats per action over the prior, {:.3} over another {label}",
         s.bc_prior - s.bc_text,
         s.bc_text_shuffled - s.bc_text
+    );
+}
+
+fn print_row(name: &str, s: &SpectrumSummary) {
+    let actions = s.bc_frequencies.map_or("—".into(), |b| format!("{b:.3}"));
+    println!(
+        "{name:<15} {:>6} {:>9.3} {:>7.3} {:>9.3} {:>9.3} {:>9.3} {actions:>8} {:>8.3} {:>8.2} {:>9.2} {:>7.4}",
+        s.segments,
+        s.bc,
+        s.bc_prior,
+        s.bc_shuffled,
+        s.bc_text,
+        s.bc_text_shuffled,
+        s.bc_first,
+        s.kl,
+        s.kl_text,
+        s.r
     );
 }

@@ -222,6 +222,11 @@ pub struct SpectrumSummary {
     pub kl_text: f32,
     /// Mean R = BC/(BC+KL).
     pub r: f32,
+    /// BC per action of the scored actions' own frequencies, when an action is one
+    /// categorical choice (Atari's): what a policy that reads neither its frames nor its
+    /// latent can reach at best.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bc_frequencies: Option<f32>,
 }
 
 impl SpectrumSummary {
@@ -245,8 +250,49 @@ impl SpectrumSummary {
             kl: mean(|p| p.kl),
             kl_text: mean(|p| p.kl_text),
             r: mean(|p| p.r),
+            bc_frequencies: None,
         }
     }
+
+    /// [`SpectrumSummary::of`] with the BC of the actions' frequencies, read from `corpus`
+    /// (the points' episodes are its indices).
+    pub fn scored(points: &[&SegmentPoint], corpus: &dyn Demonstrations) -> Self {
+        Self {
+            bc_frequencies: frequency_bc(points, corpus),
+            ..Self::of(points.iter().copied())
+        }
+    }
+}
+
+/// The points of each group of `corpus` (an Atari game; none when it has no groups).
+pub fn by_group<'a>(
+    points: &'a [SegmentPoint],
+    corpus: &dyn Demonstrations,
+) -> std::collections::BTreeMap<&'static str, Vec<&'a SegmentPoint>> {
+    let mut groups = std::collections::BTreeMap::<&str, Vec<&SegmentPoint>>::new();
+    for p in points {
+        if let Some(g) = corpus.group(p.episode) {
+            groups.entry(g).or_default().push(p);
+        }
+    }
+    groups
+}
+
+/// -log of each scored step's action frequency among all scored steps, per action: the
+/// lowest BC that a policy blind to its frames and latent can reach on them. None unless
+/// every action is one categorical choice, or when no step is scored.
+pub fn frequency_bc(points: &[&SegmentPoint], corpus: &dyn Demonstrations) -> Option<f32> {
+    let mut counts = std::collections::BTreeMap::<usize, f64>::new();
+    for p in points {
+        for t in p.start..p.start + p.len {
+            *counts
+                .entry(corpus.discrete_action(p.episode, t)?)
+                .or_default() += 1.0;
+        }
+    }
+    let n: f64 = counts.values().sum();
+    let nats: f64 = counts.values().map(|&c| -c * (c / n).ln()).sum();
+    (n > 0.0).then(|| (nats / n) as f32)
 }
 
 #[cfg(test)]
@@ -290,5 +336,101 @@ mod tests {
         assert_eq!(other_episodes(&segments), vec![2, 2, 3, 0, 0]);
         // A batch of one episode has no other to borrow from.
         assert_eq!(other_episodes(&[segment(1), segment(1)]), vec![0, 1]);
+    }
+
+    /// Episodes of one categorical action per step, episode k in group `groups[k]`.
+    struct Played {
+        actions: Vec<Vec<usize>>,
+        groups: Vec<&'static str>,
+        sampling: crate::train::batch::Sampling,
+    }
+
+    impl Played {
+        fn new(actions: Vec<Vec<usize>>, groups: Vec<&'static str>) -> Self {
+            let mut sampling = crate::train::batch::Sampling::default();
+            for a in &actions {
+                sampling.push(a.len(), false);
+            }
+            Self {
+                actions,
+                groups,
+                sampling,
+            }
+        }
+    }
+
+    impl Demonstrations for Played {
+        fn sampling(&self) -> &crate::train::batch::Sampling {
+            &self.sampling
+        }
+
+        fn batch(
+            &self,
+            _: Vec<Segment>,
+            _: usize,
+            _: &[f32],
+            _: usize,
+            _: &ModelConfig,
+            _: &Device,
+        ) -> Batch {
+            unreachable!("the frequencies read actions only")
+        }
+
+        fn group(&self, episode: usize) -> Option<&'static str> {
+            Some(self.groups[episode])
+        }
+
+        fn discrete_action(&self, episode: usize, t: usize) -> Option<usize> {
+            Some(self.actions[episode][t])
+        }
+    }
+
+    fn point(episode: usize, start: usize, len: usize) -> SegmentPoint {
+        SegmentPoint {
+            episode,
+            start,
+            len,
+            labeled: false,
+            bc: 0.0,
+            kl: 0.0,
+            r: 0.0,
+            bc_prior: 0.0,
+            bc_shuffled: 0.0,
+            bc_text: 0.0,
+            bc_text_shuffled: 0.0,
+            bc_first: None,
+            kl_text: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_frequencies_bc_is_the_entropy_of_the_scored_steps_actions() {
+        let played = Played::new(vec![vec![0, 0, 5, 5], vec![0, 5, 9, 9]], vec!["a", "b"]);
+        // Steps 1..3 of episode 0 and 0..4 of episode 1: actions 0, 5, 0, 5, 9, 9 (a third each).
+        let points = [point(0, 1, 2), point(1, 0, 4)];
+        let refs: Vec<&SegmentPoint> = points.iter().collect();
+        let bc = frequency_bc(&refs, &played).unwrap();
+        assert!((bc - 3f32.ln()).abs() < 1e-6, "{bc}");
+        // One action throughout costs nothing.
+        assert_eq!(frequency_bc(&[&point(0, 0, 2)], &played), Some(0.0));
+        assert_eq!(frequency_bc(&[], &played), None, "no step scored");
+    }
+
+    #[test]
+    fn points_split_by_group_and_each_group_has_its_own_frequencies() {
+        let played = Played::new(
+            vec![vec![0, 0], vec![1, 1], vec![0, 1]],
+            vec!["pong", "pong", "breakout"],
+        );
+        let points = [point(0, 0, 2), point(1, 0, 2), point(2, 0, 2)];
+        let groups = by_group(&points, &played);
+        assert_eq!(
+            groups.keys().copied().collect::<Vec<_>>(),
+            ["breakout", "pong"]
+        );
+        assert_eq!(groups["pong"].len(), 2);
+        let pong = SpectrumSummary::scored(&groups["pong"], &played);
+        assert_eq!(pong.segments, 2);
+        assert!((pong.bc_frequencies.unwrap() - 2f32.ln()).abs() < 1e-6);
     }
 }

@@ -173,6 +173,31 @@ fn a_run_on_atari_data_learns_and_validates_on_held_out_episodes() {
 }
 
 #[test]
+fn validation_scores_each_game_apart_against_its_actions_frequencies() {
+    let lines = groot_core::train::read_validation(trained_run());
+    let probe = lines.iter().rfind(|l| l.split == "training").unwrap();
+    let games: Vec<&str> = probe.groups.keys().map(String::as_str).collect();
+    assert_eq!(games, ["breakout", "pong"]);
+    let counted: usize = probe.groups.values().map(|g| g.segments).sum();
+    assert_eq!(counted, probe.all.segments, "every segment in one game");
+    // At most the entropy of a uniform choice among the game's minimal actions.
+    for (game, most) in [("breakout", 4f32.ln()), ("pong", 6f32.ln())] {
+        let frequencies = probe.groups[game].bc_frequencies.unwrap();
+        assert!(
+            frequencies > 0.0 && frequencies <= most + 1e-5,
+            "{game}: {frequencies}"
+        );
+        assert!(probe.groups[game].bc.is_finite());
+    }
+    let pooled = probe.all.bc_frequencies.unwrap();
+    let least = probe.groups.values().map(|g| g.bc_frequencies.unwrap());
+    assert!(
+        pooled >= least.fold(f32::INFINITY, f32::min),
+        "pooled {pooled}"
+    );
+}
+
+#[test]
 fn return_rollouts_are_seeded_and_normalised_by_the_dataset() {
     let run = trained_run();
     let agent = Agent::load(run).unwrap();

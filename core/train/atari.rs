@@ -198,6 +198,14 @@ impl Demonstrations for AtariCorpus {
         &self.sampling
     }
 
+    fn group(&self, episode: usize) -> Option<&'static str> {
+        Some(self.game(episode).name())
+    }
+
+    fn discrete_action(&self, episode: usize, t: usize) -> Option<usize> {
+        self.episodes[episode].actions.get(t).map(|&a| a as usize)
+    }
+
     fn batch(
         &self,
         segments: Vec<Segment>,

@@ -51,6 +51,18 @@ pub trait Demonstrations: Sync {
         self.sampling().len()
     }
 
+    /// The group whose scores validation also reports apart (an Atari episode's game); None
+    /// when the demonstrations are scored only together.
+    fn group(&self, _episode: usize) -> Option<&'static str> {
+        None
+    }
+
+    /// The action taken at step `t` of `episode` when it is one categorical choice (Atari's),
+    /// for the actions' frequencies that a policy reading nothing but its game matches.
+    fn discrete_action(&self, _episode: usize, _t: usize) -> Option<usize> {
+        None
+    }
+
     /// How many of `batch` segments train through their label under `objective`.
     fn labeled_per_batch(&self, objective: Objective, batch: usize) -> anyhow::Result<usize> {
         self.sampling().labeled_per_batch(objective, batch)

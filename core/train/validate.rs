@@ -4,6 +4,7 @@
 //! the sentence, a shuffled posterior and a shuffled sentence, BC at t = 0,
 //! KL(posterior || prior) and KL(text || posterior).
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::Context;
@@ -15,7 +16,7 @@ use super::batch::Demonstrations;
 use crate::data::dataset::Dataset;
 use crate::data::split::validation_split;
 use crate::data::write::write_atomic;
-use crate::latent::spectrum::{Coverage, SegmentPoint, SpectrumSummary, spectrum};
+use crate::latent::spectrum::{Coverage, SegmentPoint, SpectrumSummary, by_group, spectrum};
 use crate::model::{Config, Groot};
 
 /// The file in a run directory that lists its held-out episodes.
@@ -99,17 +100,33 @@ pub struct ValidationLine {
     pub labeled: SpectrumSummary,
     /// Segments of the others.
     pub unlabeled: SpectrumSummary,
+    /// Every segment of each group (an Atari game), when the demonstrations have groups.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub groups: BTreeMap<String, SpectrumSummary>,
 }
 
 impl ValidationLine {
-    /// Summarises scored points.
-    pub fn of(step: usize, split: &str, points: &[SegmentPoint]) -> Self {
+    /// Summarises points scored on `corpus` (their episodes are its indices).
+    pub fn of(
+        step: usize,
+        split: &str,
+        points: &[SegmentPoint],
+        corpus: &dyn Demonstrations,
+    ) -> Self {
+        let summary = |keep: &dyn Fn(&SegmentPoint) -> bool| {
+            let kept: Vec<&SegmentPoint> = points.iter().filter(|p| keep(p)).collect();
+            SpectrumSummary::scored(&kept, corpus)
+        };
         Self {
             step,
             split: split.into(),
-            all: SpectrumSummary::of(points),
-            labeled: SpectrumSummary::of(points.iter().filter(|p| p.labeled)),
-            unlabeled: SpectrumSummary::of(points.iter().filter(|p| !p.labeled)),
+            all: summary(&|_| true),
+            labeled: summary(&|p| p.labeled),
+            unlabeled: summary(&|p| !p.labeled),
+            groups: by_group(points, corpus)
+                .into_iter()
+                .map(|(g, kept)| (g.to_string(), SpectrumSummary::scored(&kept, corpus)))
+                .collect(),
         }
     }
 }
@@ -156,6 +173,7 @@ impl Validation {
                 step,
                 "validation",
                 &score(held.as_ref(), &all),
+                held.as_ref(),
             ));
         }
         let stride = training.episodes().div_ceil(TRAINING_PROBE).max(1);
@@ -164,6 +182,7 @@ impl Validation {
             step,
             "training",
             &score(training, &probe),
+            training,
         ));
         lines
     }
