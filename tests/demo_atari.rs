@@ -1,7 +1,8 @@
 //! The bundled Atari demo (assets/demo-atari/, feature `atari`): a WSL checkpoint `groot
 //! train` wrote on four games, with its games' statistics and no frame of a game. With the
-//! ROMs fetched it plays every game at a return, deterministically from a seed, and the
-//! inspector opens it on the return panel.
+//! ROMs fetched it plays every game at a return, deterministically from a seed, `groot
+//! rollout` writes a GIF of one game played at a return, and the inspector opens it on the
+//! return panel.
 #![cfg(feature = "atari")]
 
 use std::path::{Path, PathBuf};
@@ -80,6 +81,97 @@ fn the_inspector_opens_the_bundled_atari_run_on_the_return_panel() {
     let app = h.state();
     assert!(app.errors().is_empty(), "{:?}", app.errors());
     assert_eq!(app.tab, Tab::Returns);
+}
+
+fn groot(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_groot"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_rollout_of_the_bundled_atari_run_is_a_gif_of_every_step_from_its_seed() {
+    RomDir::fetched(&GAMES).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let demo = run();
+    let play = |gif: &str| {
+        let gif = tmp.path().join(gif);
+        let args = [
+            "rollout",
+            "--ckpt",
+            demo.to_str().unwrap(),
+            "--game",
+            "pong",
+        ];
+        let more = [
+            "--target",
+            "1",
+            "--max-steps",
+            "30",
+            "--scale",
+            "2",
+            "--seed",
+            "3",
+        ];
+        let out = groot(&[&args[..], &more[..], &["--gif", gif.to_str().unwrap()]].concat());
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8_lossy(&out.stdout).replace(gif.to_str().unwrap(), "GIF");
+        (text, std::fs::read(gif).unwrap())
+    };
+    let (first, bytes) = play("a.gif");
+    assert_eq!(
+        (first.clone(), bytes.clone()),
+        play("b.gif"),
+        "the same seed"
+    );
+    assert!(
+        first.contains("pong (seed 3), told return +1.00"),
+        "{first}"
+    );
+    let steps: usize = first
+        .split(" in ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert_eq!(steps, 30, "{first}");
+    use image::AnimationDecoder;
+    let decoder = image::codecs::gif::GifDecoder::new(std::io::Cursor::new(bytes)).unwrap();
+    let frames = decoder.into_frames().collect_frames().unwrap();
+    assert_eq!(
+        frames.len(),
+        steps + 1,
+        "the first observation and one after each step"
+    );
+    assert_eq!(
+        frames[0].buffer().dimensions(),
+        (168, 168),
+        "84 x 84, twice"
+    );
+
+    let bad = groot(&[
+        "rollout",
+        "--ckpt",
+        demo.to_str().unwrap(),
+        "--game",
+        "seaquest",
+        "--gif",
+        "x.gif",
+    ]);
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        !bad.status.success() && err.contains("--game seaquest"),
+        "{err}"
+    );
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
 }
 
 fn walk(dir: &Path) -> Vec<PathBuf> {

@@ -16,6 +16,8 @@ mod oracle;
 mod plot;
 mod return_table;
 mod rollout;
+#[cfg(feature = "atari")]
+mod rollout_atari;
 mod screenshot;
 mod spectrum;
 mod table;

@@ -1,5 +1,5 @@
 //! `groot rollout`: one episode under one instruction, without a window, to a Rerun
-//! recording and/or a GIF.
+//! recording and/or a GIF; on an Atari run, one game told a return (or nothing), to a GIF.
 
 use std::path::PathBuf;
 
@@ -47,6 +47,37 @@ pub struct RolloutArgs {
     /// Enlarge the GIF's frames this many times.
     #[arg(long, default_value_t = 4)]
     scale: u32,
+    /// Atari: the game to play (default: the run's first).
+    #[arg(long)]
+    game: Option<String>,
+    /// Atari: the desired normalised return the agent is told; without it, nothing (the
+    /// prior of the first observation).
+    #[arg(long, allow_negative_numbers = true)]
+    target: Option<f64>,
+    /// Atari: act on the most probable action instead of sampling pi.
+    #[arg(long)]
+    greedy: bool,
+    /// Atari: step cap (default: the run's data's episode cap).
+    #[arg(long)]
+    max_steps: Option<usize>,
+    /// Atari: the ROM folder (default: $GROOT_ROM_DIR, else ~/.cache/groot/roms).
+    #[arg(long)]
+    rom_dir: Option<PathBuf>,
+}
+
+impl RolloutArgs {
+    /// The first Atari-only flag given, if any (a tabletop rollout would ignore it).
+    fn atari_only_flag(&self) -> Option<&'static str> {
+        [
+            (self.game.is_some(), "--game"),
+            (self.target.is_some(), "--target"),
+            (self.greedy, "--greedy"),
+            (self.max_steps.is_some(), "--max-steps"),
+            (self.rom_dir.is_some(), "--rom-dir"),
+        ]
+        .into_iter()
+        .find_map(|(given, flag)| given.then_some(flag))
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -61,6 +92,14 @@ pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
         "nothing to write: give --rrd, --gif and/or --connect"
     );
     anyhow::ensure!((1..=16).contains(&args.scale), "--scale must be 1 to 16");
+    if let Some(run) = args.ckpt.as_deref()
+        && groot_core::train::atari::is_atari_run(run)
+    {
+        return run_atari(run, &args);
+    }
+    if let Some(flag) = args.atari_only_flag() {
+        anyhow::bail!("{flag} applies to Atari runs only");
+    }
     let family = Family::from_name(&args.family).map_err(|e| anyhow::anyhow!("--family: {e}"))?;
     let agent = match &args.ckpt {
         Some(run) => Some(Agent::load(run).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?),
@@ -126,4 +165,32 @@ pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
         record.header.instruction,
     );
     Ok(())
+}
+
+#[cfg(feature = "atari")]
+fn run_atari(run: &std::path::Path, args: &RolloutArgs) -> anyhow::Result<()> {
+    let Some(gif) = &args.gif else {
+        anyhow::bail!("--gif: an Atari rollout is written as a GIF (no --rrd or --connect)");
+    };
+    anyhow::ensure!(
+        args.rrd.is_none() && args.connect.is_none(),
+        "--rrd and --connect: an Atari rollout is written as a GIF only"
+    );
+    let rollout = super::rollout_atari::AtariRollout {
+        game: args.game.clone(),
+        target: args.target,
+        seed: args.seed,
+        greedy: args.greedy,
+        max_steps: args.max_steps,
+        rom_dir: args.rom_dir.clone(),
+    };
+    super::rollout_atari::run(run, &rollout, gif, args.scale)
+}
+
+#[cfg(not(feature = "atari"))]
+fn run_atari(run: &std::path::Path, _: &RolloutArgs) -> anyhow::Result<()> {
+    anyhow::bail!(
+        "--ckpt {}: an Atari run; this groot was built without the `atari` feature (ALE)",
+        run.display()
+    )
 }
