@@ -133,15 +133,7 @@ fn a_rollout_of_the_bundled_atari_run_is_a_gif_of_every_step_from_its_seed() {
         first.contains("pong (seed 3), told return +1.00"),
         "{first}"
     );
-    let steps: usize = first
-        .split(" in ")
-        .nth(1)
-        .unwrap()
-        .split(' ')
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
+    let steps = common::number_after(&first, " in ");
     assert_eq!(steps, 30, "{first}");
     use image::AnimationDecoder;
     let decoder = image::codecs::gif::GifDecoder::new(std::io::Cursor::new(bytes)).unwrap();

@@ -316,15 +316,7 @@ fn rollout_connect_streams_every_step_to_a_running_viewer() {
         "--gif",
         &gif.path().join("a.gif").display().to_string(),
     ]));
-    let steps: usize = out
-        .split(" after ")
-        .nth(1)
-        .unwrap()
-        .split(' ')
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
+    let steps = common::number_after(&out, " after ");
     let got = viewer.entities(|e| e.get("distance").is_some_and(|d| d.steps.len() >= steps));
     assert_eq!(
         got["observation"].steps,

@@ -173,3 +173,11 @@ pub fn harness(
     headless::settle(&mut h).unwrap();
     h
 }
+
+/// The whole number that follows the first `marker` in `text` ("... after 31 steps ...").
+pub fn number_after(text: &str, marker: &str) -> usize {
+    let rest = text.split(marker).nth(1);
+    let word = rest.and_then(|r| r.split(' ').next());
+    let parsed = word.and_then(|w| w.parse().ok());
+    parsed.unwrap_or_else(|| panic!("no number after {marker:?} in {text}"))
+}
