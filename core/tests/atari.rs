@@ -169,7 +169,33 @@ fn skill_orders_demon_attack_returns() {
 
 #[test]
 fn skill_orders_name_this_game_returns() {
-    assert_skill_orders_returns(Game::NameThisGame, 2, 400);
+    assert_skill_orders_returns(Game::NameThisGame, 2, 800);
+}
+
+/// The share of `steps` actions a skill-1 player takes that are FIRE, from seed 0.
+fn fire_share(game: Game, steps: usize) -> f64 {
+    let mut env = env(0.25, steps);
+    env.reset(0, game).unwrap();
+    let fire = env.ale_actions().iter().position(|&a| a == 1).unwrap();
+    let mut player = players::player(game, 1.0, 0);
+    let mut fired = 0;
+    for _ in 0..steps {
+        let action = player.act(&mut env);
+        fired += usize::from(action == fire);
+        if env.step(&action).outcome.done {
+            break;
+        }
+    }
+    fired as f64 / env.steps() as f64
+}
+
+#[test]
+fn the_lookahead_player_fires_unless_the_lookahead_finds_better() {
+    // Random ties made its actions uniform (1/6 each); the frames say when it dodges.
+    for game in [Game::DemonAttack, Game::NameThisGame] {
+        let share = fire_share(game, 200);
+        assert!(share > 0.6, "{game:?}: FIRE on {share:.2} of the steps");
+    }
 }
 
 mod dataset {

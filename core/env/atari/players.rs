@@ -4,7 +4,11 @@
 //!
 //! - Breakout and Pong: RAM-tracking scripts that put the paddle under (beside) the ball.
 //! - Any game: a lookahead player that tries each action ahead on a cloned emulator and
-//!   keeps the one that loses no life and scores most.
+//!   keeps the one that loses no life and scores most; when several are as good (most
+//!   steps: nothing happens within its horizon), FIRE. Breaking those ties at random made
+//!   its actions uniform over the minimal set whatever the skill, which no policy can
+//!   imitate from frames (a four-game run's held-out BC stayed at ln 6 on Demon Attack and
+//!   Name This Game); FIRE is also what a strong player of both does between dodges.
 //!
 //! Skill sets the chance of a uniformly random action, `(1 - skill)`, and the lookahead's
 //! depth; skill 0 is the random player in both.
@@ -126,7 +130,7 @@ fn index_of(actions: &[i32], action: i32) -> usize {
 }
 
 /// Tries every action ahead on a saved emulator: the action, then random ones, `depth`
-/// steps in all, and keeps the best by (lives kept, reward).
+/// steps in all, and keeps the best by (lives kept, reward), FIRE among equals.
 struct Lookahead {
     noise: f32,
     depth: usize,
@@ -172,16 +176,33 @@ impl Player for Lookahead {
         }
         let root = env.save();
         let lives = env.lives();
-        let mut best = (f64::NEG_INFINITY, 0);
+        let mut values = Vec::with_capacity(count);
+        let mut jitter = Vec::with_capacity(count);
         for first in 0..count {
-            let value = self.value(env, first, lives) + self.rng.random::<f64>() * 1e-3; // random ties
-            if value > best.0 {
-                best = (value, first);
-            }
+            values.push(self.value(env, first, lives));
+            jitter.push(self.rng.random::<f64>() * 1e-3);
             env.restore(&root);
         }
-        best.1
+        let fire = env.ale_actions().iter().position(|&a| a == FIRE);
+        best_of(&values, &jitter, fire)
     }
+}
+
+/// The action of the highest value: `preferred` when it is one of the highest, else the
+/// highest once each value has its (small) `jitter` added, so that other ties fall at random.
+fn best_of(values: &[f64], jitter: &[f64], preferred: Option<usize>) -> usize {
+    let top = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if let Some(p) = preferred.filter(|&p| values[p] == top) {
+        return p;
+    }
+    let jittered = values.iter().zip(jitter).map(|(v, j)| v + j);
+    let mut best = (f64::NEG_INFINITY, 0);
+    for (i, v) in jittered.enumerate() {
+        if v > best.0 {
+            best = (v, i);
+        }
+    }
+    best.1
 }
 
 #[cfg(test)]
@@ -193,6 +214,22 @@ mod tests {
         assert_eq!(steer(10, 30, 4, RIGHT, LEFT), RIGHT);
         assert_eq!(steer(50, 30, 4, RIGHT, LEFT), LEFT);
         assert_eq!(steer(32, 30, 4, RIGHT, LEFT), NOOP);
+    }
+
+    #[test]
+    fn the_lookahead_fires_among_equals_and_otherwise_keeps_the_best() {
+        let jitter = [0.0, 0.0005, 0.0002, 0.0009];
+        // Nothing to choose between: FIRE (index 1), not the jitter's pick (3).
+        assert_eq!(best_of(&[0.0; 4], &jitter, Some(1)), 1);
+        assert_eq!(
+            best_of(&[0.0; 4], &jitter, None),
+            3,
+            "no FIRE: the jitter's pick"
+        );
+        // A better action wins over FIRE; among the better ones the jitter picks.
+        assert_eq!(best_of(&[0.0, 0.0, 10.0, 0.0], &jitter, Some(1)), 2);
+        assert_eq!(best_of(&[-1e6, -1e6, 5.0, 5.0], &jitter, Some(1)), 3);
+        assert_eq!(best_of(&[-1e6, 5.0, 5.0, 5.0], &jitter, Some(1)), 1);
     }
 
     #[test]
