@@ -57,7 +57,8 @@ enum Command {
     Export(export::ExportArgs),
     /// Embed dataset videos and their instructions; report retrieval; t-SNE them to JSON.
     Embed(embed::EmbedArgs),
-    /// Roll out one episode without a window, to a Rerun recording and/or a GIF.
+    /// Roll out one episode without a window, to a Rerun recording and/or a GIF (an Atari run:
+    /// one game told a return, to a GIF).
     Rollout(rollout::RolloutArgs),
     /// Open the inspector (latent explorer, spectrum, rollout, dataset browser).
     Inspect(inspect::InspectArgs),
