@@ -5,7 +5,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use groot_core::env::atari::{Game, RomDir};
+use groot_core::env::atari::preprocess::gray_frame;
+use groot_core::env::atari::{Game, OBSERVATION_SIDE, RomDir};
 use groot_core::eval::atari::{ReturnEval, play_one};
 use groot_core::model::Agent;
 use groot_core::train::atari::{GAMES_FILE, read_games};
@@ -70,7 +71,7 @@ pub fn run(ckpt: &Path, rollout: &AtariRollout, gif: &Path, scale: u32) -> anyho
         .iter()
         .filter(|o| !o.is_empty())
         .map(|o| enlarged(o, scale))
-        .collect::<anyhow::Result<_>>()?;
+        .collect();
     write_gif(&frames, FPS, gif)?;
     let told = match rollout.target {
         Some(r) => format!("told return {r:+.2}"),
@@ -88,20 +89,9 @@ pub fn run(ckpt: &Path, rollout: &AtariRollout, gif: &Path, scale: u32) -> anyho
     Ok(())
 }
 
-/// A square grayscale observation as an RGB image `scale` times its side.
-fn enlarged(gray: &[u8], scale: u32) -> anyhow::Result<RgbImage> {
-    let side = (gray.len() as f64).sqrt() as u32;
-    anyhow::ensure!(
-        (side * side) as usize == gray.len(),
-        "an observation of {} bytes is not square",
-        gray.len()
-    );
-    let rgb = gray.iter().flat_map(|&v| [v, v, v]).collect();
-    let image = RgbImage::from_raw(side, side, rgb).expect("side * side * 3 bytes");
-    Ok(imageops::resize(
-        &image,
-        side * scale,
-        side * scale,
-        imageops::FilterType::Nearest,
-    ))
+/// An 84 x 84 grayscale observation as an RGB image `scale` times its side.
+fn enlarged(gray: &[u8], scale: u32) -> RgbImage {
+    let side = OBSERVATION_SIDE * scale;
+    let image = gray_frame(gray, OBSERVATION_SIDE).to_image();
+    imageops::resize(&image, side, side, imageops::FilterType::Nearest)
 }

@@ -5,6 +5,8 @@
 //! posterior collapse; a posterior that is no better than the prior or a shuffled z carries
 //! no information about the demonstration, whatever R says.
 
+use std::collections::BTreeMap;
+
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
@@ -268,8 +270,8 @@ impl SpectrumSummary {
 pub fn by_group<'a>(
     points: &'a [SegmentPoint],
     corpus: &dyn Demonstrations,
-) -> std::collections::BTreeMap<&'static str, Vec<&'a SegmentPoint>> {
-    let mut groups = std::collections::BTreeMap::<&str, Vec<&SegmentPoint>>::new();
+) -> BTreeMap<&'static str, Vec<&'a SegmentPoint>> {
+    let mut groups = BTreeMap::<&str, Vec<&SegmentPoint>>::new();
     for p in points {
         if let Some(g) = corpus.group(p.episode) {
             groups.entry(g).or_default().push(p);
@@ -282,7 +284,7 @@ pub fn by_group<'a>(
 /// lowest BC that a policy blind to its frames and latent can reach on them. None unless
 /// every action is one categorical choice, or when no step is scored.
 pub fn frequency_bc(points: &[&SegmentPoint], corpus: &dyn Demonstrations) -> Option<f32> {
-    let mut counts = std::collections::BTreeMap::<usize, f64>::new();
+    let mut counts = BTreeMap::<usize, f64>::new();
     for p in points {
         for t in p.start..p.start + p.len {
             *counts

@@ -120,6 +120,25 @@ fn a_tabletop_config_is_refused_by_name() {
     );
 }
 
+/// Sampled rollouts of one game: `rollouts` per target, at most `max_steps` each.
+fn rollouts_of(
+    game: Game,
+    targets: Vec<f64>,
+    rollouts: usize,
+    max_steps: usize,
+    seed: u64,
+) -> ReturnEval {
+    ReturnEval {
+        roms: rom_dir(),
+        games: vec![game],
+        targets,
+        rollouts,
+        max_steps,
+        seed,
+        greedy: false,
+    }
+}
+
 fn trained_run() -> &'static Path {
     static RUN: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
     let (_, path) = RUN.get_or_init(|| {
@@ -203,15 +222,7 @@ fn return_rollouts_are_seeded_and_normalised_by_the_dataset() {
     let agent = Agent::load(run).unwrap();
     let dataset = AtariDataset::open(dataset()).unwrap();
     let held = HeldOut::read(run).unwrap().unwrap();
-    let eval = ReturnEval {
-        roms: rom_dir(),
-        games: vec![Game::Pong],
-        targets: vec![-1.0, 1.0],
-        rollouts: 2,
-        max_steps: 30,
-        seed: 4,
-        greedy: false,
-    };
+    let eval = rollouts_of(Game::Pong, vec![-1.0, 1.0], 2, 30, 4);
     let all: Vec<usize> = (0..dataset.len()).collect();
     for instruction in [ReturnInstruction::Return, ReturnInstruction::Video] {
         let games = &dataset.manifest().games;
@@ -267,15 +278,7 @@ fn an_exported_atari_run_keeps_its_games_and_plays_without_the_dataset() {
     let read = groot_core::train::atari::read_games;
     let kept = read(&out).unwrap().expect("the export keeps games.json");
     assert_eq!(Some(&kept), read(run).unwrap().as_ref());
-    let eval = ReturnEval {
-        roms: rom_dir(),
-        games: vec![Game::Breakout],
-        targets: vec![1.0],
-        rollouts: 1,
-        max_steps: 10,
-        seed: 1,
-        greedy: false,
-    };
+    let eval = rollouts_of(Game::Breakout, vec![1.0], 1, 10, 1);
     let agent = Agent::load(&out).unwrap();
     let r = ReturnInstruction::Return;
     let played = evaluate_returns(&agent, &kept.games, None, r, &eval, || {}).unwrap();
@@ -289,15 +292,7 @@ fn one_rollout_replays_the_evaluation_and_records_every_step() {
     let dataset = AtariDataset::open(dataset()).unwrap();
     // Pong scores a point against a poor player within a few hundred steps: the returns
     // compared are not the zero any unscored episode has.
-    let eval = ReturnEval {
-        roms: rom_dir(),
-        games: vec![Game::Pong],
-        targets: vec![0.5],
-        rollouts: 3,
-        max_steps: 300,
-        seed: 11,
-        greedy: false,
-    };
+    let eval = rollouts_of(Game::Pong, vec![0.5], 3, 300, 11);
     let games = &dataset.manifest().games;
     let instruction = ReturnInstruction::Return;
     let evaluated = evaluate_returns(&agent, games, None, instruction, &eval, || {}).unwrap();
