@@ -119,7 +119,8 @@ impl Run {
                 weights.display()
             );
         }
-        let model = load_weights(Groot::init(config, vocab, device), &weights)?;
+        let model = load_weights(Groot::init(config, vocab, device), &weights)?
+            .with_prior_of(self.config.train.objective);
         Ok((model, read_state(&ckpt)?))
     }
 }

@@ -85,6 +85,8 @@ pub struct Groot {
     video_readout: Option<burn::nn::Linear>,
     /// Whether a video's instruction tokens lead with its change token (`change_token`).
     change_token: bool,
+    /// Whether the prior is N(0, I) rather than e(z | o_1) (see [`Groot::with_prior_of`]).
+    standard_prior: bool,
 }
 
 impl Groot {
@@ -115,7 +117,16 @@ impl Groot {
                 .spatial_video
                 .then(|| burn::nn::LinearConfig::new(config.patches() * d, d).init(device)),
             change_token: config.change_token,
+            standard_prior: false,
         }
+    }
+
+    /// The model whose prior is the one `objective` trains: N(0, I) for the self-supervised
+    /// objective (GROOT-1's ELBO with k = 0, which never trains e(z | o_1)), else e(z | o_1).
+    /// A run's "no instruction" and its KL are read against this prior.
+    pub fn with_prior_of(mut self, objective: Objective) -> Self {
+        self.standard_prior = objective == Objective::SelfSupervised;
+        self
     }
 
     /// The auxiliary state head's prediction of each frame's normalised positions (see
@@ -182,12 +193,17 @@ impl Groot {
     }
 
     /// The prior e(z | o_1): the same encoder on the first frame only (whose change token,
-    /// when the config has one, is zero: a one-frame video shows no change).
+    /// when the config has one, is zero: a one-frame video shows no change); N(0, I) for a
+    /// model trained without a learned prior ([`Groot::with_prior_of`]).
     pub fn prior(&self, video: Tensor<3>) -> Gaussian {
         let [batch, _, d] = video.dims();
         let first = video.slice([0..batch, 0..1, 0..d]);
         let valid = Tensor::<2, Bool>::full([batch, 1], true, &first.device());
-        self.posterior(first, valid)
+        let prior = self.posterior(first, valid);
+        match self.standard_prior {
+            true => prior.standard_like(),
+            false => prior,
+        }
     }
 
     /// The video's tokens led by x^v_N - x^v_1 when the config asks for a change token

@@ -14,6 +14,7 @@ use groot_core::env::tabletop::TabletopConfig;
 use groot_core::model::checkpoint::{self, Run, TrainState, WEIGHTS_FILE};
 use groot_core::model::{Agent, Config, Gaussian, Groot, Memory, Objective, WordPieces};
 use groot_core::train::batch::moved_block;
+use groot_core::train::objective::observe;
 use groot_core::train::optim::grad_norms;
 use groot_core::train::{AdamW, Corpus, Segment, TrainOptions, terms, train};
 
@@ -449,6 +450,58 @@ fn a_run_started_from_another_runs_weights_begins_where_that_run_ended() {
         fresh_loss[0],
         trained[9]
     );
+}
+
+#[test]
+fn the_prior_a_model_is_read_against_is_the_one_its_objective_trains_its_kl_to() {
+    let config = tiny();
+    let device = Device::flex().autodiff();
+    let corpus = corpus(&config);
+    let batch = batch(&config, &corpus, 0, &device);
+    for objective in [Objective::Full, Objective::SelfSupervised] {
+        let model = model(&config, &device).with_prior_of(objective);
+        let trained = values(
+            terms(&model, &batch, objective, &config.train, 0)
+                .kl
+                .unwrap(),
+        );
+        let (_, video, valid) = observe(&model, &batch);
+        let prior = model.prior(video.clone());
+        let read = values(model.posterior(video, valid).kl(&prior));
+        for (a, b) in trained.iter().zip(&read) {
+            assert!(
+                (a - b).abs() <= 1e-4 * a.abs().max(1.0),
+                "{objective:?}: {a} vs {b}"
+            );
+        }
+        let standard = values(prior.mu).iter().all(|m| *m == 0.0);
+        assert_eq!(
+            standard,
+            objective == Objective::SelfSupervised,
+            "{objective:?}"
+        );
+    }
+}
+
+#[test]
+fn a_self_supervised_run_loads_with_the_standard_normal_as_its_prior() {
+    let _turn = seeding();
+    let tmp = tempfile::tempdir().unwrap();
+    let corpus = corpus(&tiny());
+    let first = frames(&tiny(), &corpus, 0, 1).remove(0);
+    for objective in [Objective::Full, Objective::SelfSupervised] {
+        let run = tmp.path().join(format!("{objective:?}"));
+        let mut options = train_options(&run, 2, false);
+        options.config.as_mut().unwrap().train.objective = objective;
+        train(&options, |_| {}).unwrap();
+        let prior = Agent::load(&run).unwrap().encode_prior(&first).unwrap();
+        let standard = prior.mu.iter().chain(&prior.log_var).all(|v| *v == 0.0);
+        assert_eq!(
+            standard,
+            objective == Objective::SelfSupervised,
+            "{objective:?}"
+        );
+    }
 }
 
 #[test]

@@ -98,7 +98,8 @@ pub fn train(
     let device = opts.device.clone().autodiff();
     device.seed(config.train.seed);
     config.model.check_size(run.tokenizer.vocab_size())?;
-    let mut model = Groot::init(&config.model, run.tokenizer.vocab_size(), &device);
+    let mut model = Groot::init(&config.model, run.tokenizer.vocab_size(), &device)
+        .with_prior_of(config.train.objective);
     let mut optimizer = AdamW::new(&config.train);
     let mut state = TrainState::default();
     match (run.checkpoint(), &opts.init) {
