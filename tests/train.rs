@@ -518,7 +518,12 @@ fn return_evaluations_plot_and_tabulate_from_their_json() {
         out.contains("| breakout | +1.0 | +0.95 ± 0.05 | -0.50 ± 0.00 |"),
         "{out}"
     );
-    assert!(out.contains("| pong | Spearman | -0.89 | — |"), "{out}");
+    // Each target's two rollouts never overlap the other's: resampled, the correlation
+    // is -1 (a draw of tied values) to -0.89 (the rollouts as they are).
+    assert!(
+        out.contains("| pong | Spearman | -0.89 [-1.00, -0.89] | — |"),
+        "{out}"
+    );
     let image = image::open(&png).unwrap().to_rgb8();
     assert_eq!(image.width(), 760, "two panels a row");
     let blue = image.pixels().filter(|p| p.0 == [31, 119, 180]).count();

@@ -4,7 +4,8 @@ use groot_core::eval::returns::{ReturnColumn, ReturnInstruction};
 
 /// One Markdown table: a row per game and target, a column per instruction, each cell the
 /// mean achieved normalised return ± its standard error (`none`, which has no target, in
-/// every row of its game); then Spearman's correlation per game.
+/// every row of its game); then Spearman's correlation per game, with its 95% bootstrap
+/// interval in brackets.
 pub fn markdown(columns: &[ReturnColumn]) -> String {
     let targets: Vec<f64> = columns
         .iter()
@@ -41,9 +42,10 @@ pub fn markdown(columns: &[ReturnColumn]) -> String {
         }
         out += &format!("| {} | Spearman |", game.name());
         for c in columns {
-            out += &match c.games[g].spearman {
-                Some(rho) => format!(" {rho:+.2} |"),
-                None => " — |".into(),
+            out += &match (c.games[g].spearman, c.games[g].spearman_interval()) {
+                (Some(rho), Some([lo, hi])) => format!(" {rho:+.2} [{lo:+.2}, {hi:+.2}] |"),
+                (Some(rho), None) => format!(" {rho:+.2} |"),
+                _ => " — |".into(),
             };
         }
         out += "\n";

@@ -890,15 +890,18 @@ fn results_plot(ui: &mut egui::Ui, columns: &[ReturnColumn], side: f32) {
         });
 }
 
-/// "Breakout · return: Spearman +0.12 over 12 rollouts", one line per game and instruction.
+/// "breakout · return: -1: -1.07 ± 0.02, ... (Spearman +0.44, 95% +0.21 to +0.62, 60
+/// rollouts)", one line per game and instruction; the interval is the bootstrap's.
 pub fn spearman_lines(columns: &[ReturnColumn]) -> Vec<String> {
     let mut lines = Vec::new();
     for c in columns {
         for g in &c.games {
             let n: usize = g.targets.iter().map(|t| t.normalised.len()).sum();
-            let rho = g
-                .spearman
-                .map_or("undefined".to_string(), |r| format!("{r:+.2}"));
+            let rho = match (g.spearman, g.spearman_interval()) {
+                (Some(r), Some([lo, hi])) => format!("{r:+.2}, 95% {lo:+.2} to {hi:+.2}"),
+                (Some(r), None) => format!("{r:+.2}"),
+                _ => "undefined".to_string(),
+            };
             let mean = |t: &groot_core::eval::returns::TargetResult| {
                 let (m, e) = t.achieved();
                 match t.target {

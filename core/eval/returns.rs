@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::stats::{mean_and_error, spearman};
+use super::stats::{mean_and_error, spearman, spearman_interval};
 use crate::data::atari::AtariDataset;
 use crate::env::Frame;
 use crate::env::atari::Game;
@@ -79,6 +79,22 @@ impl GameResult {
             targets,
             spearman: spearman(&x, &y),
         }
+    }
+}
+
+/// Bootstrap resamples behind [`GameResult::spearman_interval`].
+const SPEARMAN_RESAMPLES: usize = 2000;
+
+impl GameResult {
+    /// A 95% interval of [`GameResult::spearman`]: each target's rollouts redrawn with
+    /// replacement (see [`spearman_interval`]), seeded, so a table prints it the same twice.
+    pub fn spearman_interval(&self) -> Option<[f64; 2]> {
+        let groups: Vec<(f64, &[f64])> = self
+            .targets
+            .iter()
+            .filter_map(|t| Some((t.target?, t.normalised.as_slice())))
+            .collect();
+        spearman_interval(&groups, SPEARMAN_RESAMPLES, 0)
     }
 }
 
