@@ -181,6 +181,14 @@ pub enum Objective {
     Unconditioned,
 }
 
+impl Objective {
+    /// Whether the objective's prior is N(0, I) (its KL is taken to it) rather than the
+    /// learned e(z | o_1): GROOT-1's ELBO with k = 0.
+    pub fn has_standard_prior(self) -> bool {
+        self == Objective::SelfSupervised
+    }
+}
+
 /// Objective, optimiser and schedule.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

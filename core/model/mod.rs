@@ -125,7 +125,7 @@ impl Groot {
     /// objective (GROOT-1's ELBO with k = 0, which never trains e(z | o_1)), else e(z | o_1).
     /// A run's "no instruction" and its KL are read against this prior.
     pub fn with_prior_of(mut self, objective: Objective) -> Self {
-        self.standard_prior = objective == Objective::SelfSupervised;
+        self.standard_prior = objective.has_standard_prior();
         self
     }
 

@@ -27,9 +27,9 @@ enum KlTarget {
 impl Objective {
     fn kl_target(self) -> KlTarget {
         match self {
-            Objective::Full | Objective::NoLLab | Objective::LanguageOnly => KlTarget::Prior,
-            Objective::SelfSupervised => KlTarget::Standard,
+            _ if self.has_standard_prior() => KlTarget::Standard,
             Objective::NoLDem | Objective::Unconditioned => KlTarget::None,
+            _ => KlTarget::Prior,
         }
     }
 }
