@@ -395,6 +395,8 @@ fn a_run_holds_out_episodes_and_logs_validation_that_resumes_exactly() {
     let out = ok(groot(&["spectrum", "--ckpt", p(&run)]));
     assert!(out.contains("3 held-out episodes"), "{out}");
     assert!(out.contains("prior") && out.contains("shuffled"), "{out}");
+    // A full run is read against its learned prior, not N(0, I).
+    assert!(out.contains("the learned first-frame prior"), "{out}");
     let json = ok(groot(&["spectrum", "--ckpt", p(&run), "--json"]));
     let mut steps = std::collections::BTreeMap::<u64, Vec<(u64, u64)>>::new();
     for line in json.lines() {

@@ -10,6 +10,7 @@ use groot_core::data::Dataset;
 use groot_core::data::atari::{AtariDataset, is_atari};
 use groot_core::latent::spectrum::by_group;
 use groot_core::latent::{Coverage, SegmentPoint, SpectrumSummary, spectrum};
+use groot_core::model::Objective;
 use groot_core::model::checkpoint::Run;
 use groot_core::train::{AtariCorpus, Corpus, Demonstrations, HeldOut};
 
@@ -138,8 +139,23 @@ pub fn run(args: SpectrumArgs) -> anyhow::Result<()> {
         scored.what,
         data.display()
     );
+    println!("{}", prior_line(run.config.train.objective));
     print_summary(&points, corpus, scored.label);
     Ok(())
+}
+
+/// Which prior the table's prior and KL columns read, as [`Groot::with_prior_of`] sets it.
+///
+/// [`Groot::with_prior_of`]: groot_core::model::Groot::with_prior_of
+fn prior_line(objective: Objective) -> String {
+    let name = serde_json::to_string(&objective).unwrap_or_default();
+    let name = name.trim_matches('"');
+    match objective.trains_prior() {
+        true => "The prior is the learned first-frame prior e(z | o_1).".into(),
+        false => {
+            format!("The prior is N(0, I) (its mean z = 0): objective {name} trains no e(z | o_1).")
+        }
+    }
 }
 
 /// The episodes a spectrum scores, in memory.

@@ -182,10 +182,12 @@ pub enum Objective {
 }
 
 impl Objective {
-    /// Whether the objective's prior is N(0, I) (its KL is taken to it) rather than the
-    /// learned e(z | o_1): GROOT-1's ELBO with k = 0.
-    pub fn has_standard_prior(self) -> bool {
-        self == Objective::SelfSupervised
+    /// Whether the objective trains the learned prior e(z | o_1), through L_dem's KL (full,
+    /// no_l_lab). The others leave it as initialised: the self-supervised ELBO takes its KL
+    /// to N(0, I), no_l_dem and unconditioned take none, language_only sees no unlabeled
+    /// segment.
+    pub fn trains_prior(self) -> bool {
+        matches!(self, Objective::Full | Objective::NoLLab)
     }
 }
 

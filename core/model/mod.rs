@@ -121,11 +121,13 @@ impl Groot {
         }
     }
 
-    /// The model whose prior is the one `objective` trains: N(0, I) for the self-supervised
-    /// objective (GROOT-1's ELBO with k = 0, which never trains e(z | o_1)), else e(z | o_1).
-    /// A run's "no instruction" and its KL are read against this prior.
+    /// The model whose prior is the one `objective` trains: e(z | o_1) where L_dem's KL trains
+    /// it, else N(0, I): the self-supervised ELBO's own prior (GROOT-1, k = 0), and for the
+    /// objectives that train no prior a fixed one whose mean, z = 0, is the unconditioned
+    /// baseline's latent, rather than an untrained encoder's. A run's "no instruction" and
+    /// its KL are read against this prior.
     pub fn with_prior_of(mut self, objective: Objective) -> Self {
-        self.standard_prior = objective.has_standard_prior();
+        self.standard_prior = !objective.trains_prior();
         self
     }
 

@@ -458,28 +458,29 @@ fn the_prior_a_model_is_read_against_is_the_one_its_objective_trains_its_kl_to()
     let device = Device::flex().autodiff();
     let corpus = corpus(&config);
     let batch = batch(&config, &corpus, 0, &device);
-    for objective in [Objective::Full, Objective::SelfSupervised] {
+    let objectives = [
+        Objective::Full,
+        Objective::NoLLab,
+        Objective::NoLDem,
+        Objective::SelfSupervised,
+        Objective::LanguageOnly,
+        Objective::Unconditioned,
+    ];
+    for objective in objectives {
         let model = model(&config, &device).with_prior_of(objective);
-        let trained = values(
-            terms(&model, &batch, objective, &config.train, 0)
-                .kl
-                .unwrap(),
-        );
         let (_, video, valid) = observe(&model, &batch);
         let prior = model.prior(video.clone());
         let read = values(model.posterior(video, valid).kl(&prior));
-        for (a, b) in trained.iter().zip(&read) {
+        let trained = terms(&model, &batch, objective, &config.train, 0).kl;
+        for (a, b) in trained.map(values).unwrap_or_default().iter().zip(&read) {
             assert!(
                 (a - b).abs() <= 1e-4 * a.abs().max(1.0),
                 "{objective:?}: {a} vs {b}"
             );
         }
         let standard = values(prior.mu).iter().all(|m| *m == 0.0);
-        assert_eq!(
-            standard,
-            objective == Objective::SelfSupervised,
-            "{objective:?}"
-        );
+        let learned = matches!(objective, Objective::Full | Objective::NoLLab);
+        assert_eq!(standard, !learned, "{objective:?}");
     }
 }
 

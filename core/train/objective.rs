@@ -27,9 +27,11 @@ enum KlTarget {
 impl Objective {
     fn kl_target(self) -> KlTarget {
         match self {
-            _ if self.has_standard_prior() => KlTarget::Standard,
-            Objective::NoLDem | Objective::Unconditioned => KlTarget::None,
-            _ => KlTarget::Prior,
+            _ if self.trains_prior() => KlTarget::Prior,
+            Objective::SelfSupervised => KlTarget::Standard,
+            // no_l_dem's autoencoder, unconditioned BC; language_only samples no unlabeled
+            // segment.
+            _ => KlTarget::None,
         }
     }
 }
