@@ -148,6 +148,9 @@ pub struct ReturnsPanel {
     picture: CachedTexture<(usize, usize)>,
     generation: usize,
     results: Vec<ReturnColumn>,
+    /// `spearman_lines` of `results`, made once when they are set (the bootstrap is not
+    /// cheap enough for every frame).
+    results_lines: Vec<String>,
     eval_job: Option<Job<Vec<ReturnColumn>>>,
     error: Option<String>,
     repaint: Option<egui::Context>,
@@ -183,6 +186,7 @@ impl Default for ReturnsPanel {
             picture: CachedTexture::default(),
             generation: 0,
             results: Vec::new(),
+            results_lines: Vec::new(),
             eval_job: None,
             error: None,
             repaint: None,
@@ -257,7 +261,7 @@ impl ReturnsPanel {
         };
         self.map = None;
         self.shown = None;
-        self.results.clear();
+        self.set_results(Vec::new());
         self.target_at = None;
         self.map_job.take().inspect(Job::cancel);
         self.play_job.take().inspect(Job::cancel);
@@ -301,7 +305,7 @@ impl ReturnsPanel {
         {
             self.eval_job = None;
             match result {
-                Ok(r) => self.results = r,
+                Ok(r) => self.set_results(r),
                 Err(e) => self.error = Some(format!("evaluation: {e:#}")),
             }
         }
@@ -340,11 +344,17 @@ impl ReturnsPanel {
     pub fn load_results(&mut self, path: &Path) {
         match read_results(path) {
             Ok(r) => {
-                self.results = r;
+                self.set_results(r);
                 self.error = None;
             }
             Err(e) => self.error = Some(format!("{e:#}")),
         }
+    }
+
+    /// Plots `results`, with their Spearman lines.
+    fn set_results(&mut self, results: Vec<ReturnColumn>) {
+        self.results_lines = spearman_lines(&results);
+        self.results = results;
     }
 
     /// How the panel's rollouts are played now.
@@ -670,7 +680,7 @@ impl ReturnsPanel {
             return;
         }
         results_plot(ui, &self.results, side);
-        for line in spearman_lines(&self.results) {
+        for line in &self.results_lines {
             ui.monospace(line);
         }
     }

@@ -52,16 +52,13 @@ pub fn spearman_interval(
         .collect();
     spearman(&x, &y)?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut drawn = Vec::with_capacity(y.len());
     let mut rhos: Vec<f64> = (0..resamples)
         .map(|_| {
-            let drawn: Vec<f64> = groups
-                .iter()
-                .flat_map(|(_, ys)| {
-                    (0..ys.len())
-                        .map(|_| ys[rng.random_range(0..ys.len())])
-                        .collect::<Vec<_>>()
-                })
-                .collect();
+            drawn.clear();
+            for (_, ys) in groups {
+                drawn.extend((0..ys.len()).map(|_| ys[rng.random_range(0..ys.len())]));
+            }
             spearman(&x, &drawn).unwrap_or(0.0) // a draw of equal values shows no order
         })
         .collect();
