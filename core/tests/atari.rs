@@ -172,30 +172,43 @@ fn skill_orders_name_this_game_returns() {
     assert_skill_orders_returns(Game::NameThisGame, 2, 800);
 }
 
-/// The share of `steps` actions a skill-1 player takes that are FIRE, from seed 0.
-fn fire_share(game: Game, steps: usize) -> f64 {
+/// How often a skill-1 player of `game` takes each ALE action over `steps` steps, seed 0.
+fn action_counts(game: Game, steps: usize) -> [usize; 18] {
     let mut env = env(0.25, steps);
     env.reset(0, game).unwrap();
-    let fire = env.ale_actions().iter().position(|&a| a == 1).unwrap();
     let mut player = players::player(game, 1.0, 0);
-    let mut fired = 0;
+    let mut counts = [0; 18];
     for _ in 0..steps {
         let action = player.act(&mut env);
-        fired += usize::from(action == fire);
+        counts[env.ale_actions()[action] as usize] += 1;
         if env.step(&action).outcome.done {
             break;
         }
     }
-    fired as f64 / env.steps() as f64
+    counts
+}
+
+#[test]
+fn the_screen_scripts_find_their_targets_on_real_screens() {
+    // Were the cannon's or the diver's rows wrong, the scripts would only ever FIRE.
+    const FIRE: usize = 1;
+    for (game, left, right) in [(Game::DemonAttack, 12, 11), (Game::NameThisGame, 12, 11)] {
+        let counts = action_counts(game, 300);
+        let steps: usize = counts.iter().sum();
+        assert!(counts[FIRE] * 10 < steps * 9, "{game:?}: {counts:?}");
+        assert!(
+            counts[left] > 10 && counts[right] > 10,
+            "{game:?}: {counts:?}"
+        );
+    }
 }
 
 #[test]
 fn the_lookahead_player_fires_unless_the_lookahead_finds_better() {
-    // Random ties made its actions uniform (1/6 each); the frames say when it dodges.
-    for game in [Game::DemonAttack, Game::NameThisGame] {
-        let share = fire_share(game, 200);
-        assert!(share > 0.6, "{game:?}: FIRE on {share:.2} of the steps");
-    }
+    // Random ties made its actions uniform over the minimal set.
+    let counts = action_counts(Game::Seaquest, 200);
+    let share = counts[1] as f64 / counts.iter().sum::<usize>() as f64;
+    assert!(share > 0.6, "Seaquest: FIRE on {share:.2} of the steps");
 }
 
 mod dataset {

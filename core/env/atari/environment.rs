@@ -148,6 +148,12 @@ impl Atari {
         self.steps
     }
 
+    /// ALE's 210 x 160 grayscale screen of the last frame that `reset` or `step` rendered
+    /// (what the screen scripts read; `simulate` and `restore` leave it alone).
+    pub fn screen(&self) -> &[u8] {
+        &self.screens[1]
+    }
+
     /// The current 84 x 84 grayscale observation, row-major.
     pub fn observation(&self) -> &[u8] {
         &self.observation

@@ -17,6 +17,8 @@ mod environment;
 pub mod players;
 #[cfg(feature = "atari")]
 pub mod roms;
+#[cfg(feature = "atari")]
+mod sighted;
 
 #[cfg(feature = "atari")]
 pub use environment::{Atari, AtariConfig, AtariState, RAM_SIZE};

@@ -3,7 +3,12 @@
 //! mixed / medium / expert data, here from players instead of a DQN's replay).
 //!
 //! - Breakout and Pong: RAM-tracking scripts that put the paddle under (beside) the ball.
-//! - Any game: a lookahead player that tries each action ahead on a cloned emulator and
+//! - Demon Attack and Name This Game: scripts that read the screen ([`super::sighted`]): line
+//!   up under the lowest demon or tentacle tip and shoot, take the oxygen line when it hangs
+//!   down. At Demon Attack a careful player (probability skill) also checks on a cloned
+//!   emulator that its action, held for 20 steps, loses no life, and else takes the first
+//!   that does not (FIRE first).
+//! - Any other game: a lookahead player that tries each action ahead on a cloned emulator and
 //!   keeps the one that loses no life and scores most; when several are as good (most
 //!   steps: nothing happens within its horizon), FIRE. Breaking those ties at random made
 //!   its actions uniform over the minimal set whatever the skill, which no policy can
@@ -11,8 +16,9 @@
 //!   Name This Game); FIRE is also what a strong player of both does between dodges.
 //!
 //! Skill sets the chance of a uniformly random action, `(1 - skill)`, and the lookahead's
-//! depth; skill 0 is the random player in both.
+//! depth; skill 0 is the random player in all three.
 
+use super::sighted::Sight;
 use super::{Atari, Game};
 use crate::env::Environment;
 use rand::{Rng, SeedableRng};
@@ -32,6 +38,8 @@ pub fn player(game: Game, skill: f32, seed: u64) -> Box<dyn Player> {
     match game {
         Game::Breakout => Box::new(Tracker::new(Track::Breakout, skill, rng)),
         Game::Pong => Box::new(Tracker::new(Track::Pong, skill, rng)),
+        Game::DemonAttack => Box::new(Sighted::new(Sight::DemonAttack, skill, rng)),
+        Game::NameThisGame => Box::new(Sighted::new(Sight::NameThisGame, skill, rng)),
         _ => Box::new(Lookahead::new(skill, rng)),
     }
 }
@@ -127,6 +135,62 @@ impl Player for Tracker {
 /// The index of ALE action `action` in the minimal set (NOOP's when absent).
 fn index_of(actions: &[i32], action: i32) -> usize {
     actions.iter().position(|&a| a == action).unwrap_or(0)
+}
+
+/// A screen script with random actions at the rate `1 - skill`; with probability `skill`
+/// the action, scripted or random, is checked for safety first (see [`Sight::safety_depth`]),
+/// so that careless players die of their random moves and careful ones dodge.
+struct Sighted {
+    sight: Sight,
+    noise: f32,
+    rng: ChaCha8Rng,
+}
+
+impl Sighted {
+    fn new(sight: Sight, skill: f32, rng: ChaCha8Rng) -> Self {
+        Self {
+            sight,
+            noise: 1.0 - skill,
+            rng,
+        }
+    }
+}
+
+impl Player for Sighted {
+    fn act(&mut self, env: &mut Atari) -> usize {
+        let count = env.action_count();
+        let random = self.rng.random::<f32>() < self.noise;
+        let careful = self.rng.random::<f32>() >= self.noise;
+        let wanted = if random {
+            self.rng.random_range(0..count)
+        } else {
+            index_of(env.ale_actions(), self.sight.scripted(env.screen()))
+        };
+        let depth = self.sight.safety_depth();
+        if depth == 0 || (random && !careful) || keeps_lives(env, wanted, depth) {
+            return wanted;
+        }
+        let fire = index_of(env.ale_actions(), FIRE);
+        let others = std::iter::once(fire).chain((0..count).filter(|&a| a != fire));
+        others
+            .filter(|&a| a != wanted)
+            .find(|&a| keeps_lives(env, a, depth))
+            .unwrap_or(wanted)
+    }
+}
+
+/// Whether holding `action` for `depth` steps loses no life and does not end the game (the
+/// episode cap counts as an end, so near the cap nothing is safe and the script's choice
+/// stands); the environment is left as it was.
+fn keeps_lives(env: &mut Atari, action: usize, depth: usize) -> bool {
+    let root = env.save();
+    let lives = env.lives();
+    let kept = (0..depth).all(|_| {
+        let (_, over) = env.simulate(action);
+        !over && env.lives() >= lives
+    });
+    env.restore(&root);
+    kept
 }
 
 /// Tries every action ahead on a saved emulator: the action, then random ones, `depth`

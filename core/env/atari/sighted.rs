@@ -1,0 +1,207 @@
+//! Scripts that read the screen, for Demon Attack and Name This Game: what they do follows
+//! from what the frame shows, as the RAM trackers' paddle follows the ball. The lookahead
+//! player's choices there depended on what the emulator would do next, which no policy could
+//! read off 64 x 64 frames (its held-out BC under the prior stayed at the actions'
+//! frequencies for 16,000 steps).
+//!
+//! Both read ALE's last 210 x 160 grayscale screen (`Atari::screen`), whose gray levels are
+//! the NTSC palette's luminance, fixed per game.
+
+use super::ale::SCREEN_WIDTH;
+use std::ops::Range;
+
+// ALE action numbers.
+const FIRE: i32 = 1;
+const RIGHT: i32 = 3;
+const LEFT: i32 = 4;
+const RIGHTFIRE: i32 = 11;
+const LEFTFIRE: i32 = 12;
+
+/// The games a screen script plays.
+#[derive(Clone, Copy, Debug)]
+pub(super) enum Sight {
+    /// Line up under the lowest demon and shoot.
+    DemonAttack,
+    /// Swim to the boat's oxygen line while it hangs down; else line up under the lowest
+    /// tentacle tip or the shark and shoot.
+    NameThisGame,
+}
+
+impl Sight {
+    /// The ALE action the script takes on `screen`.
+    pub(super) fn scripted(self, screen: &[u8]) -> i32 {
+        let screen = Screen(screen);
+        match self {
+            Sight::DemonAttack => demon_attack(&screen),
+            Sight::NameThisGame => name_this_game(&screen),
+        }
+    }
+
+    /// Agent steps for which a careful player checks that its action, held, keeps every
+    /// life (0: never checks). Demon Attack's lasers kill within a second; a hit shows in
+    /// the lives some 15 steps later, so 20. Name This Game's threats grow slowly and the
+    /// script outpaces them (it lost no life in 1,500 steps at any skill).
+    pub(super) fn safety_depth(self) -> usize {
+        match self {
+            Sight::DemonAttack => 20,
+            Sight::NameThisGame => 0,
+        }
+    }
+}
+
+/// A 210 x 160 grayscale screen, row-major.
+struct Screen<'a>(&'a [u8]);
+
+impl Screen<'_> {
+    fn at(&self, row: usize, col: usize) -> u8 {
+        self.0[row * SCREEN_WIDTH + col]
+    }
+
+    /// The middle of the leftmost and rightmost columns of `cols` that hold an `object`
+    /// pixel somewhere in `rows`.
+    fn centre(
+        &self,
+        rows: Range<usize>,
+        cols: Range<usize>,
+        object: impl Fn(u8) -> bool,
+    ) -> Option<f32> {
+        let mut marked = cols.filter(|&c| rows.clone().any(|r| object(self.at(r, c))));
+        let first = marked.next()?;
+        let last = marked.last().unwrap_or(first);
+        Some((first + last) as f32 / 2.0)
+    }
+}
+
+/// `FIRE` when `target` is within `slack` columns of `at`, else a move towards it, firing
+/// (`shoot`) or not.
+fn towards(at: f32, target: f32, slack: f32, shoot: bool) -> i32 {
+    match (target - at, shoot) {
+        (d, _) if d.abs() <= slack => FIRE,
+        (d, true) if d > 0.0 => RIGHTFIRE,
+        (_, true) => LEFTFIRE,
+        (d, false) if d > 0.0 => RIGHT,
+        _ => LEFT,
+    }
+}
+
+/// Runs of columns where `marked` holds, as (first, last), split where `gap` or more
+/// unmarked columns lie between two marked ones.
+fn runs(marked: impl Iterator<Item = bool>, gap: usize) -> Vec<(usize, usize)> {
+    let mut out: Vec<(usize, usize)> = Vec::new();
+    for col in marked.enumerate().filter(|(_, m)| *m).map(|(c, _)| c) {
+        match out.last_mut() {
+            Some(run) if col <= run.1 + gap => run.1 = col,
+            _ => out.push((col, col)),
+        }
+    }
+    out
+}
+
+/// The column nearest `at` among `columns`.
+fn nearest(columns: impl Iterator<Item = f32>, at: f32) -> Option<f32> {
+    columns.min_by(|a, b| (a - at).abs().total_cmp(&(b - at).abs()))
+}
+
+/// Demon Attack on a black sky: the cannon in rows 172-186, demons above it. A demon is a
+/// run at least 4 columns wide in one row; lasers and shots are 1 or 2.
+fn demon_attack(screen: &Screen) -> i32 {
+    let Some(cannon) = screen.centre(172..187, 0..SCREEN_WIDTH, |p| p != 0) else {
+        return FIRE;
+    };
+    for row in (21..=168).rev() {
+        let pixels = (0..SCREEN_WIDTH).map(|c| screen.at(row, c) != 0);
+        let demons = runs(pixels, 3).into_iter().filter(|(s, e)| e - s >= 3);
+        if let Some(demon) = nearest(demons.map(|(s, e)| (s + e) as f32 / 2.0), cannon) {
+            return towards(cannon, demon, 3.0, true);
+        }
+    }
+    FIRE
+}
+
+/// Name This Game's water (gray 41): the diver in rows 139-152, the octopus's tentacles
+/// (black) growing down from row 28, the shark (gray 170), the oxygen line (gray 170, one
+/// column) let down from the boat. Columns 0-7 hold the border's ticks. A tip or the shark is
+/// at least 2 columns wide; the diver's shot and the line are 1.
+fn name_this_game(screen: &Screen) -> i32 {
+    const WATER: u8 = 41;
+    const LINE: u8 = 170;
+    const FIELD: Range<usize> = 28..139;
+    let Some(diver) = screen.centre(139..153, 8..SCREEN_WIDTH, |p| p != WATER) else {
+        return FIRE;
+    };
+    let hanging = |c: &usize| FIELD.filter(|&r| screen.at(r, *c) == LINE).count() >= 20;
+    if let Some(line) = (8..SCREEN_WIDTH).find(hanging) {
+        return towards(diver, line as f32, 2.0, false);
+    }
+    let cols = 8..SCREEN_WIDTH - 1;
+    let wide = |r: usize, c: usize| screen.at(r, c) != WATER && screen.at(r, c + 1) != WATER;
+    let Some(lowest) = FIELD.rev().find(|&r| cols.clone().any(|c| wide(r, c))) else {
+        return FIRE;
+    };
+    let tip_rows = lowest.saturating_sub(3).max(FIELD.start)..lowest + 1;
+    let tips = cols.filter(|&c| tip_rows.clone().any(|r| wide(r, c)));
+    match nearest(tips.map(|c| c as f32), diver) {
+        Some(tip) => towards(diver, tip, 2.0, true),
+        None => FIRE,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::atari::ale::SCREEN_HEIGHT;
+
+    fn screen(background: u8) -> Vec<u8> {
+        vec![background; SCREEN_WIDTH * SCREEN_HEIGHT]
+    }
+
+    fn paint(screen: &mut [u8], rows: Range<usize>, cols: Range<usize>, gray: u8) {
+        for r in rows {
+            for c in cols.clone() {
+                screen[r * SCREEN_WIDTH + c] = gray;
+            }
+        }
+    }
+
+    #[test]
+    fn demon_attack_lines_up_under_the_lowest_demon_and_ignores_thin_lasers() {
+        let mut s = screen(0);
+        paint(&mut s, 175..185, 38..46, 115); // the cannon, centre 41.5
+        paint(&mut s, 60..64, 120..128, 148); // a high demon on the right
+        paint(&mut s, 100..104, 10..18, 148); // the lowest demon, on the left
+        paint(&mut s, 140..150, 60..61, 176); // a laser, lower still but one column wide
+        assert_eq!(Sight::DemonAttack.scripted(&s), LEFTFIRE);
+        paint(&mut s, 100..104, 10..18, 0);
+        assert_eq!(Sight::DemonAttack.scripted(&s), RIGHTFIRE);
+        paint(&mut s, 120..124, 39..46, 148); // one right above the cannon
+        assert_eq!(Sight::DemonAttack.scripted(&s), FIRE);
+    }
+
+    #[test]
+    fn name_this_game_takes_the_oxygen_line_first_then_the_lowest_tip() {
+        let mut s = screen(41);
+        paint(&mut s, 142..150, 28..36, 147); // the diver, centre 31.5
+        paint(&mut s, 28..60, 100..104, 0); // a short tentacle on the right
+        paint(&mut s, 28..80, 50..54, 0); // the lowest tip, right of the diver
+        assert_eq!(Sight::NameThisGame.scripted(&s), RIGHTFIRE);
+        paint(&mut s, 28..138, 12..13, 170); // the oxygen line, left of the diver
+        assert_eq!(
+            Sight::NameThisGame.scripted(&s),
+            LEFT,
+            "no shooting on the way"
+        );
+        paint(&mut s, 28..138, 12..13, 41);
+        paint(&mut s, 28..90, 30..33, 0); // a lower tip straight above
+        assert_eq!(Sight::NameThisGame.scripted(&s), FIRE);
+        paint(&mut s, 100..104, 120..130, 170); // the shark, lower still
+        assert_eq!(Sight::NameThisGame.scripted(&s), RIGHTFIRE);
+        paint(&mut s, 120..126, 10..11, 170); // a shot, one column wide: not a target
+        assert_eq!(Sight::NameThisGame.scripted(&s), RIGHTFIRE);
+    }
+
+    #[test]
+    fn runs_split_at_gaps_of_the_gap_or_more() {
+        let marked = [true, false, false, true, false, false, false, true, true];
+        assert_eq!(runs(marked.into_iter(), 3), vec![(0, 3), (7, 8)]);
+    }
+}
