@@ -6,7 +6,7 @@ use clap::{Args, Subcommand};
 use groot_core::data::atari::generate::{AtariGenConfig, generate as generate_atari};
 use groot_core::data::split::check_fraction;
 use groot_core::env::Environment;
-use groot_core::env::atari::{Atari, AtariConfig, Game, RomDir, players, roms};
+use groot_core::env::atari::{Atari, AtariConfig, Game, Players, RomDir, players, roms};
 use std::path::PathBuf;
 
 #[derive(Subcommand, Debug)]
@@ -33,6 +33,10 @@ pub struct PlayArgs {
     /// In [0, 1]: 0 plays uniformly at random, 1 as well as the player can.
     #[arg(long, default_value_t = 1.0)]
     skill: f32,
+    /// Who plays Demon Attack and Name This Game: the lookahead (atari4b) or the scripts that
+    /// read the screen (atari4c).
+    #[arg(long, default_value = "lookahead", value_parser = Players::parse)]
+    players: Players,
     /// Episodes, seeded seed, seed + 1, ...
     #[arg(long, default_value_t = 3)]
     episodes: u64,
@@ -99,7 +103,7 @@ fn play(args: PlayArgs) -> anyhow::Result<()> {
     for seed in args.seed..args.seed + args.episodes {
         let first = env.reset(seed, game)?;
         let mut frames = vec![first.to_image()];
-        let mut player = players::player(game, args.skill, seed);
+        let mut player = players::player(args.players, game, args.skill, seed);
         let mut total = 0.0;
         loop {
             let action = player.act(&mut env);
@@ -148,6 +152,10 @@ pub struct GenAtariArgs {
     /// Episodes per shard file.
     #[arg(long, default_value_t = 50)]
     episodes_per_shard: usize,
+    /// Who plays Demon Attack and Name This Game: the lookahead (atari4b) or the scripts that
+    /// read the screen (atari4c).
+    #[arg(long, default_value = "lookahead", value_parser = Players::parse)]
+    players: Players,
     /// A folder of ROMs (default: as `groot atari roms` puts them).
     #[arg(long)]
     rom_dir: Option<PathBuf>,
@@ -174,6 +182,7 @@ pub fn generate(args: GenAtariArgs) -> anyhow::Result<()> {
     config.seed = args.seed;
     config.env.max_steps = args.max_steps;
     config.episodes_per_shard = args.episodes_per_shard;
+    config.players = args.players;
     let bar = progress::bar(args.episodes, "episodes");
     let started = std::time::Instant::now();
     let manifest = generate_atari(&config, &args.out, args.force, &|| bar.inc(1))?;

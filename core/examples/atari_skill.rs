@@ -1,11 +1,17 @@
-//! Mean episode return of groot's graded players per skill: `atari_skill GAME [EPISODES] [MAX_STEPS]`.
+//! Mean episode return of groot's graded players per skill:
+//! `atari_skill GAME [EPISODES] [MAX_STEPS] [PLAYERS]` (PLAYERS: lookahead or screen).
 use groot_core::env::Environment;
-use groot_core::env::atari::{Atari, AtariConfig, Game, RomDir, players};
+use groot_core::env::atari::{Atari, AtariConfig, Game, Players, RomDir, players};
 fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
     let game = Game::parse(&args.next().unwrap_or("breakout".into()))?;
     let episodes: u64 = args.next().map(|a| a.parse()).transpose()?.unwrap_or(3);
     let max_steps: usize = args.next().map(|a| a.parse()).transpose()?.unwrap_or(2000);
+    let who = args
+        .next()
+        .map(|a| Players::parse(&a))
+        .transpose()?
+        .unwrap_or_default();
     let skills: Vec<f32> = std::env::var("SKILLS")
         .unwrap_or("0,0.5,1".into())
         .split(',')
@@ -21,7 +27,7 @@ fn main() -> anyhow::Result<()> {
         let mut steps = 0;
         for seed in 0..episodes {
             env.reset(seed, game)?;
-            let mut player = players::player(game, skill, seed);
+            let mut player = players::player(who, game, skill, seed);
             let mut ret = 0.0;
             loop {
                 let a = player.act(&mut env);

@@ -4,7 +4,9 @@
 #![cfg(feature = "atari")]
 
 use groot_core::env::Environment;
-use groot_core::env::atari::{Atari, AtariConfig, Game, OBSERVATION_SIDE, RomDir, players};
+use groot_core::env::atari::{
+    Atari, AtariConfig, Game, OBSERVATION_SIDE, Players, RomDir, players,
+};
 use std::sync::OnceLock;
 
 fn rom_dir() -> RomDir {
@@ -123,12 +125,12 @@ fn a_missing_rom_is_an_error_not_an_exit() {
     assert!(error.contains("no hero.bin"), "{error}");
 }
 
-fn mean_return(game: Game, skill: f32, episodes: u64, max_steps: usize) -> f32 {
+fn mean_return(who: Players, game: Game, skill: f32, episodes: u64, max_steps: usize) -> f32 {
     let mut env = env(0.25, max_steps);
     let mut total = 0.0;
     for seed in 0..episodes {
         env.reset(seed, game).unwrap();
-        let mut player = players::player(game, skill, seed);
+        let mut player = players::player(who, game, skill, seed);
         loop {
             let action = player.act(&mut env);
             let step = env.step(&action);
@@ -141,42 +143,46 @@ fn mean_return(game: Game, skill: f32, episodes: u64, max_steps: usize) -> f32 {
     total / episodes as f32
 }
 
-fn assert_skill_orders_returns(game: Game, episodes: u64, max_steps: usize) {
+fn assert_skill_orders_returns(who: Players, game: Game, episodes: u64, max_steps: usize) {
     let returns: Vec<f32> = [0.0, 0.5, 1.0]
         .into_iter()
-        .map(|skill| mean_return(game, skill, episodes, max_steps))
+        .map(|skill| mean_return(who, game, skill, episodes, max_steps))
         .collect();
     assert!(
         returns[0] < returns[1] && returns[1] < returns[2],
-        "{game:?}: mean returns at skill 0, 0.5, 1 are {returns:?}"
+        "{game:?} ({who:?}): mean returns at skill 0, 0.5, 1 are {returns:?}"
     );
 }
 
 #[test]
 fn skill_orders_breakout_returns() {
-    assert_skill_orders_returns(Game::Breakout, 3, 1000);
+    assert_skill_orders_returns(Players::default(), Game::Breakout, 3, 1000);
 }
 
 #[test]
 fn skill_orders_pong_returns() {
-    assert_skill_orders_returns(Game::Pong, 3, 1000);
+    assert_skill_orders_returns(Players::default(), Game::Pong, 3, 1000);
 }
 
 #[test]
 fn skill_orders_demon_attack_returns() {
-    assert_skill_orders_returns(Game::DemonAttack, 4, 600);
+    for who in [Players::Lookahead, Players::Screen] {
+        assert_skill_orders_returns(who, Game::DemonAttack, 4, 600);
+    }
 }
 
 #[test]
 fn skill_orders_name_this_game_returns() {
-    assert_skill_orders_returns(Game::NameThisGame, 2, 800);
+    for who in [Players::Lookahead, Players::Screen] {
+        assert_skill_orders_returns(who, Game::NameThisGame, 2, 800);
+    }
 }
 
 /// How often a skill-1 player of `game` takes each ALE action over `steps` steps, seed 0.
-fn action_counts(game: Game, steps: usize) -> [usize; 18] {
+fn action_counts(who: Players, game: Game, steps: usize) -> [usize; 18] {
     let mut env = env(0.25, steps);
     env.reset(0, game).unwrap();
-    let mut player = players::player(game, 1.0, 0);
+    let mut player = players::player(who, game, 1.0, 0);
     let mut counts = [0; 18];
     for _ in 0..steps {
         let action = player.act(&mut env);
@@ -193,7 +199,7 @@ fn the_screen_scripts_find_their_targets_on_real_screens() {
     // Were the cannon's or the diver's rows wrong, the scripts would only ever FIRE.
     const FIRE: usize = 1;
     for (game, left, right) in [(Game::DemonAttack, 12, 11), (Game::NameThisGame, 12, 11)] {
-        let counts = action_counts(game, 300);
+        let counts = action_counts(Players::Screen, game, 300);
         let steps: usize = counts.iter().sum();
         assert!(counts[FIRE] * 10 < steps * 9, "{game:?}: {counts:?}");
         assert!(
@@ -205,10 +211,12 @@ fn the_screen_scripts_find_their_targets_on_real_screens() {
 
 #[test]
 fn the_lookahead_player_fires_unless_the_lookahead_finds_better() {
-    // Random ties made its actions uniform over the minimal set.
-    let counts = action_counts(Game::Seaquest, 200);
-    let share = counts[1] as f64 / counts.iter().sum::<usize>() as f64;
-    assert!(share > 0.6, "Seaquest: FIRE on {share:.2} of the steps");
+    // Random ties made its actions uniform (1/6 each); the frames say when it dodges.
+    for game in [Game::DemonAttack, Game::NameThisGame] {
+        let counts = action_counts(Players::Lookahead, game, 200);
+        let share = counts[1] as f64 / counts.iter().sum::<usize>() as f64;
+        assert!(share > 0.6, "{game:?}: FIRE on {share:.2} of the steps");
+    }
 }
 
 mod dataset {
@@ -223,6 +231,21 @@ mod dataset {
         config.episodes_per_shard = 4;
         config.seed = 5;
         generate(&config, out, false, &|| {}).unwrap()
+    }
+
+    #[test]
+    fn the_manifest_records_its_players_and_older_ones_read_as_the_lookahead() {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut config = AtariGenConfig::new(vec![Game::DemonAttack], 2, rom_dir());
+        config.env.max_steps = 20;
+        config.players = Players::Screen;
+        let manifest = generate(&config, &tmp.path().join("screen"), false, &|| {}).unwrap();
+        assert_eq!(manifest.players, Players::Screen);
+        let mut json = serde_json::to_value(&manifest).unwrap();
+        assert_eq!(json["players"], "screen");
+        json.as_object_mut().unwrap().remove("players");
+        let older: AtariManifest = serde_json::from_value(json).unwrap();
+        assert_eq!(older.players, Players::Lookahead);
     }
 
     #[test]

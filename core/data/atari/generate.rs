@@ -7,7 +7,7 @@ use crate::data::manifest::{FORMAT, MANIFEST, ShardRecord, VERSION};
 use crate::data::split::{check_fraction, group_ranks, labeled_flags};
 use crate::data::write::PendingDir;
 use crate::env::Environment;
-use crate::env::atari::{Atari, AtariConfig, Game, OBSERVATION_SIDE, RomDir, players};
+use crate::env::atari::{Atari, AtariConfig, Game, OBSERVATION_SIDE, Players, RomDir, players};
 use crate::seed::derive;
 use anyhow::{Context, ensure};
 use rand::SeedableRng;
@@ -30,6 +30,8 @@ pub struct AtariGenConfig {
     pub env: AtariConfig,
     /// Episodes per shard file.
     pub episodes_per_shard: usize,
+    /// Who plays Demon Attack and Name This Game.
+    pub players: Players,
 }
 
 impl AtariGenConfig {
@@ -42,6 +44,7 @@ impl AtariGenConfig {
             seed: 0,
             env: AtariConfig::data(roms),
             episodes_per_shard: 50,
+            players: Players::default(),
         }
     }
 }
@@ -69,7 +72,7 @@ fn play(env: &mut Atari, config: &AtariGenConfig, index: usize) -> anyhow::Resul
         index as u64,
     )));
     env.reset(seed, game)?;
-    let mut player = players::player(game, skill, seed);
+    let mut player = players::player(config.players, game, skill, seed);
     let mut rows = AtariRows::default();
     let mut episode_return = 0.0;
     loop {
@@ -167,6 +170,7 @@ pub fn generate(
         sticky: config.env.sticky,
         noop_max: config.env.noop_max,
         max_steps: config.env.max_steps,
+        players: config.players,
         games,
         shards,
         episodes,

@@ -21,7 +21,7 @@ pub mod verify;
 use super::manifest::{Placement, ShardRecord, check_format, check_placement, check_shard_name};
 use super::split::{check_fraction, labeled_flags};
 use crate::env::Frame;
-use crate::env::atari::{Game, OBSERVATION_SIDE, preprocess};
+use crate::env::atari::{Game, OBSERVATION_SIDE, Players, preprocess};
 use anyhow::{Context, bail, ensure};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -138,6 +138,9 @@ pub struct AtariManifest {
     pub noop_max: usize,
     /// Episode step cap.
     pub max_steps: usize,
+    /// Who played Demon Attack and Name This Game (absent before atari4c: the lookahead).
+    #[serde(default)]
+    pub players: Players,
     /// The games, with their action sets and return statistics.
     pub games: Vec<GameRecord>,
     /// Shard files, in order.

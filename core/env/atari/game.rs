@@ -3,6 +3,29 @@
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
+/// Which demonstrators play Demon Attack and Name This Game (Breakout and Pong always have
+/// their RAM scripts; H.E.R.O. and Seaquest the lookahead). A dataset's manifest records it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Players {
+    /// The lookahead player, firing among equals (atari4b, the bundled run's data).
+    #[default]
+    Lookahead,
+    /// Scripts that read the screen (atari4c).
+    Screen,
+}
+
+impl Players {
+    /// Parses `--players` (`lookahead` or `screen`).
+    pub fn parse(name: &str) -> anyhow::Result<Self> {
+        match name.trim().to_lowercase().as_str() {
+            "lookahead" => Ok(Players::Lookahead),
+            "screen" => Ok(Players::Screen),
+            other => anyhow::bail!("unknown players '{other}' (lookahead or screen)"),
+        }
+    }
+}
+
 /// The games groot supports: each has a checked ROM and a graded player.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -22,7 +22,7 @@ mod sighted;
 
 #[cfg(feature = "atari")]
 pub use environment::{Atari, AtariConfig, AtariState, RAM_SIZE};
-pub use game::Game;
+pub use game::{Game, Players};
 #[cfg(feature = "atari")]
 pub use roms::RomDir;
 

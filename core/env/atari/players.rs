@@ -3,12 +3,12 @@
 //! mixed / medium / expert data, here from players instead of a DQN's replay).
 //!
 //! - Breakout and Pong: RAM-tracking scripts that put the paddle under (beside) the ball.
-//! - Demon Attack and Name This Game: scripts that read the screen ([`super::sighted`]): line
+//! - Demon Attack and Name This Game with [`Players::Screen`]: scripts that read the screen ([`super::sighted`]): line
 //!   up under the lowest demon or tentacle tip and shoot, take the oxygen line when it hangs
 //!   down. At Demon Attack a careful player (probability skill) also checks on a cloned
 //!   emulator that its action, held for 20 steps, loses no life, and else takes the first
 //!   that does not (FIRE first).
-//! - Any other game: a lookahead player that tries each action ahead on a cloned emulator and
+//! - Any other game, and those two with [`Players::Lookahead`]: a lookahead player that tries each action ahead on a cloned emulator and
 //!   keeps the one that loses no life and scores most; when several are as good (most
 //!   steps: nothing happens within its horizon), FIRE. Breaking those ties at random made
 //!   its actions uniform over the minimal set whatever the skill, which no policy can
@@ -19,7 +19,7 @@
 //! depth; skill 0 is the random player in all three.
 
 use super::sighted::Sight;
-use super::{Atari, Game};
+use super::{Atari, Game, Players};
 use crate::env::Environment;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -31,15 +31,19 @@ pub trait Player: Send {
     fn act(&mut self, env: &mut Atari) -> usize;
 }
 
-/// The player groot uses for `game` at `skill`, seeded.
-pub fn player(game: Game, skill: f32, seed: u64) -> Box<dyn Player> {
+/// The player of `players` for `game` at `skill`, seeded.
+pub fn player(players: Players, game: Game, skill: f32, seed: u64) -> Box<dyn Player> {
     let skill = skill.clamp(0.0, 1.0);
     let rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15);
-    match game {
-        Game::Breakout => Box::new(Tracker::new(Track::Breakout, skill, rng)),
-        Game::Pong => Box::new(Tracker::new(Track::Pong, skill, rng)),
-        Game::DemonAttack => Box::new(Sighted::new(Sight::DemonAttack, skill, rng)),
-        Game::NameThisGame => Box::new(Sighted::new(Sight::NameThisGame, skill, rng)),
+    match (game, players) {
+        (Game::Breakout, _) => Box::new(Tracker::new(Track::Breakout, skill, rng)),
+        (Game::Pong, _) => Box::new(Tracker::new(Track::Pong, skill, rng)),
+        (Game::DemonAttack, Players::Screen) => {
+            Box::new(Sighted::new(Sight::DemonAttack, skill, rng))
+        }
+        (Game::NameThisGame, Players::Screen) => {
+            Box::new(Sighted::new(Sight::NameThisGame, skill, rng))
+        }
         _ => Box::new(Lookahead::new(skill, rng)),
     }
 }
