@@ -198,12 +198,14 @@ fn action_counts(who: Players, game: Game, steps: usize) -> [usize; 18] {
 fn the_screen_scripts_find_their_targets_on_real_screens() {
     // Were the cannon's or the diver's rows wrong, the scripts would only ever FIRE.
     const FIRE: usize = 1;
-    for (game, left, right) in [(Game::DemonAttack, 12, 11), (Game::NameThisGame, 12, 11)] {
+    const RIGHTFIRE: usize = 11;
+    const LEFTFIRE: usize = 12;
+    for game in [Game::DemonAttack, Game::NameThisGame] {
         let counts = action_counts(Players::Screen, game, 300);
         let steps: usize = counts.iter().sum();
         assert!(counts[FIRE] * 10 < steps * 9, "{game:?}: {counts:?}");
         assert!(
-            counts[left] > 10 && counts[right] > 10,
+            counts[LEFTFIRE] > 10 && counts[RIGHTFIRE] > 10,
             "{game:?}: {counts:?}"
         );
     }

@@ -3,13 +3,13 @@
 //! mixed / medium / expert data, here from players instead of a DQN's replay).
 //!
 //! - Breakout and Pong: RAM-tracking scripts that put the paddle under (beside) the ball.
-//! - Demon Attack and Name This Game with [`Players::Screen`]: scripts that read the screen ([`super::sighted`]): line
-//!   up under the lowest demon or tentacle tip and shoot, take the oxygen line when it hangs
-//!   down. At Demon Attack a careful player (probability skill) also checks on a cloned
-//!   emulator that its action, held for 20 steps, loses no life, and else takes the first
-//!   that does not (FIRE first).
-//! - Any other game, and those two with [`Players::Lookahead`]: a lookahead player that tries each action ahead on a cloned emulator and
-//!   keeps the one that loses no life and scores most; when several are as good (most
+//! - Demon Attack and Name This Game with [`Players::Screen`]: scripts that read the screen
+//!   ([`super::sighted`]): line up under the lowest demon or tentacle tip and shoot, take
+//!   the oxygen line when it hangs down. At Demon Attack a careful player (probability
+//!   skill) also checks on a cloned emulator that its action, held for 20 steps, loses no
+//!   life, and else takes the first that does not (FIRE first).
+//! - Any other game, and those two with [`Players::Lookahead`]: a lookahead player that
+//!   tries each action ahead on a cloned emulator and keeps the one that loses no life and scores most; when several are as good (most
 //!   steps: nothing happens within its horizon), FIRE. Breaking those ties at random made
 //!   its actions uniform over the minimal set whatever the skill, which no policy can
 //!   imitate from frames (a four-game run's held-out BC stayed at ln 6 on Demon Attack and
@@ -60,11 +60,13 @@ pub fn mixed_skill(rng: &mut ChaCha8Rng) -> f32 {
     rng.random_range(low..=high)
 }
 
-// ALE action numbers.
-const NOOP: i32 = 0;
-const FIRE: i32 = 1;
-const RIGHT: i32 = 3;
-const LEFT: i32 = 4;
+// ALE action numbers (of the scripts here and in `sighted`).
+pub(super) const NOOP: i32 = 0;
+pub(super) const FIRE: i32 = 1;
+pub(super) const RIGHT: i32 = 3;
+pub(super) const LEFT: i32 = 4;
+pub(super) const RIGHTFIRE: i32 = 11;
+pub(super) const LEFTFIRE: i32 = 12;
 
 #[derive(Clone, Copy, Debug)]
 enum Track {

@@ -8,14 +8,8 @@
 //! the NTSC palette's luminance, fixed per game.
 
 use super::ale::SCREEN_WIDTH;
+use super::players::{FIRE, LEFT, LEFTFIRE, RIGHT, RIGHTFIRE};
 use std::ops::Range;
-
-// ALE action numbers.
-const FIRE: i32 = 1;
-const RIGHT: i32 = 3;
-const LEFT: i32 = 4;
-const RIGHTFIRE: i32 = 11;
-const LEFTFIRE: i32 = 12;
 
 /// The games a screen script plays.
 #[derive(Clone, Copy, Debug)]
@@ -40,7 +34,7 @@ impl Sight {
     /// Agent steps for which a careful player checks that its action, held, keeps every
     /// life (0: never checks). Demon Attack's lasers kill within a second; a hit shows in
     /// the lives some 15 steps later, so 20. Name This Game's threats grow slowly and the
-    /// script outpaces them (it lost no life in 1,500 steps at any skill).
+    /// script outpaces them (at skill 1 it lost no life in 4 episodes of 1,500 steps).
     pub(super) fn safety_depth(self) -> usize {
         match self {
             Sight::DemonAttack => 20,
