@@ -3,8 +3,8 @@
 use groot_core::eval::returns::{ReturnColumn, ReturnInstruction};
 
 /// One Markdown table: a row per game and target, a column per instruction, each cell the
-/// mean achieved normalised return ± its standard error (`none`, which has no target, in
-/// every row of its game); then Spearman's correlation per game, with its 95% bootstrap
+/// mean achieved normalised return ± its standard error and, when kept, the rollouts' mean
+/// length in steps (`none`, which has no target, in every row of its game); then Spearman's correlation per game, with its 95% bootstrap
 /// interval in brackets.
 pub fn markdown(columns: &[ReturnColumn]) -> String {
     let targets: Vec<f64> = columns
@@ -36,7 +36,11 @@ pub fn markdown(columns: &[ReturnColumn]) -> String {
                 let cells = &c.games[g].targets;
                 let cell = cells.get(t).unwrap_or(&cells[0]); // `none` has one row
                 let (mean, error) = cell.achieved();
-                out += &format!(" {mean:+.2} ± {error:.2} |");
+                out += &format!(" {mean:+.2} ± {error:.2}");
+                if let Some(steps) = cell.mean_length() {
+                    out += &format!(" ({steps:.0} steps)");
+                }
+                out += " |";
             }
             out += "\n";
         }

@@ -108,11 +108,12 @@ pub fn evaluate_returns(
             .enumerate()
             .map(|(t, &target)| {
                 let mine: Vec<usize> = (0..lanes.len()).filter(|&i| lanes[i].group == t).collect();
-                let returns: Vec<f64> = mine.iter().map(|&i| played[i]).collect();
+                let returns: Vec<f64> = mine.iter().map(|&i| played[i].episode_return).collect();
                 TargetResult {
                     target,
                     normalised: returns.iter().map(|&r| record.normalise(r)).collect(),
                     returns,
+                    lengths: mine.iter().map(|&i| played[i].steps).collect(),
                     references: mine
                         .iter()
                         .filter_map(|&i| lanes[i].reference)
@@ -210,6 +211,14 @@ impl Lane {
     }
 }
 
+/// How a rollout ended.
+#[derive(Clone, Copy, Debug, Default)]
+struct Ended {
+    episode_return: f64,
+    /// Steps it lasted.
+    steps: usize,
+}
+
 /// What one step of a rollout did.
 struct Step<'a> {
     /// The observation acted on (84 x 84 grayscale).
@@ -225,8 +234,8 @@ struct Step<'a> {
 }
 
 /// Plays one rollout per seed of `game` together (one batched policy forward per step),
-/// lane i acting on `z(i, first frame)`; `record` sees every step of every lane. Their
-/// returns.
+/// lane i acting on `z(i, first frame)`; `record` sees every step of every lane. How each
+/// ended.
 fn play(
     agent: &Agent,
     game: Game,
@@ -234,7 +243,7 @@ fn play(
     seeds: &[u64],
     z: impl Fn(usize, &Frame) -> anyhow::Result<Vec<f32>>,
     mut record: impl FnMut(usize, Step),
-) -> anyhow::Result<Vec<f64>> {
+) -> anyhow::Result<Vec<Ended>> {
     let side = agent.config().image_size;
     let resizer = Resizer::new(
         OBSERVATION_SIDE as usize,
@@ -279,7 +288,7 @@ fn play(
         .map(|&a| a as usize)
         .collect();
     let mut alive: Vec<usize> = (0..seeds.len()).collect();
-    let mut returns = vec![0.0; seeds.len()];
+    let mut ended = vec![Ended::default(); seeds.len()];
     while !alive.is_empty() {
         let frames: Vec<Frame> = alive.iter().map(|&i| running[i].frame(side)).collect();
         let refs: Vec<&Frame> = frames.iter().collect();
@@ -308,8 +317,9 @@ fn play(
             );
             lane.observe(&observation, &resizer);
             lane.raw = observation;
+            ended[i].steps += 1;
             if done {
-                returns[i] = lane.episode_return;
+                ended[i].episode_return = lane.episode_return;
             } else {
                 keep.push(row);
             }
@@ -317,7 +327,7 @@ fn play(
         alive = keep.iter().map(|&row| alive[row]).collect();
         batch.keep(&keep);
     }
-    Ok(returns)
+    Ok(ended)
 }
 
 /// Plays one rollout of `game` from environment `seed`, acting on `z` (the prior of the
@@ -338,7 +348,7 @@ pub fn play_one(
         None => Ok(agent.encode_prior(first)?.mu),
     };
     let mut last = Vec::new();
-    let returns = play(agent, game, eval, &[seed], z, |_, step| {
+    let ended = play(agent, game, eval, &[seed], z, |_, step| {
         on_step();
         played.observations.push(step.observation.to_vec());
         played.actions.push(step.action);
@@ -348,7 +358,7 @@ pub fn play_one(
         }
     })?;
     played.observations.push(last);
-    played.episode_return = returns[0];
+    played.episode_return = ended[0].episode_return;
     Ok(played)
 }
 

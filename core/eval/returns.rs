@@ -50,6 +50,9 @@ pub struct TargetResult {
     /// For video: the reference episodes' normalised returns, one per rollout.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub references: Vec<f64>,
+    /// Steps each rollout lasted (empty in results written before they were kept).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub lengths: Vec<usize>,
 }
 
 /// One game's rows.
@@ -102,6 +105,12 @@ impl TargetResult {
     /// Mean achieved normalised return and its standard error.
     pub fn achieved(&self) -> (f64, f64) {
         mean_and_error(&self.normalised)
+    }
+
+    /// Mean steps a rollout lasted, when they were kept.
+    pub fn mean_length(&self) -> Option<f64> {
+        let n = self.lengths.len();
+        (n > 0).then(|| self.lengths.iter().sum::<usize>() as f64 / n as f64)
     }
 }
 

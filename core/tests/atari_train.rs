@@ -313,6 +313,11 @@ fn one_rollout_replays_the_evaluation_and_records_every_step() {
         "each rollout alone plays as it did in the evaluation's batch of three"
     );
     assert!(returns.iter().all(|&r| r != 0.0), "{returns:?}");
+    let lengths: Vec<usize> = alone.iter().map(|p| p.actions.len()).collect();
+    assert_eq!(
+        lengths, evaluated[0].targets[0].lengths,
+        "steps each rollout lasted"
+    );
     let played = &alone[0];
     let total: f64 = played.rewards.iter().map(|&r| r as f64).sum();
     assert_eq!(played.episode_return, total);
