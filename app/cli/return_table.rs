@@ -35,12 +35,7 @@ pub fn markdown(columns: &[ReturnColumn]) -> String {
             for c in columns {
                 let cells = &c.games[g].targets;
                 let cell = cells.get(t).unwrap_or(&cells[0]); // `none` has one row
-                let (mean, error) = cell.achieved();
-                out += &format!(" {mean:+.2} ± {error:.2}");
-                if let Some(steps) = cell.mean_length() {
-                    out += &format!(" ({steps:.0} steps)");
-                }
-                out += " |";
+                out += &format!(" {} |", cell.summary());
             }
             out += "\n";
         }

@@ -900,8 +900,9 @@ fn results_plot(ui: &mut egui::Ui, columns: &[ReturnColumn], side: f32) {
         });
 }
 
-/// "breakout · return: -1: -1.07 ± 0.02, ... (Spearman +0.44, 95% +0.21 to +0.62, 60
-/// rollouts)", one line per game and instruction; the interval is the bootstrap's.
+/// "breakout · return: -1: -1.07 ± 0.02 (412 steps), ... (Spearman +0.44, 95% +0.21 to
+/// +0.62, 60 rollouts)", one line per game and instruction; the interval is the
+/// bootstrap's.
 pub fn spearman_lines(columns: &[ReturnColumn]) -> Vec<String> {
     let mut lines = Vec::new();
     for c in columns {
@@ -912,12 +913,9 @@ pub fn spearman_lines(columns: &[ReturnColumn]) -> Vec<String> {
                 (Some(r), None) => format!("{r:+.2}"),
                 _ => "undefined".to_string(),
             };
-            let mean = |t: &groot_core::eval::returns::TargetResult| {
-                let (m, e) = t.achieved();
-                match t.target {
-                    Some(r) => format!("{r:+}: {m:+.2} ± {e:.2}"),
-                    None => format!("{m:+.2} ± {e:.2}"),
-                }
+            let mean = |t: &groot_core::eval::returns::TargetResult| match t.target {
+                Some(r) => format!("{r:+}: {}", t.summary()),
+                None => t.summary(),
             };
             let rows: Vec<String> = g.targets.iter().map(mean).collect();
             lines.push(format!(

@@ -112,6 +112,16 @@ impl TargetResult {
         let n = self.lengths.len();
         (n > 0).then(|| self.lengths.iter().sum::<usize>() as f64 / n as f64)
     }
+
+    /// "-1.07 ± 0.02 (412 steps)": the mean achieved normalised return, its standard error
+    /// and, when kept, the rollouts' mean length.
+    pub fn summary(&self) -> String {
+        let (mean, error) = self.achieved();
+        match self.mean_length() {
+            Some(steps) => format!("{mean:+.2} ± {error:.2} ({steps:.0} steps)"),
+            None => format!("{mean:+.2} ± {error:.2}"),
+        }
+    }
 }
 
 /// One column of a return table: an instruction's results over every game.
@@ -174,5 +184,35 @@ impl References {
                 .collect(),
             latents,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rollouts(lengths: Vec<usize>) -> TargetResult {
+        TargetResult {
+            target: Some(1.0),
+            returns: vec![10.0, 30.0],
+            normalised: vec![-1.0, 0.5],
+            references: Vec::new(),
+            lengths,
+        }
+    }
+
+    #[test]
+    fn a_summary_gives_the_mean_length_only_when_lengths_were_kept() {
+        assert_eq!(
+            rollouts(vec![300, 524]).summary(),
+            "-0.25 ± 0.75 (412 steps)"
+        );
+        assert_eq!(rollouts(Vec::new()).summary(), "-0.25 ± 0.75");
+        let old = r#"{"target":1.0,"returns":[10.0],"normalised":[-1.0]}"#;
+        let read: TargetResult = serde_json::from_str(old).unwrap();
+        assert!(
+            read.lengths.is_empty(),
+            "results written before lengths still read"
+        );
     }
 }
