@@ -1,5 +1,5 @@
 //! Mean episode return of groot's graded players per skill:
-//! `atari_skill GAME [EPISODES] [MAX_STEPS] [PLAYERS]` (PLAYERS: lookahead or screen).
+//! `atari_skill GAME [EPISODES] [MAX_STEPS] [PLAYERS]` (PLAYERS: lookahead, screen or guard).
 use groot_core::env::Environment;
 use groot_core::env::atari::{Atari, AtariConfig, Game, Players, RomDir, players};
 fn main() -> anyhow::Result<()> {

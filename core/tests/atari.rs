@@ -169,6 +169,9 @@ fn skill_orders_demon_attack_returns() {
     for who in [Players::Lookahead, Players::Screen] {
         assert_skill_orders_returns(who, Game::DemonAttack, 4, 600);
     }
+    // The guard scores by staying alive: over the first 600 steps every skill scores
+    // about 90, over the data's 1,500 the skills part.
+    assert_skill_orders_returns(Players::Guard, Game::DemonAttack, 4, 1500);
 }
 
 #[test]
@@ -209,6 +212,19 @@ fn the_screen_scripts_find_their_targets_on_real_screens() {
             "{game:?}: {counts:?}"
         );
     }
+}
+
+#[test]
+fn the_demon_guard_mostly_fires_from_its_column_and_dodges_both_ways_on_real_screens() {
+    // Were the cannon's rows or the lasers' widths wrong, it would never dodge, or never
+    // settle.
+    const FIRE: usize = 1;
+    const RIGHTFIRE: usize = 11;
+    const LEFTFIRE: usize = 12;
+    let counts = action_counts(Players::Guard, Game::DemonAttack, 600);
+    let steps: usize = counts.iter().sum();
+    assert!(counts[FIRE] * 2 > steps, "{counts:?}");
+    assert!(counts[LEFTFIRE] > 5 && counts[RIGHTFIRE] > 5, "{counts:?}");
 }
 
 #[test]

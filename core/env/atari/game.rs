@@ -13,15 +13,20 @@ pub enum Players {
     Lookahead,
     /// Scripts that read the screen (atari4c).
     Screen,
+    /// The screen scripts, but Demon Attack's player guards the cannon's starting column:
+    /// it fires from there and steps away from lasers close by, all of which the frames
+    /// show (Name This Game plays as with `Screen`).
+    Guard,
 }
 
 impl Players {
-    /// Parses `--players` (`lookahead` or `screen`).
+    /// Parses `--players` (`lookahead`, `screen` or `guard`).
     pub fn parse(name: &str) -> anyhow::Result<Self> {
         match name.trim().to_lowercase().as_str() {
             "lookahead" => Ok(Players::Lookahead),
             "screen" => Ok(Players::Screen),
-            other => anyhow::bail!("unknown players '{other}' (lookahead or screen)"),
+            "guard" => Ok(Players::Guard),
+            other => anyhow::bail!("unknown players '{other}' (lookahead, screen or guard)"),
         }
     }
 }

@@ -8,6 +8,9 @@
 //!   the oxygen line when it hangs down. At Demon Attack a careful player (probability
 //!   skill) also checks on a cloned emulator that its action, held for 20 steps, loses no
 //!   life, and else takes the first that does not (FIRE first).
+//! - Demon Attack with [`Players::Guard`]: a screen script that holds the cannon's starting
+//!   column, fires, and steps away from lasers within 10 columns: what it does, and why,
+//!   the frames show, so a policy that imitates it badly still plays safely.
 //! - Any other game, and those two with [`Players::Lookahead`]: a lookahead player that
 //!   tries each action ahead on a cloned emulator and keeps the one that loses no life and scores most; when several are as good (most
 //!   steps: nothing happens within its horizon), FIRE. Breaking those ties at random made
@@ -41,7 +44,10 @@ pub fn player(players: Players, game: Game, skill: f32, seed: u64) -> Box<dyn Pl
         (Game::DemonAttack, Players::Screen) => {
             Box::new(Sighted::new(Sight::DemonAttack, skill, rng))
         }
-        (Game::NameThisGame, Players::Screen) => {
+        (Game::DemonAttack, Players::Guard) => {
+            Box::new(Sighted::new(Sight::DemonGuard, skill, rng))
+        }
+        (Game::NameThisGame, Players::Screen | Players::Guard) => {
             Box::new(Sighted::new(Sight::NameThisGame, skill, rng))
         }
         _ => Box::new(Lookahead::new(skill, rng)),

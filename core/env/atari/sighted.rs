@@ -16,6 +16,8 @@ use std::ops::Range;
 pub(super) enum Sight {
     /// Line up under the lowest demon and shoot.
     DemonAttack,
+    /// Hold the cannon's starting column and shoot; step away from lasers close by.
+    DemonGuard,
     /// Swim to the boat's oxygen line while it hangs down; else line up under the lowest
     /// tentacle tip or the shark and shoot.
     NameThisGame,
@@ -27,6 +29,7 @@ impl Sight {
         let screen = Screen(screen);
         match self {
             Sight::DemonAttack => demon_attack(&screen),
+            Sight::DemonGuard => demon_guard(&screen),
             Sight::NameThisGame => name_this_game(&screen),
         }
     }
@@ -34,11 +37,12 @@ impl Sight {
     /// Agent steps for which a careful player checks that its action, held, keeps every
     /// life (0: never checks). Demon Attack's lasers kill within a second; a hit shows in
     /// the lives some 15 steps later, so 20. Name This Game's threats grow slowly and the
-    /// script outpaces them (at skill 1 it lost no life in 4 episodes of 1,500 steps).
+    /// script outpaces them (at skill 1 it lost no life in 4 episodes of 1,500 steps). The
+    /// guard's dodges are its own, read off the screen.
     pub(super) fn safety_depth(self) -> usize {
         match self {
             Sight::DemonAttack => 20,
-            Sight::NameThisGame => 0,
+            Sight::DemonGuard | Sight::NameThisGame => 0,
         }
     }
 }
@@ -112,6 +116,30 @@ fn demon_attack(screen: &Screen) -> i32 {
     FIRE
 }
 
+/// Demon Attack held from where the cannon starts (columns 87-93): holding FIRE there
+/// scored 480 to 680 and kept every life for 1,500 steps on 6 of 6 seeds (ale-py, sticky
+/// actions on), where lining up under demons without a check scored 90. A laser is a run at
+/// most 3 columns wide in rows 120-171; one within 10 columns of the cannon's centre, but
+/// not within 1 (the cannon's own shot), sends it the other way, firing.
+fn demon_guard(screen: &Screen) -> i32 {
+    const HOME: f32 = 90.0;
+    let Some(cannon) = screen.centre(172..187, 0..SCREEN_WIDTH, |p| p != 0) else {
+        return FIRE;
+    };
+    let lasers = (120..172).flat_map(|row| {
+        let pixels = (0..SCREEN_WIDTH).map(move |c| screen.at(row, c) != 0);
+        runs(pixels, 3).into_iter().filter(|(s, e)| e - s <= 2)
+    });
+    let close = lasers
+        .map(|(s, e)| (s + e) as f32 / 2.0)
+        .filter(|c| (c - cannon).abs() > 1.0 && (c - cannon).abs() <= 10.0);
+    match nearest(close, cannon) {
+        Some(laser) if laser >= cannon => LEFTFIRE,
+        Some(_) => RIGHTFIRE,
+        None => towards(cannon, HOME, 3.0, true),
+    }
+}
+
 /// Name This Game's water (gray 41): the diver in rows 139-152, the octopus's tentacles
 /// (black) growing down from row 28, the shark (gray 170), the oxygen line (gray 170, one
 /// column) let down from the boat. Columns 0-7 hold the border's ticks. A tip or the shark is
@@ -169,6 +197,25 @@ mod tests {
         assert_eq!(Sight::DemonAttack.scripted(&s), RIGHTFIRE);
         paint(&mut s, 120..124, 39..46, 148); // one right above the cannon
         assert_eq!(Sight::DemonAttack.scripted(&s), FIRE);
+    }
+
+    #[test]
+    fn the_demon_guard_holds_its_column_and_steps_away_from_close_lasers() {
+        let mut s = screen(0);
+        paint(&mut s, 175..185, 87..94, 115); // the cannon at home, centre 90
+        paint(&mut s, 60..64, 20..28, 148); // a demon far off: not its business
+        assert_eq!(Sight::DemonGuard.scripted(&s), FIRE);
+        paint(&mut s, 130..140, 95..96, 176); // a laser 5 columns to the right
+        assert_eq!(Sight::DemonGuard.scripted(&s), LEFTFIRE);
+        paint(&mut s, 150..160, 86..87, 176); // a nearer one, 4 columns to the left
+        assert_eq!(Sight::DemonGuard.scripted(&s), RIGHTFIRE);
+        paint(&mut s, 130..160, 80..100, 0); // the lasers gone
+        paint(&mut s, 140..150, 90..91, 176); // its own shot, straight above: no laser
+        paint(&mut s, 150..154, 100..106, 148); // a demon close by, wide: no laser
+        assert_eq!(Sight::DemonGuard.scripted(&s), FIRE);
+        let mut away = screen(0);
+        paint(&mut away, 175..185, 40..47, 115); // pushed off to the left
+        assert_eq!(Sight::DemonGuard.scripted(&away), RIGHTFIRE, "back home");
     }
 
     #[test]
