@@ -2,10 +2,9 @@
 
 use groot_core::eval::returns::{ReturnColumn, ReturnInstruction};
 
-/// One Markdown table: a row per game and target, a column per instruction, each cell the
-/// mean achieved normalised return ± its standard error and, when kept, the rollouts' mean
-/// length in steps (`none`, which has no target, in every row of its game); then Spearman's correlation per game, with its 95% bootstrap
-/// interval in brackets.
+/// One Markdown table: a row per game and target, a column per instruction, each cell
+/// `TargetResult::summary` (`none`, which has no target, in every row of its game); then
+/// Spearman's correlation per game, with its 95% bootstrap interval in brackets.
 pub fn markdown(columns: &[ReturnColumn]) -> String {
     let targets: Vec<f64> = columns
         .iter()

@@ -100,10 +100,15 @@ fn nearest(columns: impl Iterator<Item = f32>, at: f32) -> Option<f32> {
     columns.min_by(|a, b| (a - at).abs().total_cmp(&(b - at).abs()))
 }
 
+/// The centre of Demon Attack's cannon (rows 172-186, on black).
+fn cannon(screen: &Screen) -> Option<f32> {
+    screen.centre(172..187, 0..SCREEN_WIDTH, |p| p != 0)
+}
+
 /// Demon Attack on a black sky: the cannon in rows 172-186, demons above it. A demon is a
 /// run at least 4 columns wide in one row; lasers and shots are 1 or 2.
 fn demon_attack(screen: &Screen) -> i32 {
-    let Some(cannon) = screen.centre(172..187, 0..SCREEN_WIDTH, |p| p != 0) else {
+    let Some(cannon) = cannon(screen) else {
         return FIRE;
     };
     for row in (21..=168).rev() {
@@ -123,7 +128,7 @@ fn demon_attack(screen: &Screen) -> i32 {
 /// not within 1 (the cannon's own shot), sends it the other way, firing.
 fn demon_guard(screen: &Screen) -> i32 {
     const HOME: f32 = 90.0;
-    let Some(cannon) = screen.centre(172..187, 0..SCREEN_WIDTH, |p| p != 0) else {
+    let Some(cannon) = cannon(screen) else {
         return FIRE;
     };
     let lasers = (120..172).flat_map(|row| {
