@@ -23,6 +23,14 @@ pub struct Emulator {
 // beyond its logger level.
 unsafe impl Send for Emulator {}
 
+/// ALE's `random_seed` for `seed`: never 0, which ALE reads as "seed from the clock".
+fn ale_seed(seed: u64) -> i32 {
+    match (seed % i32::MAX as u64) as i32 {
+        0 => i32::MAX,
+        s => s,
+    }
+}
+
 impl Emulator {
     /// Loads `rom` with ALE's pseudo-random generator seeded by `seed` and ALE's own sticky
     /// actions off (the environment draws them, see `environment::Sticky`). The caller has
@@ -42,7 +50,7 @@ impl Emulator {
             raw,
             actions: Vec::new(),
         };
-        emulator.set_int("random_seed", (seed % i32::MAX as u64) as i32);
+        emulator.set_int("random_seed", ale_seed(seed));
         emulator.set_float("repeat_action_probability", 0.0);
         emulator.set_int("frame_skip", 1);
         // SAFETY: `path` is a NUL-terminated string that outlives the call.
@@ -146,5 +154,19 @@ impl Drop for Emulator {
     fn drop(&mut self) {
         // SAFETY: `raw` came from ALE_new and is freed once.
         unsafe { ale_sys::ALE_del(self.raw) }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ale_seed;
+
+    #[test]
+    fn no_seed_asks_ale_for_the_clock() {
+        for seed in [0, i32::MAX as u64, 2 * i32::MAX as u64, u64::MAX] {
+            assert_ne!(ale_seed(seed), 0, "{seed}");
+        }
+        assert_eq!(ale_seed(7), 7);
+        assert_ne!(ale_seed(0), ale_seed(1));
     }
 }
