@@ -344,3 +344,22 @@ mod dataset {
         );
     }
 }
+
+#[test]
+fn emulators_load_and_drop_on_many_threads_at_once() {
+    // ALE 0.6 assigns a static string (Cartridge::myAboutString) whenever it loads a ROM, so
+    // loads on two threads at once race (`Emulator::load` takes a lock for them).
+    let threads: Vec<_> = (0..8)
+        .map(|t| {
+            std::thread::spawn(move || {
+                let mut env = env(0.0, 10);
+                for i in 0..40 {
+                    env.reset(t * 100 + i, Game::ALL[(i % 4) as usize]).unwrap();
+                }
+            })
+        })
+        .collect();
+    for thread in threads {
+        thread.join().unwrap();
+    }
+}

@@ -5,6 +5,7 @@
 
 use std::ffi::CString;
 use std::path::Path;
+use std::sync::Mutex;
 
 /// The raw screen: 160 x 210 pixels.
 pub const SCREEN_WIDTH: usize = 160;
@@ -19,9 +20,14 @@ pub struct Emulator {
     actions: Vec<i32>,
 }
 
-// One emulator is used by one thread at a time; ALE keeps no global state between instances
-// beyond its logger level.
+// One emulator is used by one thread at a time. ALE's global state is its logger level and
+// what a load writes: Cartridge::myAboutString, a static std::string that every ROM load
+// assigns (two at once can corrupt the heap), and M6502's static BCD table, which every
+// load rewrites with the same values. Loads take `LOADS`; freeing and stepping write no
+// shared state.
 unsafe impl Send for Emulator {}
+
+static LOADS: Mutex<()> = Mutex::new(());
 
 /// ALE's `random_seed` for `seed`: never 0, which ALE reads as "seed from the clock".
 fn ale_seed(seed: u64) -> i32 {
@@ -40,6 +46,9 @@ impl Emulator {
             .to_str()
             .and_then(|s| CString::new(s).ok())
             .ok_or_else(|| anyhow::anyhow!("ROM path {} is not valid UTF-8", rom.display()))?;
+        let _load = LOADS
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
         // SAFETY: the logger level is a global int; the interface is freed in Drop.
         let raw = unsafe {
             ale_sys::setLoggerMode(2); // errors only: no banner on every load
