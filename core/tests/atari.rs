@@ -181,6 +181,11 @@ fn skill_orders_name_this_game_returns() {
     }
 }
 
+// ALE action numbers, indices into `action_counts`.
+const FIRE: usize = 1;
+const RIGHTFIRE: usize = 11;
+const LEFTFIRE: usize = 12;
+
 /// How often a skill-1 player of `game` takes each ALE action over `steps` steps, seed 0.
 fn action_counts(who: Players, game: Game, steps: usize) -> [usize; 18] {
     let mut env = env(0.25, steps);
@@ -200,9 +205,6 @@ fn action_counts(who: Players, game: Game, steps: usize) -> [usize; 18] {
 #[test]
 fn the_screen_scripts_find_their_targets_on_real_screens() {
     // Were the cannon's or the diver's rows wrong, the scripts would only ever FIRE.
-    const FIRE: usize = 1;
-    const RIGHTFIRE: usize = 11;
-    const LEFTFIRE: usize = 12;
     for game in [Game::DemonAttack, Game::NameThisGame] {
         let counts = action_counts(Players::Screen, game, 300);
         let steps: usize = counts.iter().sum();
@@ -218,9 +220,6 @@ fn the_screen_scripts_find_their_targets_on_real_screens() {
 fn the_demon_guard_fires_from_its_column_and_dodges_both_ways_on_real_screens() {
     // Were the cannon's rows or the lasers' widths wrong, it would never dodge, or never
     // settle.
-    const FIRE: usize = 1;
-    const RIGHTFIRE: usize = 11;
-    const LEFTFIRE: usize = 12;
     let counts = action_counts(Players::Guard, Game::DemonAttack, 600);
     let steps: usize = counts.iter().sum();
     // FIRE on 359 of 600 steps on the development VM, 273 on the CI machine: the same seed
@@ -235,7 +234,7 @@ fn the_lookahead_player_fires_unless_the_lookahead_finds_better() {
     // Random ties made its actions uniform (1/6 each); the frames say when it dodges.
     for game in [Game::DemonAttack, Game::NameThisGame] {
         let counts = action_counts(Players::Lookahead, game, 200);
-        let share = counts[1] as f64 / counts.iter().sum::<usize>() as f64;
+        let share = counts[FIRE] as f64 / counts.iter().sum::<usize>() as f64;
         assert!(share > 0.6, "{game:?}: FIRE on {share:.2} of the steps");
     }
 }
