@@ -146,9 +146,10 @@ pub struct GenAtariArgs {
     /// Seeds ALE, the no-ops, the skills, the players and the label split.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Agent steps after which an episode is cut.
-    #[arg(long, default_value_t = 2000)]
-    max_steps: usize,
+    /// Agent steps after which an episode is cut: one number for every game, then any
+    /// game's own as GAME=N (`1500,demon_attack=3000`).
+    #[arg(long, default_value = "2000", value_parser = parse_caps)]
+    max_steps: EpisodeCaps,
     /// Episodes per shard file.
     #[arg(long, default_value_t = 50)]
     episodes_per_shard: usize,
@@ -175,12 +176,15 @@ pub fn generate(args: GenAtariArgs) -> anyhow::Result<()> {
         .map(|g| Game::parse(g))
         .collect::<anyhow::Result<Vec<_>>>()
         .map_err(|e| anyhow::anyhow!("--game: {e}"))?;
-    anyhow::ensure!(args.max_steps > 0, "--max-steps must be positive");
+    if let Some((game, _)) = args.max_steps.own.iter().find(|(g, _)| !games.contains(g)) {
+        anyhow::bail!("--max-steps: {} is not among --game", game.name());
+    }
     let roms = RomDir::resolve(args.rom_dir.as_deref())?;
     let mut config = AtariGenConfig::new(games, args.episodes, roms);
     config.label_fraction = args.label_fraction;
     config.seed = args.seed;
-    config.env.max_steps = args.max_steps;
+    config.env.max_steps = args.max_steps.all;
+    config.caps = args.max_steps.own;
     config.episodes_per_shard = args.episodes_per_shard;
     config.players = args.players;
     let bar = progress::bar(args.episodes, "episodes");
@@ -217,4 +221,55 @@ pub fn generate(args: GenAtariArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// `--max-steps`: the cap of every game, and the games with their own.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeCaps {
+    all: usize,
+    own: Vec<(Game, usize)>,
+}
+
+/// Parses `N[,GAME=N..]`: the first item is the common cap, the rest games' own.
+fn parse_caps(text: &str) -> anyhow::Result<EpisodeCaps> {
+    let positive = |n: &str| match n.trim().parse::<usize>() {
+        Ok(n) if n > 0 => Ok(n),
+        _ => Err(anyhow::anyhow!("'{n}' is not a positive number of steps")),
+    };
+    let mut items = text.split(',');
+    let all = positive(items.next().unwrap_or_default())?;
+    let own = items
+        .map(|item| {
+            let (game, n) = item
+                .split_once('=')
+                .ok_or_else(|| anyhow::anyhow!("'{item}' is not GAME=N"))?;
+            Ok((Game::parse(game.trim())?, positive(n)?))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    Ok(EpisodeCaps { all, own })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn caps_are_one_number_then_games_of_their_own() {
+        let caps = parse_caps("1500,demon_attack=3000, name_this_game = 2500").unwrap();
+        assert_eq!(caps.all, 1500);
+        assert_eq!(
+            caps.own,
+            vec![(Game::DemonAttack, 3000), (Game::NameThisGame, 2500)]
+        );
+        assert_eq!(parse_caps("800").unwrap().own, vec![]);
+        for bad in [
+            "0",
+            "demon_attack=3000",
+            "1500,demon_attack",
+            "1500,tetris=9",
+            "1500,pong=0",
+        ] {
+            assert!(parse_caps(bad).is_err(), "{bad} parsed");
+        }
+    }
 }

@@ -7,6 +7,7 @@ use groot_core::data::Dataset;
 use groot_core::data::atari::{AtariDataset, is_atari};
 use groot_core::data::verify::replay_all;
 use groot_core::env::tabletop::tasks::Family;
+use groot_core::eval::stats::spearman;
 use serde::Serialize;
 use std::path::PathBuf;
 
@@ -343,6 +344,11 @@ struct GameSummary {
     return_min: f64,
     return_max: f64,
     skill_mean: f64,
+    /// Spearman's rank correlation of skill and return: how much of a return label the
+    /// behaviour can carry.
+    skill_return_spearman: Option<f64>,
+    /// The episode cap.
+    max_steps: usize,
 }
 
 fn atari_info(dataset: &AtariDataset, json: bool) -> anyhow::Result<()> {
@@ -363,6 +369,11 @@ fn atari_info(dataset: &AtariDataset, json: bool) -> anyhow::Result<()> {
                 return_min: returns.clone().fold(f64::INFINITY, f64::min),
                 return_max: returns.fold(f64::NEG_INFINITY, f64::max),
                 skill_mean: of.iter().map(|e| e.skill as f64).sum::<f64>() / of.len().max(1) as f64,
+                skill_return_spearman: spearman(
+                    &of.iter().map(|e| e.skill as f64).collect::<Vec<_>>(),
+                    &of.iter().map(|e| e.episode_return).collect::<Vec<_>>(),
+                ),
+                max_steps: g.episode_cap(m.max_steps),
             }
         })
         .collect();
@@ -373,7 +384,7 @@ fn atari_info(dataset: &AtariDataset, json: bool) -> anyhow::Result<()> {
     let labeled = m.episodes.iter().filter(|e| e.labeled).count();
     println!("{}", dataset.dir().display());
     println!(
-        "  Atari: {} episodes in {} shards, {}x{} grayscale, frame skip {}, sticky {}, cap {} steps",
+        "  Atari: {} episodes in {} shards, {}x{} grayscale, frame skip {}, sticky {}, cap {} steps (unless the game's own)",
         m.episodes.len(),
         m.shards.len(),
         m.image_side,
@@ -391,20 +402,32 @@ fn atari_info(dataset: &AtariDataset, json: bool) -> anyhow::Result<()> {
     );
     println!();
     println!(
-        "  {:<15} {:>8} {:>8} {:>8} {:>16} {:>8} {:>8} {:>6}",
-        "game", "episodes", "labeled", "steps", "return", "min", "max", "skill"
+        "  {:<15} {:>8} {:>8} {:>8} {:>6} {:>16} {:>8} {:>8} {:>6} {:>12}",
+        "game",
+        "episodes",
+        "labeled",
+        "steps",
+        "cap",
+        "return",
+        "min",
+        "max",
+        "skill",
+        "skill~return"
     );
     for g in &games {
         println!(
-            "  {:<15} {:>8} {:>8} {:>8} {:>16} {:>8.0} {:>8.0} {:>6.2}",
+            "  {:<15} {:>8} {:>8} {:>8} {:>6} {:>16} {:>8.0} {:>8.0} {:>6.2} {:>12}",
             g.game,
             g.episodes,
             g.labeled,
             g.steps,
+            g.max_steps,
             format!("{:.1} +- {:.1}", g.return_mean, g.return_std),
             g.return_min,
             g.return_max,
-            g.skill_mean
+            g.skill_mean,
+            g.skill_return_spearman
+                .map_or("-".into(), |r| format!("{r:+.2}"))
         );
     }
     Ok(())

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, ensure};
-use groot_core::data::atari::{AtariDataset, GameRecord};
+use groot_core::data::atari::{AtariDataset, GameRecord, one_cap};
 use groot_core::env::atari::{Game, RomDir};
 use groot_core::eval::atari::{ReturnEval, evaluate_returns};
 use groot_core::eval::returns::{ReturnColumn, ReturnInstruction};
@@ -57,6 +57,11 @@ pub fn run(args: ReturnArgs) -> anyhow::Result<()> {
             dir.display().to_string(),
         ),
         (None, None) => unreachable!("the dataset is opened when the run keeps no records"),
+    };
+    // A --max-steps given caps every game, those with a cap of their own too.
+    let records = match args.max_steps {
+        Some(_) => one_cap(&records),
+        None => records,
     };
     let held_out = dataset.as_ref().map(|d| held_out(d, &dir, held.as_ref()));
     let references = dataset.as_ref().zip(held_out.as_deref());

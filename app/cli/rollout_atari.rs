@@ -60,7 +60,9 @@ pub fn run(ckpt: &Path, rollout: &AtariRollout, gif: &Path, scale: u32) -> anyho
         games: vec![record.game],
         targets: rollout.target.into_iter().collect(),
         rollouts: 1,
-        max_steps: rollout.max_steps.unwrap_or(kept.max_steps),
+        max_steps: rollout
+            .max_steps
+            .unwrap_or(record.episode_cap(kept.max_steps)),
         seed: rollout.seed,
         greedy: rollout.greedy,
     };

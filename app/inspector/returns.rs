@@ -364,7 +364,7 @@ impl ReturnsPanel {
             seed: self.seed,
             greedy: self.greedy,
             max_steps: match self.max_steps {
-                0 => s.max_steps,
+                0 => s.games[self.game].episode_cap(s.max_steps),
                 n => n,
             },
         }
@@ -817,10 +817,12 @@ fn evaluate(
     let eval = how.eval(vec![-1.0, 0.0, 1.0], rollouts)?;
     w.stage("rollouts", 4 * rollouts);
     let agent = &s.checkpoint.agent;
+    // how.max_steps is this game's cap already, or the one the panel was given.
+    let records = groot_core::data::atari::one_cap(&s.games);
     [ReturnInstruction::Return, ReturnInstruction::None]
         .into_iter()
         .map(|instruction| {
-            let games = evaluate_returns(agent, &s.games, None, instruction, &eval, || {
+            let games = evaluate_returns(agent, &records, None, instruction, &eval, || {
                 w.abort_if_cancelled();
                 w.tick();
             })?;

@@ -36,7 +36,7 @@ pub struct ReturnEval {
     pub targets: Vec<f64>,
     /// Rollouts per game and target.
     pub rollouts: usize,
-    /// Step cap of a rollout.
+    /// Step cap of a rollout, for games whose records keep no cap of their own.
     pub max_steps: usize,
     /// Seed of the rollouts' environment seeds and action draws.
     pub seed: u64,
@@ -98,7 +98,11 @@ pub fn evaluate_returns(
         }
         let seeds: Vec<u64> = lanes.iter().map(|l| l.seed).collect();
         let z = |i: usize, first: &Frame| latent(agent, instruction, &lanes[i], &references, first);
-        let played = play(agent, game, eval, &seeds, z, |_, step| {
+        let capped = ReturnEval {
+            max_steps: record.episode_cap(eval.max_steps),
+            ..eval.clone()
+        };
+        let played = play(agent, game, &capped, &seeds, z, |_, step| {
             if step.done {
                 progress();
             }

@@ -248,9 +248,31 @@ mod dataset {
         let games = vec![Game::Breakout, Game::Pong, Game::DemonAttack];
         let mut config = AtariGenConfig::new(games, 10, rom_dir());
         config.env.max_steps = 60;
+        config.caps = vec![(Game::DemonAttack, 90)];
         config.episodes_per_shard = 4;
         config.seed = 5;
         generate(&config, out, false, &|| {}).unwrap()
+    }
+
+    #[test]
+    fn a_game_with_its_own_cap_stops_there_and_the_others_at_the_common_one() {
+        let tmp = tempfile::tempdir().unwrap();
+        let manifest = tiny(&tmp.path().join("atari"));
+        let cap = |game| manifest.game(game).unwrap().max_steps;
+        assert_eq!(cap(Game::DemonAttack), Some(90));
+        assert_eq!(cap(Game::Breakout), None, "the common cap is not repeated");
+        for e in &manifest.episodes {
+            assert!(e.length <= manifest.episode_cap(e.game), "{e:?}");
+        }
+        // The guard outlives 90 steps of Demon Attack: its episodes run to its own cap.
+        let longest = |game| {
+            let of = manifest.episodes.iter().filter(|e| e.game == game);
+            of.map(|e| e.length).max().unwrap()
+        };
+        assert_eq!(longest(Game::DemonAttack), 90);
+        assert!(longest(Game::Pong) <= 60);
+        let json = serde_json::to_value(&manifest.games[0]).unwrap();
+        assert!(json.get("max_steps").is_none(), "{json}");
     }
 
     #[test]
@@ -278,6 +300,7 @@ mod dataset {
         let mut env = env(manifest.sticky, manifest.max_steps);
         for index in 0..dataset.len() {
             let episode = dataset.episode(index).unwrap();
+            env.set_max_steps(manifest.episode_cap(episode.record.game));
             let first = env.reset(episode.record.seed, episode.record.game).unwrap();
             assert_eq!(episode.frame(0).unwrap(), first, "episode {index}, frame 0");
             let mut total = 0.0;
@@ -294,6 +317,12 @@ mod dataset {
             }
             assert_eq!(total, episode.record.episode_return);
         }
+        let replayed = groot_core::data::atari::verify::replay_all(&dataset, rom_dir(), &|| {});
+        assert_eq!(
+            replayed.unwrap(),
+            vec![],
+            "groot data verify replays them too"
+        );
     }
 
     #[test]

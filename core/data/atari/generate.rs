@@ -32,6 +32,8 @@ pub struct AtariGenConfig {
     pub episodes_per_shard: usize,
     /// Who plays Demon Attack and Name This Game.
     pub players: Players,
+    /// Games with an episode cap of their own (the others stop at `env.max_steps`).
+    pub caps: Vec<(Game, usize)>,
 }
 
 impl AtariGenConfig {
@@ -45,7 +47,13 @@ impl AtariGenConfig {
             env: AtariConfig::data(roms),
             episodes_per_shard: 50,
             players: Players::default(),
+            caps: Vec::new(),
         }
+    }
+
+    /// `game`'s own episode cap, if it has one.
+    fn own_cap(&self, game: Game) -> Option<usize> {
+        self.caps.iter().find(|(g, _)| *g == game).map(|&(_, n)| n)
     }
 }
 
@@ -71,6 +79,7 @@ fn play(env: &mut Atari, config: &AtariGenConfig, index: usize) -> anyhow::Resul
         SKILL_STREAM,
         index as u64,
     )));
+    env.set_max_steps(config.own_cap(game).unwrap_or(config.env.max_steps));
     env.reset(seed, game)?;
     let mut player = players::player(config.players, game, skill, seed);
     let mut rows = AtariRows::default();
@@ -203,7 +212,11 @@ fn game_records(
                 .filter(|e| e.game == game)
                 .map(|e| e.episode_return)
                 .collect();
-            Some(GameRecord::from_returns(game, actions, &returns))
+            let record = GameRecord::from_returns(game, actions, &returns);
+            Some(GameRecord {
+                max_steps: config.own_cap(game),
+                ..record
+            })
         })
         .collect()
 }

@@ -45,6 +45,19 @@ pub struct GameRecord {
     pub return_mean: f64,
     /// Their standard deviation (population), at least [`MIN_RETURN_STD`].
     pub return_std: f64,
+    /// This game's episode cap, where it has its own (absent: the dataset's `max_steps`):
+    /// a game whose strong players all outlive the common cap scores by rate alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_steps: Option<usize>,
+}
+
+/// `records` with no episode cap of their own, so that one cap serves every game.
+pub fn one_cap(records: &[GameRecord]) -> Vec<GameRecord> {
+    let uncapped = |r: &GameRecord| GameRecord {
+        max_steps: None,
+        ..r.clone()
+    };
+    records.iter().map(uncapped).collect()
 }
 
 /// The smallest standard deviation returns are divided by (a game whose every episode
@@ -62,6 +75,11 @@ impl GameRecord {
         normalised * self.return_std + self.return_mean
     }
 
+    /// Its episode cap: its own, else `default` (the dataset's).
+    pub fn episode_cap(&self, default: usize) -> usize {
+        self.max_steps.unwrap_or(default)
+    }
+
     /// The record of `game` with statistics over `returns`.
     pub fn from_returns(game: Game, actions: Vec<i32>, returns: &[f64]) -> Self {
         let n = returns.len().max(1) as f64;
@@ -72,6 +90,7 @@ impl GameRecord {
             actions,
             return_mean: mean,
             return_std: var.sqrt().max(MIN_RETURN_STD),
+            max_steps: None,
         }
     }
 }
@@ -160,6 +179,12 @@ impl AtariManifest {
         self.games.iter().find(|g| g.game == game)
     }
 
+    /// The episode cap of `game`'s episodes: its own, else the dataset's.
+    pub fn episode_cap(&self, game: Game) -> usize {
+        self.game(game)
+            .map_or(self.max_steps, |g| g.episode_cap(self.max_steps))
+    }
+
     /// Checks that the manifest agrees with itself.
     pub fn validate(&self) -> anyhow::Result<()> {
         check_format(&self.format, self.version)?;
@@ -192,6 +217,11 @@ impl AtariManifest {
                 g.game.name(),
                 g.return_mean,
                 g.return_std
+            );
+            ensure!(
+                g.max_steps != Some(0),
+                "{}: an episode cap of 0 steps",
+                g.game.name()
             );
         }
         for (i, e) in self.episodes.iter().enumerate() {

@@ -58,6 +58,7 @@ fn replay(
             what,
         }))
     };
+    env.set_max_steps(dataset.manifest().episode_cap(episode.record.game));
     env.reset(episode.record.seed, episode.record.game)?;
     if episode.gray(0)? != env.observation() {
         return differs(0, "frame");
