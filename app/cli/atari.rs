@@ -26,8 +26,8 @@ pub struct RomsArgs {
 
 #[derive(Args, Debug)]
 pub struct PlayArgs {
-    /// breakout, pong, demon_attack, name_this_game (players for hero and seaquest are the
-    /// generic lookahead, which plays them near randomly).
+    /// breakout, pong, demon_attack, name_this_game, seaquest (hero's player is the generic
+    /// lookahead, which plays it near randomly).
     #[arg(long)]
     game: String,
     /// In [0, 1]: 0 plays uniformly at random, 1 as well as the player can.

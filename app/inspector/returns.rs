@@ -453,7 +453,7 @@ impl ReturnsPanel {
             let name = ui.label("steps at most").id;
             ui.add(egui::DragValue::new(&mut self.max_steps).range(0..=100_000))
                 .labelled_by(name)
-                .on_hover_text("0: the cap of the run's data");
+                .on_hover_text("0: the game's episode cap in the run's data");
             let can_play = cfg!(feature = "atari") && self.play_job.is_none();
             if ui
                 .add_enabled(can_play, egui::Button::new("New rollout"))

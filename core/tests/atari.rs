@@ -181,6 +181,20 @@ fn skill_orders_name_this_game_returns() {
     }
 }
 
+#[test]
+fn seaquests_script_scores_far_above_the_random_player() {
+    // 87 at skill 0 against 537 at 0.5 and 660 at 1 over 6 seeds of 3,000 steps: above 0.5
+    // the returns part little, since each life ends when the air runs out whatever the skill.
+    let random = mean_return(Players::default(), Game::Seaquest, 0.0, 4, 1500);
+    for skill in [0.5, 1.0] {
+        let scripted = mean_return(Players::default(), Game::Seaquest, skill, 4, 1500);
+        assert!(
+            scripted > 3.0 * random.max(10.0),
+            "skill {skill}: {scripted} against the random player's {random}"
+        );
+    }
+}
+
 // ALE action numbers, indices into `action_counts`.
 const FIRE: usize = 1;
 const RIGHTFIRE: usize = 11;

@@ -24,7 +24,8 @@ pub const GAMES_FILE: &str = "games.json";
 /// What an Atari run keeps of its training data (`games.json`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainedGames {
-    /// The episode cap its returns were scored under.
+    /// The episode cap its returns were scored under (a game with its own keeps it in its
+    /// record).
     pub max_steps: usize,
     /// Each game's actions and return statistics.
     pub games: Vec<GameRecord>,

@@ -3,8 +3,8 @@
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
-/// Which demonstrators play Demon Attack and Name This Game (Breakout and Pong always have
-/// their RAM scripts; H.E.R.O. and Seaquest the lookahead). A dataset's manifest records it.
+/// Which demonstrators play Demon Attack and Name This Game (Breakout, Pong and Seaquest
+/// always have their scripts; H.E.R.O. the lookahead). A dataset's manifest records it.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Players {

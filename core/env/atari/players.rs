@@ -3,6 +3,8 @@
 //! mixed / medium / expert data, here from players instead of a DQN's replay).
 //!
 //! - Breakout and Pong: RAM-tracking scripts that put the paddle under (beside) the ball.
+//! - Seaquest: a script that holds the submarine at one depth, turns to whatever swims
+//!   level with it and fires, and goes up for air ([`super::sighted::seaquest`]).
 //! - Demon Attack and Name This Game with [`Players::Screen`]: scripts that read the screen
 //!   ([`super::sighted`]): line up under the lowest demon or tentacle tip and shoot, take
 //!   the oxygen line when it hangs down. At Demon Attack a careful player (probability
@@ -19,7 +21,7 @@
 //!   Name This Game); FIRE is also what a strong player of both does between dodges.
 //!
 //! Skill sets the chance of a uniformly random action, `(1 - skill)`, and the lookahead's
-//! depth; skill 0 is the random player in all three.
+//! depth; skill 0 is the random player in all of them.
 
 use super::sighted::Sight;
 use super::{Atari, Game, Players};
@@ -41,6 +43,7 @@ pub fn player(players: Players, game: Game, skill: f32, seed: u64) -> Box<dyn Pl
     match (game, players) {
         (Game::Breakout, _) => Box::new(Tracker::new(Track::Breakout, skill, rng)),
         (Game::Pong, _) => Box::new(Tracker::new(Track::Pong, skill, rng)),
+        (Game::Seaquest, _) => Box::new(Tracker::new(Track::Seaquest, skill, rng)),
         (Game::DemonAttack, Players::Screen) => {
             Box::new(Sighted::new(Sight::DemonAttack, skill, rng))
         }
@@ -71,13 +74,16 @@ pub(super) const NOOP: i32 = 0;
 pub(super) const FIRE: i32 = 1;
 pub(super) const RIGHT: i32 = 3;
 pub(super) const LEFT: i32 = 4;
+pub(super) const UPFIRE: i32 = 10;
 pub(super) const RIGHTFIRE: i32 = 11;
 pub(super) const LEFTFIRE: i32 = 12;
+pub(super) const DOWNFIRE: i32 = 13;
 
 #[derive(Clone, Copy, Debug)]
 enum Track {
     Breakout,
     Pong,
+    Seaquest,
 }
 
 /// Moves the paddle towards where the ball is, read off the RAM.
@@ -97,8 +103,9 @@ impl Tracker {
     }
 
     /// The ALE action the script wants.
-    fn scripted(&self, ram: &[u8; super::RAM_SIZE]) -> i32 {
+    fn scripted(&self, ram: &[u8; super::RAM_SIZE], screen: &[u8]) -> i32 {
         match self.track {
+            Track::Seaquest => super::sighted::seaquest(screen, ram),
             Track::Breakout => {
                 let (ball_x, ball_y, paddle_x) = (ram[99] as i32, ram[101] as i32, ram[72] as i32);
                 if ball_y == 0 {
@@ -139,7 +146,7 @@ impl Player for Tracker {
         if self.rng.random::<f32>() < self.noise {
             return self.rng.random_range(0..count);
         }
-        let wanted = self.scripted(&env.ram());
+        let wanted = self.scripted(&env.ram(), env.screen());
         index_of(env.ale_actions(), wanted)
     }
 }

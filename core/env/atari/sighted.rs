@@ -1,4 +1,4 @@
-//! Scripts that read the screen, for Demon Attack and Name This Game: what they do follows
+//! Scripts that read the screen, for Demon Attack, Name This Game and Seaquest: what they do follows
 //! from what the frame shows, as the RAM trackers' paddle follows the ball. The lookahead
 //! player's choices there depended on what the emulator would do next, which no policy could
 //! read off 64 x 64 frames (its held-out BC under the prior stayed at the actions'
@@ -7,8 +7,9 @@
 //! Both read ALE's last 210 x 160 grayscale screen (`Atari::screen`), whose gray levels are
 //! the NTSC palette's luminance, fixed per game.
 
+use super::RAM_SIZE;
 use super::ale::SCREEN_WIDTH;
-use super::players::{FIRE, LEFT, LEFTFIRE, RIGHT, RIGHTFIRE};
+use super::players::{DOWNFIRE, FIRE, LEFT, LEFTFIRE, RIGHT, RIGHTFIRE, UPFIRE};
 use std::ops::Range;
 
 /// The games a screen script plays.
@@ -173,6 +174,50 @@ fn name_this_game(screen: &Screen) -> i32 {
     }
 }
 
+/// Seaquest, from the RAM (the submarine's left column x at 70, its depth y at 97, 13 at
+/// the surface to 108 at the bottom, its air at 102, 64 when full) and from the screen
+/// (what swims level with it, on water of gray 32; the submarine is gray 172 in rows y + 33
+/// to y + 43, columns x to x + 15). Below 16 of air it goes up for more; else it holds the
+/// second lane's depth (y 58) and turns to fire at the nearest thing in its rows (LEFTFIRE
+/// and RIGHTFIRE also move it, so it chases what it fires at to the wall). Mean returns over
+/// 6 seeds of 3,000 steps (sticky actions on): 87 at skill 0, 537 at 0.5, 660 at 1. It
+/// rescues a diver only when one swims into it, so nearly every surfacing costs a life and
+/// every life lasts one tank of air whatever the skill: above 0.5 the returns part little
+/// (the skill-return Spearman of 120 mixed-skill episodes is 0.55). Chasing divers from lane
+/// to lane rescued up to 6 but ran into sharks on the way (ale-py, 4 seeds: no better); of
+/// depths 34, 58, 82 and 106, 58 scored most.
+pub(super) fn seaquest(screen: &[u8], ram: &[u8; RAM_SIZE]) -> i32 {
+    const WATER: u8 = 32;
+    const SUB: u8 = 172;
+    const SURFACE: usize = 13;
+    const DEPTH: usize = 58;
+    let (x, y, air) = (ram[70] as usize, ram[97] as usize, ram[102]);
+    if air < 16 && y > SURFACE {
+        return UPFIRE;
+    }
+    if y + 2 < DEPTH {
+        return DOWNFIRE;
+    }
+    if y > DEPTH + 2 {
+        return UPFIRE;
+    }
+    let screen = Screen(screen);
+    let rows = y + 33..(y + 44).min(super::ale::SCREEN_HEIGHT);
+    let swimmer = |c: usize| {
+        let p = |r: usize| screen.at(r, c);
+        rows.clone()
+            .any(|r| p(r) != WATER && p(r) != 0 && p(r) != SUB)
+    };
+    let beside = |c: &usize| *c + 2 < x || *c > x + 17;
+    let centre = (x + 8) as f32;
+    let swimmers = (8..SCREEN_WIDTH).filter(beside).filter(|&c| swimmer(c));
+    match nearest(swimmers.map(|c| c as f32), centre) {
+        Some(c) if c > centre => RIGHTFIRE,
+        Some(_) => LEFTFIRE,
+        None => FIRE,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -243,6 +288,31 @@ mod tests {
         assert_eq!(Sight::NameThisGame.scripted(&s), RIGHTFIRE);
         paint(&mut s, 120..126, 10..11, 170); // a shot, one column wide: not a target
         assert_eq!(Sight::NameThisGame.scripted(&s), RIGHTFIRE);
+    }
+
+    #[test]
+    fn seaquest_dives_to_its_lane_turns_to_the_nearest_swimmer_and_goes_up_for_air() {
+        let mut ram = [0u8; RAM_SIZE];
+        let (x, y, air) = (70, 97, 102);
+        ram[x] = 100;
+        ram[air] = 64;
+        let mut s = screen(32);
+        paint(&mut s, 0..210, 0..8, 0); // the border
+        ram[y] = 13;
+        assert_eq!(seaquest(&s, &ram), DOWNFIRE, "from the surface");
+        ram[y] = 80;
+        assert_eq!(seaquest(&s, &ram), UPFIRE, "below its lane");
+        ram[y] = 58;
+        paint(&mut s, 91..101, 100..116, 172); // the submarine, columns 100-115
+        assert_eq!(seaquest(&s, &ram), FIRE, "nothing level with it");
+        paint(&mut s, 60..70, 130..138, 147); // a shark in the lane above: not its business
+        assert_eq!(seaquest(&s, &ram), FIRE);
+        paint(&mut s, 92..100, 140..148, 147); // a shark on the right, level with it
+        assert_eq!(seaquest(&s, &ram), RIGHTFIRE);
+        paint(&mut s, 94..98, 84..90, 85); // a diver on the left, nearer
+        assert_eq!(seaquest(&s, &ram), LEFTFIRE);
+        ram[air] = 15;
+        assert_eq!(seaquest(&s, &ram), UPFIRE, "out of air");
     }
 
     #[test]
