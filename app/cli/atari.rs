@@ -245,7 +245,12 @@ fn parse_caps(text: &str) -> anyhow::Result<EpisodeCaps> {
                 .ok_or_else(|| anyhow::anyhow!("'{item}' is not GAME=N"))?;
             Ok((Game::parse(game.trim())?, positive(n)?))
         })
-        .collect::<anyhow::Result<Vec<_>>>()?;
+        .collect::<anyhow::Result<Vec<(Game, usize)>>>()?;
+    for (k, (game, _)) in own.iter().enumerate() {
+        if own[..k].iter().any(|(g, _)| g == game) {
+            anyhow::bail!("{} has two caps", game.name());
+        }
+    }
     Ok(EpisodeCaps { all, own })
 }
 
@@ -268,6 +273,7 @@ mod tests {
             "1500,demon_attack",
             "1500,tetris=9",
             "1500,pong=0",
+            "1500,pong=10,pong=20",
         ] {
             assert!(parse_caps(bad).is_err(), "{bad} parsed");
         }

@@ -30,7 +30,8 @@ pub struct EvalArgs {
     /// Atari: rollouts per game and target (default: 20).
     #[arg(long)]
     rollouts: Option<usize>,
-    /// Atari: step cap of a rollout (default: the dataset's episode cap).
+    /// Atari: step cap of every rollout (default: each game's episode cap in the run's
+    /// games.json, else in its dataset).
     #[arg(long)]
     max_steps: Option<usize>,
     /// Atari: the dataset that normalises returns and holds the reference videos (default:

@@ -93,7 +93,7 @@ pub fn run(args: ReturnArgs) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&columns)?);
     } else {
-        print!("{}{}", header(&eval, &source), markdown(&columns));
+        print!("{}{}", header(&eval, &records, &source), markdown(&columns));
     }
     Ok(())
 }
@@ -122,13 +122,25 @@ fn games(records: &[GameRecord], names: Option<&str>) -> anyhow::Result<Vec<Game
     }
 }
 
+/// The rollouts' step caps in words: the common one, then each played game's own
+/// (`1500, demon_attack 3000`).
+fn caps(eval: &ReturnEval, records: &[GameRecord]) -> String {
+    let own = records
+        .iter()
+        .filter(|r| eval.games.contains(&r.game))
+        .filter_map(|r| r.max_steps.map(|n| format!(", {} {n}", r.game.name())));
+    std::iter::once(eval.max_steps.to_string())
+        .chain(own)
+        .collect()
+}
+
 /// What the table's numbers are, in words.
-fn header(eval: &ReturnEval, source: &str) -> String {
+fn header(eval: &ReturnEval, records: &[GameRecord], source: &str) -> String {
     format!(
         "{} rollouts per game and target (seed {}, at most {} steps, {}), achieved normalised return ± standard error; normalised by {}\n\n",
         eval.rollouts,
         eval.seed,
-        eval.max_steps,
+        caps(eval, records),
         if eval.greedy {
             "greedy actions"
         } else {

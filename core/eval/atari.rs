@@ -36,7 +36,11 @@ pub struct ReturnEval {
     pub targets: Vec<f64>,
     /// Rollouts per game and target.
     pub rollouts: usize,
-    /// Step cap of a rollout, for games whose records keep no cap of their own.
+    /// Step cap of a rollout, for games whose records keep no cap of their own: in
+    /// [`evaluate_returns`] a record's own cap wins (pass [`one_cap`] records for one cap
+    /// over every game); [`play_one`] plays to this cap whatever the game.
+    ///
+    /// [`one_cap`]: crate::data::atari::one_cap
     pub max_steps: usize,
     /// Seed of the rollouts' environment seeds and action draws.
     pub seed: u64,
@@ -50,7 +54,8 @@ pub type ReferenceSource<'a> = (&'a AtariDataset, &'a [usize]);
 
 /// Plays every game under every target, `rollouts` times each, instructed by `instruction`
 /// (with no instruction, `rollouts` times per game: there is no target to vary). Returns are
-/// normalised by `games` (the training dataset's records); a video instruction takes its
+/// normalised by `games` (the training dataset's records), and each game is played to its
+/// record's own episode cap, else to `eval.max_steps`; a video instruction takes its
 /// references from `references`; `progress` sees each finished rollout.
 pub fn evaluate_returns(
     agent: &Agent,
@@ -336,8 +341,9 @@ fn play(
 
 /// Plays one rollout of `game` from environment `seed`, acting on `z` (the prior of the
 /// first observation when None), as `evaluate_returns` plays each of its rollouts (the
-/// `index`-th of an evaluation is seeded [`rollout_seed`]`(eval.seed, index)`); `on_step`
-/// sees each step taken.
+/// `index`-th of an evaluation is seeded [`rollout_seed`]`(eval.seed, index)`), to at most
+/// `eval.max_steps` steps (give it the game's own cap for the evaluation's); `on_step` sees
+/// each step taken.
 pub fn play_one(
     agent: &Agent,
     game: Game,

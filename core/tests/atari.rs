@@ -183,8 +183,9 @@ fn skill_orders_name_this_game_returns() {
 
 #[test]
 fn seaquests_script_scores_far_above_the_random_player() {
-    // 87 at skill 0 against 537 at 0.5 and 660 at 1 over 6 seeds of 3,000 steps: above 0.5
-    // the returns part little, since each life ends when the air runs out whatever the skill.
+    // These 4 seeds of 1,500 steps scored 75 at skill 0, 540 at 0.5 and 535 at 1 (6 seeds of
+    // 3,000: 87, 537, 660): above 0.5 the returns part little, since each life ends when the
+    // air runs out whatever the skill.
     let random = mean_return(Players::default(), Game::Seaquest, 0.0, 4, 1500);
     for skill in [0.5, 1.0] {
         let scripted = mean_return(Players::default(), Game::Seaquest, skill, 4, 1500);
@@ -284,7 +285,11 @@ mod dataset {
             of.map(|e| e.length).max().unwrap()
         };
         assert_eq!(longest(Game::DemonAttack), 90);
-        assert!(longest(Game::Pong) <= 60);
+        assert_eq!(
+            longest(Game::Pong),
+            60,
+            "no game of Pong ends within 60 steps"
+        );
         let json = serde_json::to_value(&manifest.games[0]).unwrap();
         assert!(json.get("max_steps").is_none(), "{json}");
     }
@@ -320,6 +325,11 @@ mod dataset {
             let mut total = 0.0;
             for t in 0..episode.length() {
                 let step = env.step(&episode.action(t));
+                let last = t + 1 == episode.length();
+                assert_eq!(
+                    step.outcome.done, last,
+                    "episode {index} ends at its last row"
+                );
                 assert_eq!(
                     episode.frame(t + 1).unwrap(),
                     step.observation,

@@ -6,7 +6,7 @@
 
 use burn::tensor::Device;
 use groot_core::data::atari::generate::{AtariGenConfig, generate};
-use groot_core::data::atari::{AtariDataset, FRAME_BYTES};
+use groot_core::data::atari::{AtariDataset, FRAME_BYTES, GameRecord, one_cap};
 use groot_core::env::atari::preprocess::Resizer;
 use groot_core::env::atari::{Game, OBSERVATION_SIDE, RomDir};
 use groot_core::eval::atari::{ReturnEval, evaluate_returns, play_one, rollout_seed};
@@ -266,6 +266,29 @@ fn return_rollouts_are_seeded_and_normalised_by_the_dataset() {
     let refs = Some((&dataset, held.as_slice()));
     evaluate_returns(&agent, &games, refs, ReturnInstruction::None, &eval, || {}).unwrap();
     assert_eq!(played[0].spearman, None, "no target, no correlation");
+}
+
+#[test]
+fn a_games_own_cap_bounds_its_rollouts_unless_one_cap_serves_all() {
+    let agent = Agent::load(trained_run()).unwrap();
+    let mut games = AtariDataset::open(dataset())
+        .unwrap()
+        .manifest()
+        .games
+        .clone();
+    games.iter_mut().for_each(|g| g.max_steps = Some(12));
+    let eval = rollouts_of(Game::Pong, vec![0.0], 2, 30, 4);
+    let lengths = |games: &[GameRecord]| {
+        let instruction = ReturnInstruction::Return;
+        let played = evaluate_returns(&agent, games, None, instruction, &eval, || {});
+        played.unwrap()[0].targets[0].lengths.clone()
+    };
+    assert_eq!(lengths(&games), [12, 12], "Pong's own cap");
+    assert_eq!(
+        lengths(&one_cap(&games)),
+        [30, 30],
+        "no game of Pong ends in 30 steps"
+    );
 }
 
 #[test]

@@ -155,7 +155,7 @@ pub struct AtariManifest {
     pub sticky: f32,
     /// Most seeded no-ops after a reset.
     pub noop_max: usize,
-    /// Episode step cap.
+    /// Episode step cap of the games whose records keep none of their own.
     pub max_steps: usize,
     /// Who played Demon Attack and Name This Game (absent before atari4c: the lookahead).
     #[serde(default)]

@@ -118,8 +118,8 @@ impl Atari {
             .expect("reset loads a game before anything else")
     }
 
-    /// Cuts episodes after `max_steps` agent steps from the next `reset` on (a dataset may
-    /// give each game its own cap).
+    /// Cuts episodes after `max_steps` agent steps from now on: set it before `reset` (a
+    /// dataset may give each game its own cap).
     pub fn set_max_steps(&mut self, max_steps: usize) {
         self.config.max_steps = max_steps;
     }

@@ -13,9 +13,10 @@
 //! - Demon Attack with [`Players::Guard`]: a screen script that holds the cannon's starting
 //!   column, fires, and steps away from lasers within 10 columns: what it does, and why,
 //!   the frames show, so a policy that imitates it badly still plays safely.
-//! - Any other game, and those two with [`Players::Lookahead`]: a lookahead player that
-//!   tries each action ahead on a cloned emulator and keeps the one that loses no life and scores most; when several are as good (most
-//!   steps: nothing happens within its horizon), FIRE. Breaking those ties at random made
+//! - H.E.R.O., and those two with [`Players::Lookahead`]: a lookahead player that tries
+//!   each action ahead on a cloned emulator and keeps the one that loses no life and
+//!   scores most; when several are as good (most steps: nothing happens within its
+//!   horizon), FIRE. Breaking those ties at random made
 //!   its actions uniform over the minimal set whatever the skill, which no policy can
 //!   imitate from frames (a four-game run's held-out BC stayed at ln 6 on Demon Attack and
 //!   Name This Game); FIRE is also what a strong player of both does between dodges.
@@ -86,7 +87,8 @@ enum Track {
     Seaquest,
 }
 
-/// Moves the paddle towards where the ball is, read off the RAM.
+/// Moves the paddle towards where the ball is, read off the RAM (Breakout, Pong), or plays
+/// Seaquest's submarine from the RAM and the screen.
 struct Tracker {
     track: Track,
     noise: f32,

@@ -1,11 +1,12 @@
-//! Scripts that read the screen, for Demon Attack, Name This Game and Seaquest: what they do follows
-//! from what the frame shows, as the RAM trackers' paddle follows the ball. The lookahead
-//! player's choices there depended on what the emulator would do next, which no policy could
-//! read off 64 x 64 frames (its held-out BC under the prior stayed at the actions'
-//! frequencies for 16,000 steps).
+//! Scripts that read the screen, for Demon Attack, Name This Game and Seaquest: what they
+//! do follows from what the frame shows, as the RAM trackers' paddle follows the ball. The
+//! lookahead player's choices there depended on what the emulator would do next, which no
+//! policy could read off 64 x 64 frames (its held-out BC under the prior stayed at the
+//! actions' frequencies for 16,000 steps).
 //!
-//! Both read ALE's last 210 x 160 grayscale screen (`Atari::screen`), whose gray levels are
-//! the NTSC palette's luminance, fixed per game.
+//! They read ALE's last 210 x 160 grayscale screen (`Atari::screen`), whose gray levels are
+//! the NTSC palette's luminance, fixed per game; Seaquest's reads the submarine off the RAM
+//! too.
 
 use super::RAM_SIZE;
 use super::ale::SCREEN_WIDTH;
