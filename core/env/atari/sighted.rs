@@ -203,7 +203,7 @@ pub(super) fn seaquest(screen: &[u8], ram: &[u8; RAM_SIZE]) -> i32 {
         return UPFIRE;
     }
     let screen = Screen(screen);
-    let rows = y + 33..(y + 44).min(super::ale::SCREEN_HEIGHT);
+    let rows = y + 33..y + 44; // y is at most DEPTH + 2 here: inside the screen
     let swimmer = |c: usize| {
         let p = |r: usize| screen.at(r, c);
         rows.clone()
