@@ -182,18 +182,32 @@ fn skill_orders_name_this_game_returns() {
 }
 
 #[test]
-fn seaquests_script_scores_far_above_the_random_player() {
-    // These 4 seeds of 1,500 steps scored 75 at skill 0, 540 at 0.5 and 535 at 1 (6 seeds of
-    // 3,000: 87, 537, 660): above 0.5 the returns part little, since each life ends when the
-    // air runs out whatever the skill.
-    let random = mean_return(Players::default(), Game::Seaquest, 0.0, 4, 1500);
-    for skill in [0.5, 1.0] {
-        let scripted = mean_return(Players::default(), Game::Seaquest, skill, 4, 1500);
+fn skill_orders_seaquest_returns() {
+    assert_skill_orders_returns(Players::default(), Game::Seaquest, 3, 1500);
+}
+
+#[test]
+fn seaquest_shows_a_life_being_lost_before_the_lives_count_it() {
+    let mut env = env(0.0, 3000);
+    env.reset(0, Game::Seaquest).unwrap();
+    let mut random = players::player(Players::default(), Game::Seaquest, 0.0, 0);
+    let lives = env.lives();
+    let mut dying = Vec::new();
+    while env.lives() == lives {
+        dying.push(env.dying());
+        let action = random.act(&mut env);
         assert!(
-            scripted > 3.0 * random.max(10.0),
-            "skill {skill}: {scripted} against the random player's {random}"
+            !env.step(&action).outcome.done,
+            "no life lost in 3,000 steps"
         );
     }
+    assert!(!dying[0], "dying from the reset");
+    let last = dying.iter().rev().take_while(|&&d| d).count();
+    assert!(
+        (15..=30).contains(&last),
+        "dying for the last {last} steps before the lives dropped, of {}",
+        dying.len()
+    );
 }
 
 // ALE action numbers, indices into `action_counts`.

@@ -149,6 +149,17 @@ impl Atari {
         self.emulator().lives()
     }
 
+    /// Whether a life is being lost that [`Atari::lives`] does not count off yet: Seaquest's
+    /// submarine explodes for 23 agent steps first, counted down in RAM byte 105 (nonzero
+    /// from the hit or the empty tank until the counter drops, in 16 of 16 deaths measured).
+    /// Other games: false.
+    pub fn dying(&self) -> bool {
+        match self.game() {
+            Some(Game::Seaquest) => self.ram()[105] != 0,
+            _ => false,
+        }
+    }
+
     /// Agent steps since the reset.
     pub fn steps(&self) -> usize {
         self.steps

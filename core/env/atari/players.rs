@@ -3,8 +3,10 @@
 //! mixed / medium / expert data, here from players instead of a DQN's replay).
 //!
 //! - Breakout and Pong: RAM-tracking scripts that put the paddle under (beside) the ball.
-//! - Seaquest: a script that holds the submarine at one depth, turns to whatever swims
-//!   level with it and fires, and goes up for air ([`super::sighted::seaquest`]).
+//! - Seaquest with any [`Players`]: a screen script that fetches a diver, holds the
+//!   submarine at one depth, turns to whatever swims level with it and fires, and goes up
+//!   for air; a careful player (probability skill) checks its action for 12 steps ahead, as
+//!   at Demon Attack below ([`super::sighted`]).
 //! - Demon Attack and Name This Game with [`Players::Screen`]: scripts that read the screen
 //!   ([`super::sighted`]): line up under the lowest demon or tentacle tip and shoot, take
 //!   the oxygen line when it hangs down. At Demon Attack a careful player (probability
@@ -44,7 +46,7 @@ pub fn player(players: Players, game: Game, skill: f32, seed: u64) -> Box<dyn Pl
     match (game, players) {
         (Game::Breakout, _) => Box::new(Tracker::new(Track::Breakout, skill, rng)),
         (Game::Pong, _) => Box::new(Tracker::new(Track::Pong, skill, rng)),
-        (Game::Seaquest, _) => Box::new(Tracker::new(Track::Seaquest, skill, rng)),
+        (Game::Seaquest, _) => Box::new(Sighted::new(Sight::Seaquest, skill, rng)),
         (Game::DemonAttack, Players::Screen) => {
             Box::new(Sighted::new(Sight::DemonAttack, skill, rng))
         }
@@ -79,16 +81,18 @@ pub(super) const UPFIRE: i32 = 10;
 pub(super) const RIGHTFIRE: i32 = 11;
 pub(super) const LEFTFIRE: i32 = 12;
 pub(super) const DOWNFIRE: i32 = 13;
+pub(super) const UPRIGHTFIRE: i32 = 14;
+pub(super) const UPLEFTFIRE: i32 = 15;
+pub(super) const DOWNRIGHTFIRE: i32 = 16;
+pub(super) const DOWNLEFTFIRE: i32 = 17;
 
 #[derive(Clone, Copy, Debug)]
 enum Track {
     Breakout,
     Pong,
-    Seaquest,
 }
 
-/// Moves the paddle towards where the ball is, read off the RAM (Breakout, Pong), or plays
-/// Seaquest's submarine from the RAM and the screen.
+/// Moves the paddle towards where the ball is, read off the RAM (Breakout, Pong).
 struct Tracker {
     track: Track,
     noise: f32,
@@ -105,9 +109,8 @@ impl Tracker {
     }
 
     /// The ALE action the script wants.
-    fn scripted(&self, ram: &[u8; super::RAM_SIZE], screen: &[u8]) -> i32 {
+    fn scripted(&self, ram: &[u8; super::RAM_SIZE]) -> i32 {
         match self.track {
-            Track::Seaquest => super::sighted::seaquest(screen, ram),
             Track::Breakout => {
                 let (ball_x, ball_y, paddle_x) = (ram[99] as i32, ram[101] as i32, ram[72] as i32);
                 if ball_y == 0 {
@@ -148,7 +151,7 @@ impl Player for Tracker {
         if self.rng.random::<f32>() < self.noise {
             return self.rng.random_range(0..count);
         }
-        let wanted = self.scripted(&env.ram(), env.screen());
+        let wanted = self.scripted(&env.ram());
         index_of(env.ale_actions(), wanted)
     }
 }
@@ -185,7 +188,10 @@ impl Player for Sighted {
         let wanted = if random {
             self.rng.random_range(0..count)
         } else {
-            index_of(env.ale_actions(), self.sight.scripted(env.screen()))
+            index_of(
+                env.ale_actions(),
+                self.sight.scripted(env.screen(), &env.ram()),
+            )
         };
         let depth = self.sight.safety_depth();
         if depth == 0 || (random && !careful) || keeps_lives(env, wanted, depth) {
@@ -200,15 +206,16 @@ impl Player for Sighted {
     }
 }
 
-/// Whether holding `action` for `depth` steps loses no life and does not end the game (the
-/// episode cap counts as an end, so near the cap nothing is safe and the script's choice
-/// stands); the environment is left as it was.
+/// Whether holding `action` for `depth` steps loses no life, starts losing none
+/// ([`Atari::dying`]) and does not end the game (the episode cap counts as an end, so near
+/// the cap nothing is safe and the script's choice stands); the environment is left as it
+/// was.
 fn keeps_lives(env: &mut Atari, action: usize, depth: usize) -> bool {
     let root = env.save();
     let lives = env.lives();
     let kept = (0..depth).all(|_| {
         let (_, over) = env.simulate(action);
-        !over && env.lives() >= lives
+        !over && env.lives() >= lives && !env.dying()
     });
     env.restore(&root);
     kept

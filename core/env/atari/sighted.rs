@@ -10,7 +10,10 @@
 
 use super::RAM_SIZE;
 use super::ale::SCREEN_WIDTH;
-use super::players::{DOWNFIRE, FIRE, LEFT, LEFTFIRE, RIGHT, RIGHTFIRE, UPFIRE};
+use super::players::{
+    DOWNFIRE, DOWNLEFTFIRE, DOWNRIGHTFIRE, FIRE, LEFT, LEFTFIRE, RIGHT, RIGHTFIRE, UPFIRE,
+    UPLEFTFIRE, UPRIGHTFIRE,
+};
 use std::ops::Range;
 
 /// The games a screen script plays.
@@ -23,16 +26,20 @@ pub(super) enum Sight {
     /// Swim to the boat's oxygen line while it hangs down; else line up under the lowest
     /// tentacle tip or the shark and shoot.
     NameThisGame,
+    /// Fetch a diver, then hold a depth and shoot what swims level with the submarine; go
+    /// up for air.
+    Seaquest,
 }
 
 impl Sight {
-    /// The ALE action the script takes on `screen`.
-    pub(super) fn scripted(self, screen: &[u8]) -> i32 {
+    /// The ALE action the script takes on `screen` (Seaquest's reads `ram` too).
+    pub(super) fn scripted(self, screen: &[u8], ram: &[u8; RAM_SIZE]) -> i32 {
         let screen = Screen(screen);
         match self {
             Sight::DemonAttack => demon_attack(&screen),
             Sight::DemonGuard => demon_guard(&screen),
             Sight::NameThisGame => name_this_game(&screen),
+            Sight::Seaquest => seaquest(&screen, ram),
         }
     }
 
@@ -40,10 +47,12 @@ impl Sight {
     /// life (0: never checks). Demon Attack's lasers kill within a second; a hit shows in
     /// the lives some 15 steps later, so 20. Name This Game's threats grow slowly and the
     /// script outpaces them (at skill 1 it lost no life in 4 episodes of 1,500 steps). The
-    /// guard's dodges are its own, read off the screen.
+    /// guard's dodges are its own, read off the screen. Seaquest's collisions show at once in
+    /// [`super::Atari::dying`], so 12 (8 kept a little less of skill 0.35's returns).
     pub(super) fn safety_depth(self) -> usize {
         match self {
             Sight::DemonAttack => 20,
+            Sight::Seaquest => 12,
             Sight::DemonGuard | Sight::NameThisGame => 0,
         }
     }
@@ -176,25 +185,33 @@ fn name_this_game(screen: &Screen) -> i32 {
 }
 
 /// Seaquest, from the RAM (the submarine's left column x at 70, its depth y at 97, 13 at
-/// the surface to 108 at the bottom, its air at 102, 64 when full) and from the screen
-/// (what swims level with it, on water of gray 32; the submarine is gray 172 in rows y + 33
-/// to y + 43, columns x to x + 15). Below 16 of air it goes up for more; else it holds the
-/// second lane's depth (y 58) and turns to fire at the nearest thing in its rows (LEFTFIRE
-/// and RIGHTFIRE also move it, so it chases what it fires at to the wall). Mean returns over
-/// 6 seeds of 3,000 steps (sticky actions on): 87 at skill 0, 537 at 0.5, 660 at 1. It
-/// rescues a diver only when one swims into it, so nearly every surfacing costs a life and
-/// every life lasts one tank of air whatever the skill: above 0.5 the returns part little
-/// (the skill-return Spearman of 120 mixed-skill episodes is 0.55). Chasing divers from lane
-/// to lane rescued up to 6 but ran into sharks on the way (ale-py, 4 seeds: no better); of
-/// depths 34, 58, 82 and 106, 58 scored most.
-pub(super) fn seaquest(screen: &[u8], ram: &[u8; RAM_SIZE]) -> i32 {
+/// the surface to 108 at the bottom, its air at 102, 64 when full, the divers aboard at 62)
+/// and from the screen (what swims level with it, on water of gray 32; the submarine is
+/// gray 172 in rows y + 33 to y + 43, columns x to x + 15). Below 16 of air it goes up for
+/// more; with no diver aboard it fetches the nearest in sight ([`towards_diver`]), since
+/// surfacing without one costs a life; else it holds the second lane's depth (y 58) and
+/// turns to fire at the nearest thing in its rows (LEFTFIRE and RIGHTFIRE also move it, so
+/// it chases what it fires at to the wall). Of depths 34, 58, 82 and 106, 58 scored most.
+///
+/// Fetching divers alone ran into sharks (6 seeds of 3,000 steps: 310 at skill 0.5, 993 at
+/// 1); with the careful player's check of 12 steps ([`Sight::safety_depth`]) mean returns
+/// over 4 seeds of 3,000 steps (sticky actions on) are 80 / 690 / 1,245 / 2,035 / 2,470 at
+/// skill 0 / 0.35 / 0.5 / 0.75 / 1, where holding the lane and rescuing only the divers that
+/// swam into it gave 87 / 387 / 537 / 583 / 660: every surfacing cost a life, so every life
+/// lasted one tank of air whatever the skill.
+fn seaquest(screen: &Screen, ram: &[u8; RAM_SIZE]) -> i32 {
     const WATER: u8 = 32;
     const SUB: u8 = 172;
     const SURFACE: usize = 13;
     const DEPTH: usize = 58;
-    let (x, y, air) = (ram[70] as usize, ram[97] as usize, ram[102]);
+    let (x, y, air, divers) = (ram[70] as usize, ram[97] as usize, ram[102], ram[62]);
     if air < 16 && y > SURFACE {
         return UPFIRE;
+    }
+    if divers == 0 && y > SURFACE {
+        if let Some(action) = towards_diver(screen, x, y) {
+            return action;
+        }
     }
     if y + 2 < DEPTH {
         return DOWNFIRE;
@@ -202,7 +219,6 @@ pub(super) fn seaquest(screen: &[u8], ram: &[u8; RAM_SIZE]) -> i32 {
     if y > DEPTH + 2 {
         return UPFIRE;
     }
-    let screen = Screen(screen);
     let rows = y + 33..y + 44; // y is at most DEPTH + 2 here: inside the screen
     let swimmer = |c: usize| {
         let p = |r: usize| screen.at(r, c);
@@ -217,6 +233,40 @@ pub(super) fn seaquest(screen: &[u8], ram: &[u8; RAM_SIZE]) -> i32 {
         Some(_) => LEFTFIRE,
         None => FIRE,
     }
+}
+
+/// Seaquest's submarine heading for the nearest diver (gray 85) in the water, rows 46-149,
+/// nearness weighing rows thrice; firing all the while, and never above depth 30 (the
+/// surface takes a life from a submarine with no diver aboard). None when none is in sight.
+fn towards_diver(screen: &Screen, x: usize, y: usize) -> Option<i32> {
+    const DIVER: u8 = 85;
+    let (row, col) = ((y + 38) as i32, (x + 8) as i32);
+    let divers = (46..150).flat_map(|r| (8..SCREEN_WIDTH).map(move |c| (r, c)));
+    let (dr, dc) = divers
+        .filter(|&(r, c)| screen.at(r, c) == DIVER)
+        .map(|(r, c)| (r as i32 - row, c as i32 - col))
+        .min_by_key(|(dr, dc)| 3 * dr.abs() + dc.abs())?;
+    let vertical = match dr {
+        _ if dr < -3 && y > 30 => Some(true),
+        _ if dr > 3 => Some(false),
+        _ => None,
+    };
+    let horizontal = match dc {
+        _ if dc > 4 => Some(true),
+        _ if dc < -4 => Some(false),
+        _ => None,
+    };
+    Some(match (vertical, horizontal) {
+        (Some(true), Some(true)) => UPRIGHTFIRE,
+        (Some(true), Some(false)) => UPLEFTFIRE,
+        (Some(false), Some(true)) => DOWNRIGHTFIRE,
+        (Some(false), Some(false)) => DOWNLEFTFIRE,
+        (Some(true), None) => UPFIRE,
+        (Some(false), None) => DOWNFIRE,
+        (None, Some(true)) => RIGHTFIRE,
+        (None, Some(false)) => LEFTFIRE,
+        (None, None) => FIRE,
+    })
 }
 
 #[cfg(test)]
@@ -243,11 +293,11 @@ mod tests {
         paint(&mut s, 60..64, 120..128, 148); // a high demon on the right
         paint(&mut s, 100..104, 10..18, 148); // the lowest demon, on the left
         paint(&mut s, 140..150, 60..61, 176); // a laser, lower still but one column wide
-        assert_eq!(Sight::DemonAttack.scripted(&s), LEFTFIRE);
+        assert_eq!(Sight::DemonAttack.scripted(&s, &[0; RAM_SIZE]), LEFTFIRE);
         paint(&mut s, 100..104, 10..18, 0);
-        assert_eq!(Sight::DemonAttack.scripted(&s), RIGHTFIRE);
+        assert_eq!(Sight::DemonAttack.scripted(&s, &[0; RAM_SIZE]), RIGHTFIRE);
         paint(&mut s, 120..124, 39..46, 148); // one right above the cannon
-        assert_eq!(Sight::DemonAttack.scripted(&s), FIRE);
+        assert_eq!(Sight::DemonAttack.scripted(&s, &[0; RAM_SIZE]), FIRE);
     }
 
     #[test]
@@ -255,18 +305,22 @@ mod tests {
         let mut s = screen(0);
         paint(&mut s, 175..185, 87..94, 115); // the cannon at home, centre 90
         paint(&mut s, 60..64, 20..28, 148); // a demon far off: not its business
-        assert_eq!(Sight::DemonGuard.scripted(&s), FIRE);
+        assert_eq!(Sight::DemonGuard.scripted(&s, &[0; RAM_SIZE]), FIRE);
         paint(&mut s, 130..140, 95..96, 176); // a laser 5 columns to the right
-        assert_eq!(Sight::DemonGuard.scripted(&s), LEFTFIRE);
+        assert_eq!(Sight::DemonGuard.scripted(&s, &[0; RAM_SIZE]), LEFTFIRE);
         paint(&mut s, 150..160, 86..87, 176); // a nearer one, 4 columns to the left
-        assert_eq!(Sight::DemonGuard.scripted(&s), RIGHTFIRE);
+        assert_eq!(Sight::DemonGuard.scripted(&s, &[0; RAM_SIZE]), RIGHTFIRE);
         paint(&mut s, 130..160, 80..100, 0); // the lasers gone
         paint(&mut s, 140..150, 90..91, 176); // its own shot, straight above: no laser
         paint(&mut s, 150..154, 100..106, 148); // a demon close by, wide: no laser
-        assert_eq!(Sight::DemonGuard.scripted(&s), FIRE);
+        assert_eq!(Sight::DemonGuard.scripted(&s, &[0; RAM_SIZE]), FIRE);
         let mut away = screen(0);
         paint(&mut away, 175..185, 40..47, 115); // pushed off to the left
-        assert_eq!(Sight::DemonGuard.scripted(&away), RIGHTFIRE, "back home");
+        assert_eq!(
+            Sight::DemonGuard.scripted(&away, &[0; RAM_SIZE]),
+            RIGHTFIRE,
+            "back home"
+        );
     }
 
     #[test]
@@ -275,20 +329,20 @@ mod tests {
         paint(&mut s, 142..150, 28..36, 147); // the diver, centre 31.5
         paint(&mut s, 28..60, 100..104, 0); // a short tentacle on the right
         paint(&mut s, 28..80, 50..54, 0); // the lowest tip, right of the diver
-        assert_eq!(Sight::NameThisGame.scripted(&s), RIGHTFIRE);
+        assert_eq!(Sight::NameThisGame.scripted(&s, &[0; RAM_SIZE]), RIGHTFIRE);
         paint(&mut s, 28..138, 12..13, 170); // the oxygen line, left of the diver
         assert_eq!(
-            Sight::NameThisGame.scripted(&s),
+            Sight::NameThisGame.scripted(&s, &[0; RAM_SIZE]),
             LEFT,
             "no shooting on the way"
         );
         paint(&mut s, 28..138, 12..13, 41);
         paint(&mut s, 28..90, 30..33, 0); // a lower tip straight above
-        assert_eq!(Sight::NameThisGame.scripted(&s), FIRE);
+        assert_eq!(Sight::NameThisGame.scripted(&s, &[0; RAM_SIZE]), FIRE);
         paint(&mut s, 100..104, 120..130, 170); // the shark, lower still
-        assert_eq!(Sight::NameThisGame.scripted(&s), RIGHTFIRE);
+        assert_eq!(Sight::NameThisGame.scripted(&s, &[0; RAM_SIZE]), RIGHTFIRE);
         paint(&mut s, 120..126, 10..11, 170); // a shot, one column wide: not a target
-        assert_eq!(Sight::NameThisGame.scripted(&s), RIGHTFIRE);
+        assert_eq!(Sight::NameThisGame.scripted(&s, &[0; RAM_SIZE]), RIGHTFIRE);
     }
 
     #[test]
@@ -297,8 +351,10 @@ mod tests {
         let (x, y, air) = (70, 97, 102);
         ram[x] = 100;
         ram[air] = 64;
+        ram[62] = 1; // a diver aboard: no need to fetch one
         let mut s = screen(32);
         paint(&mut s, 0..210, 0..8, 0); // the border
+        let seaquest = |s: &[u8], ram: &[u8; RAM_SIZE]| seaquest(&Screen(s), ram);
         ram[y] = 13;
         assert_eq!(seaquest(&s, &ram), DOWNFIRE, "from the surface");
         ram[y] = 80;
@@ -314,6 +370,32 @@ mod tests {
         assert_eq!(seaquest(&s, &ram), LEFTFIRE);
         ram[air] = 15;
         assert_eq!(seaquest(&s, &ram), UPFIRE, "out of air");
+    }
+
+    #[test]
+    fn seaquest_with_no_diver_aboard_fetches_the_nearest_but_stays_off_the_surface() {
+        let mut ram = [0u8; RAM_SIZE];
+        let (x, y, air) = (70, 97, 102);
+        ram[air] = 64;
+        ram[x] = 100; // the submarine's centre is column 108
+        ram[y] = 58; // its centre row 96
+        let mut s = screen(32);
+        let seaquest = |s: &[u8], ram: &[u8; RAM_SIZE]| seaquest(&Screen(s), ram);
+        assert_eq!(seaquest(&s, &ram), FIRE, "no diver in sight: hold the lane");
+        paint(&mut s, 118..122, 40..46, 85); // a diver below, far to the left
+        assert_eq!(seaquest(&s, &ram), DOWNLEFTFIRE);
+        paint(&mut s, 70..74, 120..126, 85); // one above, nearer by rows and columns
+        assert_eq!(seaquest(&s, &ram), UPRIGHTFIRE);
+        paint(&mut s, 70..74, 120..126, 32);
+        paint(&mut s, 50..54, 120..126, 85);
+        ram[y] = 30; // as high as it goes for a diver: its centre row 68
+        assert_eq!(seaquest(&s, &ram), RIGHTFIRE, "not up to the surface");
+        ram[62] = 1;
+        ram[y] = 58;
+        assert_eq!(seaquest(&s, &ram), FIRE, "one aboard: back to the lane");
+        ram[air] = 15;
+        ram[62] = 0;
+        assert_eq!(seaquest(&s, &ram), UPFIRE, "out of air, diver or not");
     }
 
     #[test]
