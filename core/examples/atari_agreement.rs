@@ -4,8 +4,9 @@
 //! sampling its actions as `groot eval` does; at every step the game's skill-1 player
 //! (PLAYERS: lookahead, screen or guard) says what it would do there. Per scripted action:
 //! how often the script wanted it, the agent's mean probability of it (over the minimal
-//! set), how often the agent took it and how often it was the agent's most probable; then
-//! the rollouts' mean length and return.
+//! set), how often the agent took it and how often it was the agent's most probable (at
+//! Demon Attack, steps on which the guard would step away from a laser count apart, as
+//! `dodge`); then the rollouts' mean length and return.
 use std::collections::{BTreeMap, VecDeque};
 use std::path::Path;
 
@@ -91,7 +92,9 @@ fn main() -> anyhow::Result<()> {
         .map(|&a| a as usize)
         .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut tallies: BTreeMap<usize, Tally> = BTreeMap::new();
+    let mut tallies: BTreeMap<(bool, usize), Tally> = BTreeMap::new();
+    let dodging =
+        |env: &Atari| game == Game::DemonAttack && players::demon_guard_dodges(env.screen());
     let (mut alive, mut steps) = ((0..lanes.len()).collect::<Vec<_>>(), 0usize);
     while !alive.is_empty() {
         let frames: Vec<Frame> = alive.iter().map(|&i| frame(&lanes[i])).collect();
@@ -103,7 +106,7 @@ fn main() -> anyhow::Result<()> {
             let total: f32 = allowed.iter().map(|&a| d.probs[0][a]).sum();
             let taken = d.choose_among(&allowed, false, &mut rng);
             let first = d.choose_among(&allowed, true, &mut rng);
-            let tally = tallies.entry(wanted).or_default();
+            let tally = tallies.entry((dodging(&lane.env), wanted)).or_default();
             tally.wanted += 1;
             tally.probability += (d.probs[0][wanted] / total) as f64;
             tally.taken += usize::from(taken == wanted);
@@ -130,10 +133,11 @@ fn main() -> anyhow::Result<()> {
         args[2]
     );
     println!("  scripted  wanted  agent's p  agent took it  agent's most probable");
-    for (action, t) in &tallies {
+    for ((dodge, action), t) in &tallies {
+        let action = format!("{action}{}", if *dodge { " dodge" } else { "" });
         let share = |n: usize| 100.0 * n as f64 / t.wanted as f64;
         println!(
-            "  {action:8}  {:5.1}%  {:9.3}  {:12.1}%  {:20.1}%",
+            "  {action:<8}  {:5.1}%  {:9.3}  {:12.1}%  {:20.1}%",
             100.0 * t.wanted as f64 / steps as f64,
             t.probability / t.wanted as f64,
             share(t.taken),

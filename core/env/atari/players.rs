@@ -60,6 +60,12 @@ pub fn player(players: Players, game: Game, skill: f32, seed: u64) -> Box<dyn Pl
     }
 }
 
+/// Whether Demon Attack's guard ([`Players::Guard`]) would be stepping away from a laser on
+/// `screen` (ALE's 210 x 160 grayscale), which tells its dodges from its walks home.
+pub fn demon_guard_dodges(screen: &[u8]) -> bool {
+    super::sighted::guard_dodges(screen)
+}
+
 /// d4rl-atari's mixed : medium : expert = 2 : 5 : 3, as skill bands: a band drawn in
 /// those proportions, then a skill uniformly inside it.
 pub fn mixed_skill(rng: &mut ChaCha8Rng) -> f32 {

@@ -142,6 +142,16 @@ fn demon_guard(screen: &Screen) -> i32 {
     let Some(cannon) = cannon(screen) else {
         return FIRE;
     };
+    match close_laser(screen, cannon) {
+        Some(laser) if laser >= cannon => LEFTFIRE,
+        Some(_) => RIGHTFIRE,
+        None => towards(cannon, HOME, 3.0, true),
+    }
+}
+
+/// The column of the laser nearest the cannon at column `cannon`, if one is close enough
+/// for the guard to step away from.
+fn close_laser(screen: &Screen, cannon: f32) -> Option<f32> {
     let lasers = (120..172).flat_map(|row| {
         let pixels = (0..SCREEN_WIDTH).map(move |c| screen.at(row, c) != 0);
         runs(pixels, 3).into_iter().filter(|(s, e)| e - s <= 2)
@@ -149,11 +159,13 @@ fn demon_guard(screen: &Screen) -> i32 {
     let close = lasers
         .map(|(s, e)| (s + e) as f32 / 2.0)
         .filter(|c| (c - cannon).abs() > 1.0 && (c - cannon).abs() <= 10.0);
-    match nearest(close, cannon) {
-        Some(laser) if laser >= cannon => LEFTFIRE,
-        Some(_) => RIGHTFIRE,
-        None => towards(cannon, HOME, 3.0, true),
-    }
+    nearest(close, cannon)
+}
+
+/// Whether Demon Attack's guard would be stepping away from a laser on `screen`.
+pub(super) fn guard_dodges(screen: &[u8]) -> bool {
+    let screen = Screen(screen);
+    cannon(&screen).is_some_and(|cannon| close_laser(&screen, cannon).is_some())
 }
 
 /// Name This Game's water (gray 41): the diver in rows 139-152, the octopus's tentacles
