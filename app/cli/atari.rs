@@ -134,7 +134,8 @@ fn play(args: PlayArgs) -> anyhow::Result<()> {
 
 #[derive(Args, Debug)]
 pub struct GenAtariArgs {
-    /// Games, comma-separated (breakout,pong,demon_attack,name_this_game); dealt out in turn.
+    /// Games, comma-separated (breakout, pong, demon_attack, name_this_game, seaquest, hero);
+    /// dealt out in turn.
     #[arg(long, value_delimiter = ',', required = true)]
     game: Vec<String>,
     /// Episodes in all. Skills follow d4rl-atari's mixed : medium : expert = 2 : 5 : 3.

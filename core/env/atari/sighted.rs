@@ -318,14 +318,17 @@ mod tests {
         paint(&mut s, 175..185, 87..94, 115); // the cannon at home, centre 90
         paint(&mut s, 60..64, 20..28, 148); // a demon far off: not its business
         assert_eq!(Sight::DemonGuard.scripted(&s, &[0; RAM_SIZE]), FIRE);
+        assert!(!guard_dodges(&s));
         paint(&mut s, 130..140, 95..96, 176); // a laser 5 columns to the right
         assert_eq!(Sight::DemonGuard.scripted(&s, &[0; RAM_SIZE]), LEFTFIRE);
+        assert!(guard_dodges(&s));
         paint(&mut s, 150..160, 86..87, 176); // a nearer one, 4 columns to the left
         assert_eq!(Sight::DemonGuard.scripted(&s, &[0; RAM_SIZE]), RIGHTFIRE);
         paint(&mut s, 130..160, 80..100, 0); // the lasers gone
         paint(&mut s, 140..150, 90..91, 176); // its own shot, straight above: no laser
         paint(&mut s, 150..154, 100..106, 148); // a demon close by, wide: no laser
         assert_eq!(Sight::DemonGuard.scripted(&s, &[0; RAM_SIZE]), FIRE);
+        assert!(!guard_dodges(&s));
         let mut away = screen(0);
         paint(&mut away, 175..185, 40..47, 115); // pushed off to the left
         assert_eq!(
@@ -333,6 +336,7 @@ mod tests {
             RIGHTFIRE,
             "back home"
         );
+        assert!(!guard_dodges(&away), "walking home is no dodge");
     }
 
     #[test]
