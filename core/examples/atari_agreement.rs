@@ -4,9 +4,9 @@
 //! sampling its actions as `groot eval` does; at every step the game's skill-1 player
 //! (PLAYERS: lookahead, screen or guard) says what it would do there. Per scripted action:
 //! how often the script wanted it, the agent's mean probability of it (over the minimal
-//! set), how often the agent took it and how often it was the agent's most probable (at
-//! Demon Attack, steps on which the guard would step away from a laser count apart, as
-//! `dodge`); then the rollouts' mean length and return.
+//! set), how often the agent took it, how often it was the agent's most probable, and which
+//! actions (ALE numbers) were. At Demon Attack, steps on which the guard would step away
+//! from a laser count apart, as `dodge`. Then the rollouts' mean length and return.
 use std::collections::{BTreeMap, VecDeque};
 use std::path::Path;
 
@@ -35,6 +35,8 @@ struct Tally {
     taken: usize,
     /// Steps on which it was the agent's most probable action.
     first: usize,
+    /// The agent's most probable actions on those steps, by ALE number.
+    instead: BTreeMap<usize, usize>,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -111,6 +113,7 @@ fn main() -> anyhow::Result<()> {
             tally.probability += (d.probs[0][wanted] / total) as f64;
             tally.taken += usize::from(taken == wanted);
             tally.first += usize::from(first == wanted);
+            *tally.instead.entry(first).or_default() += 1;
             let index = allowed.iter().position(|&a| a == taken).expect("allowed");
             let step = lane.env.step(&index);
             lane.episode_return += step.outcome.reward as f64;
@@ -132,16 +135,21 @@ fn main() -> anyhow::Result<()> {
         game.name(),
         args[2]
     );
-    println!("  scripted  wanted  agent's p  agent took it  agent's most probable");
+    println!("  scripted  wanted  agent's p  agent took it  agent's most probable (its choices)");
     for ((dodge, action), t) in &tallies {
         let action = format!("{action}{}", if *dodge { " dodge" } else { "" });
         let share = |n: usize| 100.0 * n as f64 / t.wanted as f64;
         println!(
-            "  {action:<8}  {:5.1}%  {:9.3}  {:12.1}%  {:20.1}%",
+            "  {action:<8}  {:5.1}%  {:9.3}  {:12.1}%  {:20.1}%  ({})",
             100.0 * t.wanted as f64 / steps as f64,
             t.probability / t.wanted as f64,
             share(t.taken),
-            share(t.first)
+            share(t.first),
+            t.instead
+                .iter()
+                .map(|(a, n)| format!("{a}: {:.0}%", share(*n)))
+                .collect::<Vec<_>>()
+                .join(", ")
         );
     }
     let mean_return = lanes.iter().map(|l| l.episode_return).sum::<f64>() / lanes.len() as f64;
