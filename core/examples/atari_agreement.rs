@@ -49,8 +49,11 @@ fn main() -> anyhow::Result<()> {
     let game = Game::parse(&args[1])?;
     let rollouts: u64 = args.get(3).map(|a| a.parse()).transpose()?.unwrap_or(8);
     let max_steps: usize = args.get(4).map(|a| a.parse()).transpose()?.unwrap_or(3000);
-    let who = args.get(5).map(|a| Players::parse(a)).transpose()?;
-    let who = who.unwrap_or(Players::Guard);
+    let who = args
+        .get(5)
+        .map(|a| Players::parse(a))
+        .transpose()?
+        .unwrap_or(Players::Guard);
     let config = AtariConfig {
         sticky: 0.0,
         max_steps,
