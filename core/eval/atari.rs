@@ -18,6 +18,7 @@ use crate::env::atari::preprocess::{Resizer, STACK, stacked_frame};
 use crate::env::atari::{Atari, AtariConfig, Game, OBSERVATION_SIDE, RomDir};
 use crate::env::{Environment, Frame};
 use crate::model::Agent;
+use crate::model::agent::ActionDistribution;
 use crate::seed::derive;
 
 /// Seed stream of evaluation rollouts (data episodes use the generator's own stream).
@@ -107,11 +108,19 @@ pub fn evaluate_returns(
             max_steps: record.episode_cap(eval.max_steps),
             ..eval.clone()
         };
-        let played = play(agent, game, &capped, &seeds, z, |_, step| {
-            if step.done {
-                progress();
-            }
-        })?;
+        let played = play(
+            agent,
+            game,
+            &capped,
+            &seeds,
+            z,
+            |_| {},
+            |_, step| {
+                if step.done {
+                    progress();
+                }
+            },
+        )?;
         let targets = targets
             .iter()
             .enumerate()
@@ -222,10 +231,10 @@ impl Lane {
 
 /// How a rollout ended.
 #[derive(Clone, Copy, Debug, Default)]
-struct Ended {
-    episode_return: f64,
+pub struct Ended {
+    pub episode_return: f64,
     /// Steps it lasted.
-    steps: usize,
+    pub steps: usize,
 }
 
 /// What one step of a rollout did.
@@ -242,15 +251,41 @@ struct Step<'a> {
     done: bool,
 }
 
+/// One lane's step about to be taken, as [`play_watched`] shows it: the lane's emulator
+/// (before the action), the policy there, the game's minimal set in ALE's numbers and the
+/// action drawn from the policy.
+pub struct Watched<'a> {
+    pub lane: usize,
+    pub env: &'a mut Atari,
+    pub policy: &'a ActionDistribution,
+    pub allowed: &'a [usize],
+    pub action: usize,
+}
+
+/// Plays one rollout per seed of `game` as the evaluation plays them, lane i acting on
+/// `z(i, first frame)`, and lets `watch` look at every step before it is taken (a script
+/// may ask the emulator what it would do there). How each lane ended.
+pub fn play_watched(
+    agent: &Agent,
+    game: Game,
+    eval: &ReturnEval,
+    seeds: &[u64],
+    z: impl Fn(usize, &Frame) -> anyhow::Result<Vec<f32>>,
+    watch: impl FnMut(Watched),
+) -> anyhow::Result<Vec<Ended>> {
+    play(agent, game, eval, seeds, z, watch, |_, _| {})
+}
+
 /// Plays one rollout per seed of `game` together (one batched policy forward per step),
-/// lane i acting on `z(i, first frame)`; `record` sees every step of every lane. How each
-/// ended.
+/// lane i acting on `z(i, first frame)`; `watch` sees every step before it is taken,
+/// `record` after. How each ended.
 fn play(
     agent: &Agent,
     game: Game,
     eval: &ReturnEval,
     seeds: &[u64],
     z: impl Fn(usize, &Frame) -> anyhow::Result<Vec<f32>>,
+    mut watch: impl FnMut(Watched),
     mut record: impl FnMut(usize, Step),
 ) -> anyhow::Result<Vec<Ended>> {
     let side = agent.config().image_size;
@@ -310,6 +345,13 @@ fn play(
                 .iter()
                 .position(|&a| a == number)
                 .expect("an allowed action");
+            watch(Watched {
+                lane: i,
+                env: &mut lane.env,
+                policy: d,
+                allowed: &allowed,
+                action: number,
+            });
             let transition = lane.env.step(&index);
             let (reward, done) = (transition.outcome.reward, transition.outcome.done);
             lane.episode_return += reward as f64;
@@ -358,15 +400,23 @@ pub fn play_one(
         None => Ok(agent.encode_prior(first)?.mu),
     };
     let mut last = Vec::new();
-    let ended = play(agent, game, eval, &[seed], z, |_, step| {
-        on_step();
-        played.observations.push(step.observation.to_vec());
-        played.actions.push(step.action);
-        played.rewards.push(step.reward);
-        if step.done {
-            last = step.next.to_vec();
-        }
-    })?;
+    let ended = play(
+        agent,
+        game,
+        eval,
+        &[seed],
+        z,
+        |_| {},
+        |_, step| {
+            on_step();
+            played.observations.push(step.observation.to_vec());
+            played.actions.push(step.action);
+            played.rewards.push(step.reward);
+            if step.done {
+                last = step.next.to_vec();
+            }
+        },
+    )?;
     played.observations.push(last);
     played.episode_return = ended[0].episode_return;
     Ok(played)

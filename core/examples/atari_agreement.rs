@@ -1,30 +1,24 @@
 //! Does a trained Atari agent do what its demonstrator would, in the states it reaches?
 //! `atari_agreement RUN GAME TARGET [ROLLOUTS] [MAX_STEPS] [PLAYERS]`: the agent plays
-//! ROLLOUTS episodes on the latent of normalised return TARGET (`prior`: the prior's),
-//! sampling its actions as `groot eval` does; at every step the game's skill-1 player
-//! (PLAYERS: lookahead, screen or guard) says what it would do there. Per scripted action:
-//! how often the script wanted it, the agent's mean probability of it (over the minimal
-//! set), how often the agent took it, how often it was the agent's most probable, and which
-//! actions (ALE numbers) were. At Demon Attack, steps on which the guard would step away
-//! from a laser count apart, as `dodge`. Then the rollouts' mean length and return.
-use std::collections::{BTreeMap, VecDeque};
+//! ROLLOUTS episodes on the latent of normalised return TARGET (`prior`: the prior's) as
+//! `groot eval` plays its rollouts (sampled actions), from seeds 1,000 on; at every step
+//! the game's skill-1 player (PLAYERS: lookahead, screen or guard) says what it would do
+//! there. Per scripted action: how often the script wanted it, the agent's mean probability
+//! of it (over the minimal set), how often the agent took it, how often it was the agent's
+//! most probable, and which actions (ALE numbers) were. At Demon Attack, steps on which the
+//! guard would step away from a laser count apart, as `dodge`, by how many screen columns
+//! the laser is from the cannon's centre and whether the step leads home (the column the
+//! guard holds), away from it, or starts there. Then the rollouts' mean length and return.
+use std::collections::BTreeMap;
 use std::path::Path;
 
+use groot_core::env::Frame;
 use groot_core::env::atari::players::{self, Player};
-use groot_core::env::atari::preprocess::{Resizer, STACK, stacked_frame};
-use groot_core::env::atari::{Atari, AtariConfig, Game, OBSERVATION_SIDE, Players, RomDir};
-use groot_core::env::{Environment, Frame};
+use groot_core::env::atari::{Game, Players, RomDir};
+use groot_core::eval::atari::{ReturnEval, play_watched};
 use groot_core::model::Agent;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-
-/// One rollout: its emulator, the script that shadows it, its last observations.
-struct Lane {
-    env: Atari,
-    script: Box<dyn Player>,
-    history: VecDeque<Vec<u8>>,
-    episode_return: f64,
-}
 
 /// Per scripted action: steps it was wanted, the agent's summed probability of it, steps
 /// the agent took it.
@@ -37,6 +31,21 @@ struct Tally {
     first: usize,
     /// The agent's most probable actions on those steps, by ALE number.
     instead: BTreeMap<usize, usize>,
+}
+
+/// A dodge by how far the laser is from the cannon's centre (screen columns) and whether
+/// stepping away from it leads home ([`players::GUARD_HOME`]) or away.
+fn dodge_kind((cannon, laser): (f32, f32)) -> &'static str {
+    let home = (players::GUARD_HOME - cannon).abs() > 3.0;
+    let homeward = home && (laser >= cannon) == (players::GUARD_HOME < cannon);
+    match ((laser - cannon).abs() <= 5.0, !home, homeward) {
+        (true, true, _) => "1-5 at home",
+        (true, false, true) => "1-5 homeward",
+        (true, false, false) => "1-5 outward",
+        (false, true, _) => "6-10 at home",
+        (false, false, true) => "6-10 homeward",
+        (false, false, false) => "6-10 outward",
+    }
 }
 
 fn main() -> anyhow::Result<()> {
@@ -54,96 +63,57 @@ fn main() -> anyhow::Result<()> {
         .map(|a| Players::parse(a))
         .transpose()?
         .unwrap_or(Players::Guard);
-    let config = AtariConfig {
-        sticky: 0.0,
+    let eval = ReturnEval {
+        roms: RomDir::resolve(None)?,
+        games: vec![game],
+        targets: Vec::new(),
+        rollouts: rollouts as usize,
         max_steps,
-        ..AtariConfig::data(RomDir::resolve(None)?)
+        seed: 0,
+        greedy: false,
     };
-    let side = agent.config().image_size;
-    let resizer = Resizer::new(
-        OBSERVATION_SIDE as usize,
-        OBSERVATION_SIDE as usize,
-        side,
-        side,
-    );
-    let mut lanes = Vec::new();
-    for seed in 0..rollouts {
-        let mut env = Atari::new(config.clone());
-        env.reset(1_000 + seed, game)?;
-        let first = resizer.resize(env.observation());
-        lanes.push(Lane {
-            script: players::player(who, game, 1.0, seed),
-            env,
-            history: VecDeque::from([first]),
-            episode_return: 0.0,
-        });
-    }
-    let frame = |lane: &Lane| {
-        let t = lane.history.len() - 1;
-        stacked_frame(t, side as u32, |k| lane.history[k].as_slice())
-    };
-    let zs = lanes
-        .iter()
-        .map(|lane| match args[2].as_str() {
-            "prior" => Ok(agent.encode_prior(&frame(lane))?.mu),
-            target => Ok(agent.encode_return(target.parse()?).mu),
-        })
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    let mut batch = agent.lanes(&zs)?;
-    let allowed: Vec<usize> = lanes[0]
-        .env
-        .ale_actions()
-        .iter()
-        .map(|&a| a as usize)
+    let mut scripts: Vec<Box<dyn Player>> = (0..rollouts)
+        .map(|seed| players::player(who, game, 1.0, seed))
         .collect();
+    let z = |_: usize, first: &Frame| match args[2].as_str() {
+        "prior" => Ok(agent.encode_prior(first)?.mu),
+        target => Ok(agent.encode_return(target.parse()?).mu),
+    };
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut tallies: BTreeMap<(bool, usize), Tally> = BTreeMap::new();
-    let dodging =
-        |env: &Atari| game == Game::DemonAttack && players::demon_guard_dodges(env.screen());
-    let (mut alive, mut steps) = ((0..lanes.len()).collect::<Vec<_>>(), 0usize);
-    while !alive.is_empty() {
-        let frames: Vec<Frame> = alive.iter().map(|&i| frame(&lanes[i])).collect();
-        let distributions = batch.step(&frames.iter().collect::<Vec<_>>())?;
-        let mut keep = Vec::new();
-        for (row, (&i, d)) in alive.iter().zip(&distributions).enumerate() {
-            let lane = &mut lanes[i];
-            let wanted = allowed[lane.script.act(&mut lane.env)];
-            let total: f32 = allowed.iter().map(|&a| d.probs[0][a]).sum();
-            let taken = d.choose_among(&allowed, false, &mut rng);
-            let first = d.choose_among(&allowed, true, &mut rng);
-            let tally = tallies.entry((dodging(&lane.env), wanted)).or_default();
-            tally.wanted += 1;
-            tally.probability += (d.probs[0][wanted] / total) as f64;
-            tally.taken += usize::from(taken == wanted);
-            tally.first += usize::from(first == wanted);
-            *tally.instead.entry(first).or_default() += 1;
-            let index = allowed.iter().position(|&a| a == taken).expect("allowed");
-            let step = lane.env.step(&index);
-            lane.episode_return += step.outcome.reward as f64;
-            if lane.history.len() == STACK {
-                lane.history.pop_front();
-            }
-            lane.history
-                .push_back(resizer.resize(lane.env.observation()));
-            steps += 1;
-            if !step.outcome.done {
-                keep.push(row);
-            }
-        }
-        alive = keep.iter().map(|&row| alive[row]).collect();
-        batch.keep(&keep);
-    }
+    let mut tallies: BTreeMap<(Option<&str>, usize), Tally> = BTreeMap::new();
+    let seeds: Vec<u64> = (0..rollouts).map(|k| 1_000 + k).collect();
+    let ended = play_watched(&agent, game, &eval, &seeds, z, |w| {
+        let wanted = w.allowed[scripts[w.lane].act(w.env)];
+        let dodge = (game == Game::DemonAttack)
+            .then(|| players::demon_guard_laser(w.env.screen()))
+            .flatten()
+            .map(dodge_kind);
+        let total: f32 = w.allowed.iter().map(|&a| w.policy.probs[0][a]).sum();
+        let first = w.policy.choose_among(w.allowed, true, &mut rng);
+        let tally = tallies.entry((dodge, wanted)).or_default();
+        tally.wanted += 1;
+        tally.probability += (w.policy.probs[0][wanted] / total) as f64;
+        tally.taken += usize::from(w.action == wanted);
+        tally.first += usize::from(first == wanted);
+        *tally.instead.entry(first).or_default() += 1;
+    })?;
+    let steps: usize = ended.iter().map(|e| e.steps).sum();
     println!(
         "{} at {} ({rollouts} rollouts, script: {who:?} at skill 1)",
         game.name(),
         args[2]
     );
-    println!("  scripted  wanted  agent's p  agent took it  agent's most probable (its choices)");
+    println!(
+        "  scripted                wanted  agent's p  agent took it  agent's most probable (its choices)"
+    );
     for ((dodge, action), t) in &tallies {
-        let action = format!("{action}{}", if *dodge { " dodge" } else { "" });
+        let action = match dodge {
+            Some(band) => format!("{action} dodge {band}"),
+            None => action.to_string(),
+        };
         let share = |n: usize| 100.0 * n as f64 / t.wanted as f64;
         println!(
-            "  {action:<8}  {:5.1}%  {:9.3}  {:12.1}%  {:20.1}%  ({})",
+            "  {action:<22}  {:5.1}%  {:9.3}  {:12.1}%  {:20.1}%  ({})",
             100.0 * t.wanted as f64 / steps as f64,
             t.probability / t.wanted as f64,
             share(t.taken),
@@ -155,10 +125,10 @@ fn main() -> anyhow::Result<()> {
                 .join(", ")
         );
     }
-    let mean_return = lanes.iter().map(|l| l.episode_return).sum::<f64>() / lanes.len() as f64;
+    let mean_return = ended.iter().map(|e| e.episode_return).sum::<f64>() / ended.len() as f64;
     println!(
         "  {:.0} steps and return {mean_return:.0} per rollout",
-        steps as f64 / lanes.len() as f64
+        steps as f64 / ended.len() as f64
     );
     Ok(())
 }

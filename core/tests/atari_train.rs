@@ -9,7 +9,7 @@ use groot_core::data::atari::generate::{AtariGenConfig, generate};
 use groot_core::data::atari::{AtariDataset, FRAME_BYTES, GameRecord, one_cap};
 use groot_core::env::atari::preprocess::Resizer;
 use groot_core::env::atari::{Game, OBSERVATION_SIDE, RomDir};
-use groot_core::eval::atari::{ReturnEval, evaluate_returns, play_one, rollout_seed};
+use groot_core::eval::atari::{ReturnEval, evaluate_returns, play_one, play_watched, rollout_seed};
 use groot_core::eval::returns::{References, ReturnInstruction};
 use groot_core::model::backbone::patchify;
 use groot_core::model::{Agent, Config, Labels};
@@ -367,5 +367,41 @@ fn one_rollout_replays_the_evaluation_and_records_every_step() {
         assert_eq!(refs.games[k], e.game);
         let record = dataset.manifest().game(e.game).unwrap();
         assert!((refs.levels[k] - record.normalise(e.episode_return)).abs() < 1e-5);
+    }
+}
+
+#[test]
+fn a_watcher_sees_every_step_before_it_is_taken_as_the_evaluation_plays_it() {
+    let agent = Agent::load(trained_run()).unwrap();
+    let eval = rollouts_of(Game::Pong, vec![0.5], 2, 120, 5);
+    let z = agent.encode_return(0.5).mu;
+    let seeds: Vec<u64> = (0..2).map(|k| rollout_seed(eval.seed, k)).collect();
+    let mut seen: Vec<Vec<(Vec<u8>, i32)>> = vec![Vec::new(); 2];
+    let ended = play_watched(
+        &agent,
+        Game::Pong,
+        &eval,
+        &seeds,
+        |_, _| Ok(z.clone()),
+        |w| {
+            let minimal: Vec<usize> = w.env.ale_actions().iter().map(|&a| a as usize).collect();
+            assert_eq!(w.allowed, &minimal[..]);
+            let total: f32 = w.allowed.iter().map(|&a| w.policy.probs[0][a]).sum();
+            assert!(total > 0.0 && w.policy.probs[0][w.action] > 0.0);
+            seen[w.lane].push((w.env.observation().to_vec(), w.action as i32));
+        },
+    )
+    .unwrap();
+    for (k, &seed) in seeds.iter().enumerate() {
+        let alone = play_one(&agent, Game::Pong, Some(z.clone()), &eval, seed, || {}).unwrap();
+        let (observations, actions): (Vec<_>, Vec<_>) = seen[k].iter().cloned().unzip();
+        assert_eq!(actions, alone.actions, "the watcher sees the action taken");
+        assert_eq!(
+            observations,
+            alone.observations[..alone.actions.len()],
+            "and the screen it was taken on"
+        );
+        assert_eq!(ended[k].steps, alone.actions.len());
+        assert_eq!(ended[k].episode_return, alone.episode_return);
     }
 }

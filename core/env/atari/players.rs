@@ -60,10 +60,13 @@ pub fn player(players: Players, game: Game, skill: f32, seed: u64) -> Box<dyn Pl
     }
 }
 
-/// Whether Demon Attack's guard ([`Players::Guard`]) would be stepping away from a laser on
-/// `screen` (ALE's 210 x 160 grayscale), which tells its dodges from its walks home.
-pub fn demon_guard_dodges(screen: &[u8]) -> bool {
-    super::sighted::guard_dodges(screen)
+pub use super::sighted::GUARD_HOME;
+
+/// The columns of Demon Attack's cannon and of the laser its guard ([`Players::Guard`])
+/// would be stepping away from on `screen` (ALE's 210 x 160 grayscale), which tells its
+/// dodges from its walks home (to [`GUARD_HOME`]); None when it would not dodge.
+pub fn demon_guard_laser(screen: &[u8]) -> Option<(f32, f32)> {
+    super::sighted::guard_laser(screen)
 }
 
 /// d4rl-atari's mixed : medium : expert = 2 : 5 : 3, as skill bands: a band drawn in

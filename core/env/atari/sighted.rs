@@ -137,15 +137,17 @@ fn demon_attack(screen: &Screen) -> i32 {
 /// actions on), where lining up under demons without a check scored 90. A laser is a run at
 /// most 3 columns wide in rows 120-171; one within 10 columns of the cannon's centre, but
 /// not within 1 (the cannon's own shot), sends it the other way, firing.
+/// The column Demon Attack's guard holds: the centre of where the cannon starts.
+pub const GUARD_HOME: f32 = 90.0;
+
 fn demon_guard(screen: &Screen) -> i32 {
-    const HOME: f32 = 90.0;
     let Some(cannon) = cannon(screen) else {
         return FIRE;
     };
     match close_laser(screen, cannon) {
         Some(laser) if laser >= cannon => LEFTFIRE,
         Some(_) => RIGHTFIRE,
-        None => towards(cannon, HOME, 3.0, true),
+        None => towards(cannon, GUARD_HOME, 3.0, true),
     }
 }
 
@@ -162,10 +164,12 @@ fn close_laser(screen: &Screen, cannon: f32) -> Option<f32> {
     nearest(close, cannon)
 }
 
-/// Whether Demon Attack's guard would be stepping away from a laser on `screen`.
-pub(super) fn guard_dodges(screen: &[u8]) -> bool {
+/// The columns of Demon Attack's cannon and of the laser its guard would step away from on
+/// `screen`; None when it would not dodge.
+pub(super) fn guard_laser(screen: &[u8]) -> Option<(f32, f32)> {
     let screen = Screen(screen);
-    cannon(&screen).is_some_and(|cannon| close_laser(&screen, cannon).is_some())
+    let cannon = cannon(&screen)?;
+    close_laser(&screen, cannon).map(|laser| (cannon, laser))
 }
 
 /// Name This Game's water (gray 41): the diver in rows 139-152, the octopus's tentacles
@@ -318,17 +322,18 @@ mod tests {
         paint(&mut s, 175..185, 87..94, 115); // the cannon at home, centre 90
         paint(&mut s, 60..64, 20..28, 148); // a demon far off: not its business
         assert_eq!(Sight::DemonGuard.scripted(&s, &[0; RAM_SIZE]), FIRE);
-        assert!(!guard_dodges(&s));
+        assert_eq!(guard_laser(&s), None);
         paint(&mut s, 130..140, 95..96, 176); // a laser 5 columns to the right
         assert_eq!(Sight::DemonGuard.scripted(&s, &[0; RAM_SIZE]), LEFTFIRE);
-        assert!(guard_dodges(&s));
+        assert_eq!(guard_laser(&s), Some((90.0, 95.0)));
         paint(&mut s, 150..160, 86..87, 176); // a nearer one, 4 columns to the left
         assert_eq!(Sight::DemonGuard.scripted(&s, &[0; RAM_SIZE]), RIGHTFIRE);
+        assert_eq!(guard_laser(&s), Some((90.0, 86.0)));
         paint(&mut s, 130..160, 80..100, 0); // the lasers gone
         paint(&mut s, 140..150, 90..91, 176); // its own shot, straight above: no laser
         paint(&mut s, 150..154, 100..106, 148); // a demon close by, wide: no laser
         assert_eq!(Sight::DemonGuard.scripted(&s, &[0; RAM_SIZE]), FIRE);
-        assert!(!guard_dodges(&s));
+        assert_eq!(guard_laser(&s), None);
         let mut away = screen(0);
         paint(&mut away, 175..185, 40..47, 115); // pushed off to the left
         assert_eq!(
@@ -336,7 +341,7 @@ mod tests {
             RIGHTFIRE,
             "back home"
         );
-        assert!(!guard_dodges(&away), "walking home is no dodge");
+        assert_eq!(guard_laser(&away), None, "walking home is no dodge");
     }
 
     #[test]
