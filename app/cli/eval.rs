@@ -34,8 +34,10 @@ pub struct EvalArgs {
     /// games.json, else in its dataset).
     #[arg(long)]
     max_steps: Option<usize>,
-    /// Atari: the dataset that normalises returns and holds the reference videos (default:
-    /// the run's own, from its validation.json; references are then its held-out episodes).
+    /// Atari: the dataset that holds the reference videos (default: the run's own, from its
+    /// validation.json, whose held-out episodes are then the references; any other dataset
+    /// lends every episode, e.g. new ones from another --seed), each levelled by the run's
+    /// normalisation (games.json); it normalises returns only for a run that keeps none.
     #[arg(long)]
     data: Option<PathBuf>,
     /// Atari: games to play, comma-separated (default: every game of the dataset).

@@ -76,7 +76,7 @@ pub fn evaluate_returns(
             .with_context(|| format!("the run was not trained on {}", game.name()))?;
         let references = match (instruction, references) {
             (ReturnInstruction::Video, Some((dataset, held_out))) => {
-                Some(References::load(agent, dataset, held_out, game)?)
+                Some(References::load(agent, dataset, held_out, record)?)
             }
             (ReturnInstruction::Video, None) => {
                 anyhow::bail!("video instructions need the dataset their references come from")
@@ -161,12 +161,16 @@ struct LaneSpec {
 }
 
 impl References {
-    fn load(
+    /// The posteriors of `dataset`'s episodes of `record`'s game among `held_out`, each
+    /// levelled by `record` (the run's normalisation, whatever dataset they come from: a
+    /// set of new episodes normalised by its own few would sit on another scale).
+    pub fn load(
         agent: &Agent,
         dataset: &AtariDataset,
         held_out: &[usize],
-        game: Game,
+        record: &GameRecord,
     ) -> anyhow::Result<Self> {
+        let game = record.game;
         let episodes: Vec<usize> = held_out
             .iter()
             .copied()
@@ -184,7 +188,10 @@ impl References {
             dataset.dir().display(),
             game.name()
         );
-        Self::embed(agent, dataset, &episodes, || {})
+        let mut references = Self::embed(agent, dataset, &episodes, || {})?;
+        let raw = |i: usize| dataset.manifest().episodes[i].episode_return;
+        references.levels = episodes.iter().map(|&i| record.normalise(raw(i))).collect();
+        Ok(references)
     }
 
     /// The reference of rollout `k` at `target`: the k-th (cyclically) of the episodes within

@@ -405,3 +405,32 @@ fn a_watcher_sees_every_step_before_it_is_taken_as_the_evaluation_plays_it() {
         assert_eq!(ended[k].episode_return, alone.episode_return);
     }
 }
+
+#[test]
+fn references_are_levelled_by_the_runs_normalisation_not_their_datasets() {
+    let agent = Agent::load(trained_run()).unwrap();
+    let dataset = AtariDataset::open(dataset()).unwrap();
+    let own = dataset.manifest().game(Game::Pong).unwrap().clone();
+    let all: Vec<usize> = (0..dataset.len()).collect();
+    let refs = References::load(&agent, &dataset, &all, &own).unwrap();
+    let pong = |i: &usize| dataset.manifest().episodes[*i].game == Game::Pong;
+    assert_eq!(
+        refs.episodes,
+        all.iter().copied().filter(pong).collect::<Vec<_>>()
+    );
+    for (k, &i) in refs.episodes.iter().enumerate() {
+        let e = &dataset.manifest().episodes[i];
+        assert!((refs.levels[k] - e.normalised_return).abs() < 1e-5);
+    }
+    // A run whose data scored one standard deviation higher on average reads every
+    // reference one lower.
+    let higher = GameRecord {
+        return_mean: own.return_mean + own.return_std,
+        ..own.clone()
+    };
+    let shifted = References::load(&agent, &dataset, &all, &higher).unwrap();
+    for (a, b) in refs.levels.iter().zip(&shifted.levels) {
+        assert!((a - 1.0 - b).abs() < 1e-9, "{a} {b}");
+    }
+    assert_eq!(refs.latents, shifted.latents);
+}
