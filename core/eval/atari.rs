@@ -195,19 +195,18 @@ impl References {
     }
 
     /// The reference of rollout `k` at `target`: the k-th (cyclically) of the episodes within
-    /// the tolerance, or the nearest one when none is.
-    fn pick(&self, target: f64, k: usize) -> usize {
+    /// the tolerance, or, when none is, of those at the nearest level (every episode of the
+    /// nearest return: Pong's returns are whole points, 0.16 of a standard deviation apart).
+    pub fn pick(&self, target: f64, k: usize) -> usize {
         let gap = |i: usize| (self.levels[i] - target).abs();
+        let nearest = (0..self.levels.len())
+            .map(gap)
+            .fold(f64::INFINITY, f64::min);
+        let within = REFERENCE_TOLERANCE.max(nearest + 1e-9);
         let close: Vec<usize> = (0..self.levels.len())
-            .filter(|&i| gap(i) <= REFERENCE_TOLERANCE)
+            .filter(|&i| gap(i) <= within)
             .collect();
-        if close.is_empty() {
-            (0..self.levels.len())
-                .min_by(|&a, &b| gap(a).total_cmp(&gap(b)))
-                .expect("at least one reference")
-        } else {
-            close[k % close.len()]
-        }
+        close[k % close.len()]
     }
 }
 
@@ -449,4 +448,28 @@ fn latent(
         }
         ReturnInstruction::None => agent.encode_prior(first)?.mu,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn references(levels: Vec<f64>) -> References {
+        References {
+            episodes: (0..levels.len()).collect(),
+            games: vec![Game::Pong; levels.len()],
+            latents: vec![Vec::new(); levels.len()],
+            levels,
+        }
+    }
+
+    #[test]
+    fn references_cycle_within_the_tolerance_else_through_every_nearest_one() {
+        let refs = references(vec![-1.02, -0.08, 0.97, -0.08, 1.04, 0.5, 0.3]);
+        let picks = |target: f64| (0..4).map(|k| refs.pick(target, k)).collect::<Vec<_>>();
+        assert_eq!(picks(-1.0), [0, 0, 0, 0]);
+        assert_eq!(picks(1.0), [2, 4, 2, 4]);
+        assert_eq!(picks(0.0), [1, 3, 1, 3], "none within 0.05: both at 0.08");
+        assert_eq!(picks(0.36), [6, 6, 6, 6], "the nearest alone");
+    }
 }
