@@ -34,18 +34,22 @@ struct Tally {
 }
 
 /// A dodge by how far the laser is from the cannon's centre (screen columns) and whether
-/// stepping away from it leads home ([`players::GUARD_HOME`]) or away.
-fn dodge_kind((cannon, laser): (f32, f32)) -> &'static str {
-    let home = (players::GUARD_HOME - cannon).abs() > 3.0;
-    let homeward = home && (laser >= cannon) == (players::GUARD_HOME < cannon);
-    match ((laser - cannon).abs() <= 5.0, !home, homeward) {
-        (true, true, _) => "1-5 at home",
-        (true, false, true) => "1-5 homeward",
-        (true, false, false) => "1-5 outward",
-        (false, true, _) => "6-10 at home",
-        (false, false, true) => "6-10 homeward",
-        (false, false, false) => "6-10 outward",
-    }
+/// stepping away from it leads home ([`players::GUARD_HOME`]), away, or starts there.
+fn dodge_kind((cannon, laser): (f32, f32)) -> (&'static str, &'static str) {
+    let near = if (laser - cannon).abs() <= 5.0 {
+        "1-5"
+    } else {
+        "6-10"
+    };
+    let home_left = players::GUARD_HOME < cannon;
+    let way = if (players::GUARD_HOME - cannon).abs() <= 3.0 {
+        "at home"
+    } else if (laser >= cannon) == home_left {
+        "homeward"
+    } else {
+        "outward"
+    };
+    (near, way)
 }
 
 fn main() -> anyhow::Result<()> {
@@ -80,7 +84,7 @@ fn main() -> anyhow::Result<()> {
         target => Ok(agent.encode_return(target.parse()?).mu),
     };
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let mut tallies: BTreeMap<(Option<&str>, usize), Tally> = BTreeMap::new();
+    let mut tallies: BTreeMap<(Option<(&str, &str)>, usize), Tally> = BTreeMap::new();
     let seeds: Vec<u64> = (0..rollouts).map(|k| 1_000 + k).collect();
     let ended = play_watched(&agent, game, &eval, &seeds, z, |w| {
         let wanted = w.allowed[scripts[w.lane].act(w.env)];
@@ -108,7 +112,7 @@ fn main() -> anyhow::Result<()> {
     );
     for ((dodge, action), t) in &tallies {
         let action = match dodge {
-            Some(band) => format!("{action} dodge {band}"),
+            Some((near, way)) => format!("{action} dodge {near} {way}"),
             None => action.to_string(),
         };
         let share = |n: usize| 100.0 * n as f64 / t.wanted as f64;

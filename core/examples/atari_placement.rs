@@ -9,7 +9,6 @@
 use std::path::Path;
 
 use groot_core::data::atari::AtariDataset;
-use groot_core::env::atari::Game;
 use groot_core::eval::returns::References;
 use groot_core::eval::stats::spearman;
 use groot_core::model::Agent;
@@ -46,9 +45,7 @@ fn main() -> anyhow::Result<()> {
         run.display()
     );
     println!("  game           split      episodes  Spearman  |r - level|  to the curve");
-    let mut games: Vec<Game> = dataset.manifest().games.iter().map(|g| g.game).collect();
-    games.dedup();
-    for game in games {
+    for game in dataset.manifest().games.iter().map(|g| g.game) {
         let of_game = |i: &usize| dataset.manifest().episodes[*i].game == game;
         let held_out: Vec<usize> = held.validation.iter().copied().filter(of_game).collect();
         let trained: Vec<usize> = (0..dataset.len())

@@ -132,14 +132,14 @@ fn demon_attack(screen: &Screen) -> i32 {
     FIRE
 }
 
+/// The column Demon Attack's guard holds: the centre of where the cannon starts.
+pub const GUARD_HOME: f32 = 90.0;
+
 /// Demon Attack held from where the cannon starts (columns 87-93): holding FIRE there
 /// scored 480 to 680 and kept every life for 1,500 steps on 6 of 6 seeds (ale-py, sticky
 /// actions on), where lining up under demons without a check scored 90. A laser is a run at
 /// most 3 columns wide in rows 120-171; one within 10 columns of the cannon's centre, but
 /// not within 1 (the cannon's own shot), sends it the other way, firing.
-/// The column Demon Attack's guard holds: the centre of where the cannon starts.
-pub const GUARD_HOME: f32 = 90.0;
-
 fn demon_guard(screen: &Screen) -> i32 {
     let Some(cannon) = cannon(screen) else {
         return FIRE;
