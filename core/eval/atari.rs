@@ -127,16 +127,18 @@ pub fn evaluate_returns(
             .map(|(t, &target)| {
                 let mine: Vec<usize> = (0..lanes.len()).filter(|&i| lanes[i].group == t).collect();
                 let returns: Vec<f64> = mine.iter().map(|&i| played[i].episode_return).collect();
+                let picked: Vec<usize> = mine.iter().filter_map(|&i| lanes[i].reference).collect();
+                let of = |r: &References| -> (Vec<f64>, Vec<usize>) {
+                    picked.iter().map(|&p| (r.levels[p], r.episodes[p])).unzip()
+                };
+                let (levels, episodes) = references.as_ref().map(of).unwrap_or_default();
                 TargetResult {
                     target,
                     normalised: returns.iter().map(|&r| record.normalise(r)).collect(),
                     returns,
                     lengths: mine.iter().map(|&i| played[i].steps).collect(),
-                    references: mine
-                        .iter()
-                        .filter_map(|&i| lanes[i].reference)
-                        .map(|r| references.as_ref().map_or(0.0, |refs| refs.levels[r]))
-                        .collect(),
+                    references: levels,
+                    reference_episodes: episodes,
                 }
             })
             .collect();

@@ -50,6 +50,10 @@ pub struct TargetResult {
     /// For video: the reference episodes' normalised returns, one per rollout.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub references: Vec<f64>,
+    /// For video: the dataset index of each rollout's reference episode (empty in results
+    /// written before they were kept), so a cell's distinct references can be counted.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub reference_episodes: Vec<usize>,
     /// Steps each rollout lasted (empty in results written before they were kept).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub lengths: Vec<usize>,
@@ -113,13 +117,32 @@ impl TargetResult {
         (n > 0).then(|| self.lengths.iter().sum::<usize>() as f64 / n as f64)
     }
 
-    /// "-1.07 ± 0.02 (412 steps)": the mean achieved normalised return, its standard error
-    /// and, when kept, the rollouts' mean length.
+    /// How many distinct reference episodes the rollouts followed, when they were kept.
+    pub fn distinct_references(&self) -> Option<usize> {
+        let mut episodes = self.reference_episodes.clone();
+        episodes.sort_unstable();
+        episodes.dedup();
+        (!episodes.is_empty()).then_some(episodes.len())
+    }
+
+    /// "-1.07 ± 0.02 (412 steps, 3 refs)": the mean achieved normalised return, its standard
+    /// error and, when kept, the rollouts' mean length and how many distinct reference
+    /// episodes they followed (a cell of one or two references is an anecdote).
     pub fn summary(&self) -> String {
         let (mean, error) = self.achieved();
-        match self.mean_length() {
-            Some(steps) => format!("{mean:+.2} ± {error:.2} ({steps:.0} steps)"),
-            None => format!("{mean:+.2} ± {error:.2}"),
+        let notes: Vec<String> = [
+            self.mean_length().map(|steps| format!("{steps:.0} steps")),
+            self.distinct_references().map(|n| match n {
+                1 => "1 ref".to_string(),
+                n => format!("{n} refs"),
+            }),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        match notes.is_empty() {
+            true => format!("{mean:+.2} ± {error:.2}"),
+            false => format!("{mean:+.2} ± {error:.2} ({})", notes.join(", ")),
         }
     }
 }
@@ -197,6 +220,7 @@ mod tests {
             returns: vec![10.0, 30.0],
             normalised: vec![-1.0, 0.5],
             references: Vec::new(),
+            reference_episodes: Vec::new(),
             lengths,
         }
     }
@@ -208,11 +232,21 @@ mod tests {
             "-0.25 ± 0.75 (412 steps)"
         );
         assert_eq!(rollouts(Vec::new()).summary(), "-0.25 ± 0.75");
+        let followed = TargetResult {
+            reference_episodes: vec![7, 3, 7],
+            ..rollouts(Vec::new())
+        };
+        assert_eq!(followed.summary(), "-0.25 ± 0.75 (2 refs)");
+        let both = TargetResult {
+            reference_episodes: vec![7, 7],
+            ..rollouts(vec![300, 524])
+        };
+        assert_eq!(both.summary(), "-0.25 ± 0.75 (412 steps, 1 ref)");
         let old = r#"{"target":1.0,"returns":[10.0],"normalised":[-1.0]}"#;
         let read: TargetResult = serde_json::from_str(old).unwrap();
         assert!(
-            read.lengths.is_empty(),
-            "results written before lengths still read"
+            read.lengths.is_empty() && read.reference_episodes.is_empty(),
+            "results written before lengths and reference episodes still read"
         );
     }
 }

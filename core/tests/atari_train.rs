@@ -238,15 +238,21 @@ fn return_rollouts_are_seeded_and_normalised_by_the_dataset() {
                 assert!((record.normalise(*r) - n).abs() < 1e-12);
             }
         }
-        let references = &one[0].targets[0].references;
-        assert_eq!(
-            references.len(),
-            if instruction == ReturnInstruction::Video {
-                2
-            } else {
-                0
+        let followed = if instruction == ReturnInstruction::Video {
+            2
+        } else {
+            0
+        };
+        for t in &one[0].targets {
+            assert_eq!(t.references.len(), followed);
+            assert_eq!(t.reference_episodes.len(), followed);
+            for (&level, &i) in t.references.iter().zip(&t.reference_episodes) {
+                let episode = &dataset.manifest().episodes[i];
+                assert_eq!(episode.game, Game::Pong, "episode {i} is a Pong reference");
+                let own = record.normalise(episode.episode_return);
+                assert!((own - level).abs() < 1e-12, "episode {i} has its own level");
             }
-        );
+        }
     }
     // The run keeps its games' statistics: no instruction needs no dataset.
     let kept = groot_core::train::atari::read_games(run).unwrap().unwrap();
