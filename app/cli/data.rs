@@ -7,6 +7,7 @@ use groot_core::data::Dataset;
 use groot_core::data::atari::{AtariDataset, is_atari};
 use groot_core::data::verify::replay_all;
 use groot_core::env::tabletop::tasks::Family;
+use groot_core::eval::returns::skill_imitator;
 use groot_core::eval::stats::spearman;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -347,9 +348,16 @@ struct GameSummary {
     /// Spearman's rank correlation of skill and return: how much of a return label the
     /// behaviour can carry.
     skill_return_spearman: Option<f64>,
+    /// Spearman's correlation of target (-1, 0, +1) and achieved level that copying skill
+    /// alone reaches, 20 rollouts a target (`eval::returns::skill_imitator`).
+    skill_imitator_spearman: Option<f64>,
     /// The episode cap.
     max_steps: usize,
 }
+
+/// Draws behind `groot data info`'s skill imitator: one draw's correlation varies by about
+/// 0.1 on Demon Attack's 300 episodes, so the mean of 500 by about 0.005.
+const IMITATOR_DRAWS: usize = 500;
 
 fn atari_info(dataset: &AtariDataset, json: bool) -> anyhow::Result<()> {
     let m = dataset.manifest();
@@ -372,6 +380,15 @@ fn atari_info(dataset: &AtariDataset, json: bool) -> anyhow::Result<()> {
                 skill_return_spearman: spearman(
                     &of.iter().map(|e| e.skill as f64).collect::<Vec<_>>(),
                     &of.iter().map(|e| e.episode_return).collect::<Vec<_>>(),
+                ),
+                skill_imitator_spearman: skill_imitator(
+                    &of.iter()
+                        .map(|e| (e.skill as f64, e.normalised_return))
+                        .collect::<Vec<_>>(),
+                    &[-1.0, 0.0, 1.0],
+                    20,
+                    IMITATOR_DRAWS,
+                    0,
                 ),
                 max_steps: g.episode_cap(m.max_steps),
             }
@@ -402,7 +419,7 @@ fn atari_info(dataset: &AtariDataset, json: bool) -> anyhow::Result<()> {
     );
     println!();
     println!(
-        "  {:<15} {:>8} {:>8} {:>8} {:>6} {:>16} {:>8} {:>8} {:>6} {:>12}",
+        "  {:<15} {:>8} {:>8} {:>8} {:>6} {:>16} {:>8} {:>8} {:>6} {:>12} {:>9}",
         "game",
         "episodes",
         "labeled",
@@ -412,11 +429,12 @@ fn atari_info(dataset: &AtariDataset, json: bool) -> anyhow::Result<()> {
         "min",
         "max",
         "skill",
-        "skill~return"
+        "skill~return",
+        "imitator"
     );
     for g in &games {
         println!(
-            "  {:<15} {:>8} {:>8} {:>8} {:>6} {:>16} {:>8.0} {:>8.0} {:>6.2} {:>12}",
+            "  {:<15} {:>8} {:>8} {:>8} {:>6} {:>16} {:>8.0} {:>8.0} {:>6.2} {:>12} {:>9}",
             g.game,
             g.episodes,
             g.labeled,
@@ -426,11 +444,16 @@ fn atari_info(dataset: &AtariDataset, json: bool) -> anyhow::Result<()> {
             g.return_min,
             g.return_max,
             g.skill_mean,
-            g.skill_return_spearman
-                .map_or("-".into(), |r| format!("{r:+.2}"))
+            signed(g.skill_return_spearman),
+            signed(g.skill_imitator_spearman)
         );
     }
     Ok(())
+}
+
+/// `+0.65`, or `-` when undefined.
+fn signed(value: Option<f64>) -> String {
+    value.map_or("-".into(), |r| format!("{r:+.2}"))
 }
 
 fn atari_gif(dataset: &AtariDataset, args: &GifArgs) -> anyhow::Result<()> {

@@ -2,6 +2,8 @@
 //! `atari` feature): plain data, so tables and plots read them without ALE. Also the
 //! reference episodes a video instruction is drawn from, which need no ALE either.
 
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::stats::{mean_and_error, spearman, spearman_interval};
@@ -210,6 +212,65 @@ impl References {
     }
 }
 
+/// An imitator's level is that of a random episode within this of its target (or of the
+/// three nearest, when fewer are).
+pub const IMITATOR_LEVEL: f64 = 0.15;
+/// ... and it achieves the level of a random episode within this of that episode's skill.
+pub const IMITATOR_SKILL: f64 = 0.03;
+
+/// Spearman's correlation between target and achieved level that copying skill alone
+/// reaches on a game's episodes, given as (skill, normalised return) pairs. Told r, the
+/// imitator plays at the skill of a random episode of level r ([`IMITATOR_LEVEL`]) and
+/// achieves the level of a random episode of nearly that skill ([`IMITATOR_SKILL`]): the
+/// data's own luck at that skill. `rollouts` a target, as `groot eval`'s; the mean over
+/// `draws` seeded draws. What a game's return says of how it was played, in the evaluation's
+/// terms: an agent that copies only the skill a level's episodes show can expect no more;
+/// one that also reads the score as it plays can. None without episodes or draws.
+pub fn skill_imitator(
+    episodes: &[(f64, f64)],
+    targets: &[f64],
+    rollouts: usize,
+    draws: usize,
+    seed: u64,
+) -> Option<f64> {
+    if episodes.is_empty() || draws == 0 {
+        return None;
+    }
+    let of_level = |t: f64| {
+        let gap = |i: &usize| (episodes[*i].1 - t).abs();
+        let mut order: Vec<usize> = (0..episodes.len()).collect();
+        order.sort_by(|a, b| gap(a).total_cmp(&gap(b)));
+        order.truncate(
+            order
+                .iter()
+                .filter(|i| gap(i) <= IMITATOR_LEVEL)
+                .count()
+                .max(3),
+        );
+        order
+    };
+    let pools: Vec<Vec<usize>> = targets.iter().map(|&t| of_level(t)).collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut total = 0.0;
+    for _ in 0..draws {
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        for (&t, pool) in targets.iter().zip(&pools) {
+            for _ in 0..rollouts {
+                let skill = episodes[pool[rng.random_range(0..pool.len())]].0;
+                let alike: Vec<f64> = episodes
+                    .iter()
+                    .filter(|e| (e.0 - skill).abs() <= IMITATOR_SKILL)
+                    .map(|e| e.1)
+                    .collect();
+                x.push(t);
+                y.push(alike[rng.random_range(0..alike.len())]);
+            }
+        }
+        total += spearman(&x, &y).unwrap_or(0.0);
+    }
+    Some(total / draws as f64)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -248,5 +309,27 @@ mod tests {
             read.lengths.is_empty() && read.reference_episodes.is_empty(),
             "results written before lengths and reference episodes still read"
         );
+    }
+    /// Skills spread evenly over [0, 1], with levels `level(skill, k)`.
+    fn episodes(level: impl Fn(f64, usize) -> f64) -> Vec<(f64, f64)> {
+        (0..300)
+            .map(|k| {
+                let skill = k as f64 / 299.0;
+                (skill, level(skill, k))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_skill_imitator_follows_a_return_that_skill_sets_and_not_one_it_does_not() {
+        let targets = [-1.0, 0.0, 1.0];
+        let set = episodes(|skill, _| (skill - 0.5) * 3.46);
+        let rho = skill_imitator(&set, &targets, 20, 50, 0).unwrap();
+        assert!(rho > 0.85, "a return skill sets: {rho}");
+        // The same levels, dealt to the skills in a scrambled order.
+        let luck = episodes(|_, k| (((k * 7919) % 300) as f64 / 299.0 - 0.5) * 3.46);
+        let rho = skill_imitator(&luck, &targets, 20, 50, 0).unwrap();
+        assert!(rho.abs() < 0.15, "a return skill does not set: {rho}");
+        assert_eq!(skill_imitator(&[], &targets, 20, 50, 0), None);
     }
 }
