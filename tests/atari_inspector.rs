@@ -1,7 +1,7 @@
 //! The inspector's return panel on an Atari run (feature `atari`): reference episodes mapped
 //! by return, a rollout told a return and stepped, an evaluation plotted, a results file read;
 //! the tabletop panels leave the Atari run alone; `groot spectrum` scores the same run per
-//! game.
+//! game; `groot data info` prints each game's skill imitator.
 #![cfg(feature = "atari")]
 
 use std::path::{Path, PathBuf};
@@ -13,6 +13,7 @@ use groot::inspector::{Inspector, Tab, headless};
 use groot_core::data::atari::AtariDataset;
 use groot_core::data::atari::generate::{AtariGenConfig, generate};
 use groot_core::env::atari::{Game, RomDir};
+use groot_core::eval::returns::skill_imitator;
 use groot_core::model::Config;
 use groot_core::train::{HeldOut, TrainOptions, train};
 
@@ -275,4 +276,38 @@ fn spectrum_scores_an_atari_run_per_game_against_its_actions_frequencies() {
     }
     let all = row("all");
     assert!(all[6] > 0.0, "the pooled frequencies: {all:?}");
+}
+
+#[test]
+fn data_info_gives_each_games_skill_imitator_as_the_library_computes_it() {
+    let (_, _, data) = fixture();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_groot"))
+        .args(["data", "info", "--json"])
+        .arg(data)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let games: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap();
+    let dataset = AtariDataset::open(data).unwrap();
+    assert_eq!(games.len(), 2);
+    for row in games {
+        let name = row["game"].as_str().unwrap();
+        let episodes: Vec<(f64, f64)> = dataset
+            .manifest()
+            .episodes
+            .iter()
+            .filter(|e| e.game.name() == name)
+            .map(|e| (e.skill as f64, e.normalised_return))
+            .collect();
+        let own = skill_imitator(&episodes, &[-1.0, 0.0, 1.0], 20, 500, 0).unwrap();
+        let printed = row["skill_imitator_spearman"].as_f64().unwrap();
+        assert!(
+            (printed - own).abs() < 1e-12,
+            "{name}: {printed} against {own}"
+        );
+    }
 }
