@@ -142,9 +142,10 @@ impl TargetResult {
         .into_iter()
         .flatten()
         .collect();
-        match notes.is_empty() {
-            true => format!("{mean:+.2} ± {error:.2}"),
-            false => format!("{mean:+.2} ± {error:.2} ({})", notes.join(", ")),
+        if notes.is_empty() {
+            format!("{mean:+.2} ± {error:.2}")
+        } else {
+            format!("{mean:+.2} ± {error:.2} ({})", notes.join(", "))
         }
     }
 }
