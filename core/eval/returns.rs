@@ -250,19 +250,25 @@ pub fn skill_imitator(
         );
         order
     };
-    let pools: Vec<Vec<usize>> = targets.iter().map(|&t| of_level(t)).collect();
+    // The levels of the episodes alike in skill to each of a target's episodes, found once.
+    let alike = |i: usize| -> Vec<f64> {
+        let skill = episodes[i].0;
+        let near = episodes
+            .iter()
+            .filter(|e| (e.0 - skill).abs() <= IMITATOR_SKILL);
+        near.map(|e| e.1).collect()
+    };
+    let pools: Vec<Vec<Vec<f64>>> = targets
+        .iter()
+        .map(|&t| of_level(t).into_iter().map(alike).collect())
+        .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut total = 0.0;
     for _ in 0..draws {
         let (mut x, mut y) = (Vec::new(), Vec::new());
         for (&t, pool) in targets.iter().zip(&pools) {
             for _ in 0..rollouts {
-                let skill = episodes[pool[rng.random_range(0..pool.len())]].0;
-                let alike: Vec<f64> = episodes
-                    .iter()
-                    .filter(|e| (e.0 - skill).abs() <= IMITATOR_SKILL)
-                    .map(|e| e.1)
-                    .collect();
+                let alike = &pool[rng.random_range(0..pool.len())];
                 x.push(t);
                 y.push(alike[rng.random_range(0..alike.len())]);
             }
