@@ -19,7 +19,7 @@ use crate::profile::{Profile, sample};
 
 #[derive(Args, Debug)]
 pub struct TrainBenchArgs {
-    /// Model and training config: a TOML file, or a bundled one by name (cpu, tiny, paper, atari).
+    /// Model and training config: a TOML file, or a bundled one by name (assets/configs).
     #[arg(long, default_value = "cpu")]
     config: String,
     /// Timed steps per round (after the warm-up).
@@ -155,16 +155,12 @@ fn profile(
     Ok(())
 }
 
-/// A config by name or path, and a TOML file of it for the peer.
-fn resolve(arg: &str) -> anyhow::Result<(Config, PathBuf)> {
-    let config = super::train::load_config(arg)?;
-    let file = match super::train::bundled_config(arg) {
-        Some(_) => Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("assets/configs")
-            .join(format!("{arg}.toml")),
-        None => PathBuf::from(arg),
-    };
-    Ok((config, file))
+/// A config by name or path, and a TOML file of it, its `base` resolved, for the peer.
+fn resolve(arg: &str) -> anyhow::Result<(Config, tempfile::TempPath)> {
+    let config = Config::resolve(arg, &[])?;
+    let mut file = tempfile::Builder::new().suffix(".toml").tempfile()?;
+    std::io::Write::write_all(&mut file, config.to_toml().as_bytes())?;
+    Ok((config, file.into_temp_path()))
 }
 
 fn mirror_script() -> PathBuf {

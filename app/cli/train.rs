@@ -16,10 +16,16 @@ pub struct TrainArgs {
     /// Dataset directory (from `groot gen`).
     #[arg(long)]
     data: PathBuf,
-    /// Model and training config: a TOML file, or a bundled one by name (cpu, tiny, paper, atari).
+    /// Model and training config: a TOML file, or a bundled one by name (cpu, cpu_no_heads,
+    /// tiny, paper, atari, ...: assets/configs). A file may start from another with
+    /// `base = "cpu"` and give only the keys it changes.
     /// Required for a new run; a resumed run uses its own.
     #[arg(long)]
     config: Option<String>,
+    /// Change one key of --config, SECTION.KEY=VALUE (e.g. model.goal_head=false,
+    /// train.lr=5e-4); repeat for more.
+    #[arg(long, value_name = "SECTION.KEY=VALUE")]
+    set: Vec<String>,
     /// Run directory: config, tokenizer, checkpoint and metrics.jsonl go here.
     #[arg(long)]
     out: PathBuf,
@@ -67,26 +73,13 @@ impl Backend {
     }
 }
 
-/// Bundled configs by name.
-pub fn bundled_config(name: &str) -> Option<&'static str> {
-    match name {
-        "cpu" => Some(include_str!("../../assets/configs/cpu.toml")),
-        "tiny" => Some(include_str!("../../assets/configs/tiny.toml")),
-        "paper" => Some(include_str!("../../assets/configs/paper.toml")),
-        "atari" => Some(include_str!("../../assets/configs/atari.toml")),
-        _ => None,
-    }
-}
-
-pub fn load_config(arg: &str) -> anyhow::Result<Config> {
-    match bundled_config(arg) {
-        Some(text) => Config::parse(text).map_err(|e| anyhow::anyhow!("--config {arg}: {e}")),
-        None => Config::load(std::path::Path::new(arg)),
-    }
-}
-
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
-    let mut config = args.config.as_deref().map(load_config).transpose()?;
+    if !args.set.is_empty() && args.config.is_none() {
+        bail!("--set applies to a new run's --config; a resumed run keeps its own");
+    }
+    let mut config = (args.config.as_deref())
+        .map(|c| Config::resolve(c, &args.set))
+        .transpose()?;
     if let Some(f) = args.label_fraction {
         check_fraction(f).map_err(|e| anyhow::anyhow!("--label-fraction: {e}"))?;
         match config.as_mut() {
@@ -102,7 +95,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         }
     }
     if !args.resume && config.is_none() {
-        bail!("--config is required for a new run (a file, or one of cpu, tiny, paper, atari)");
+        bail!(
+            "--config is required for a new run (a file, or one of {})",
+            groot_core::model::config::bundled_names()
+        );
     }
     let options = TrainOptions {
         data: args.data,
