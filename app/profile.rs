@@ -1,5 +1,5 @@
-//! A sampling profile of the CPU time a piece of code spends, by kind of tensor operation
-//! (issue 10): pprof's SIGPROF sampler (every thread, rayon's workers included), each sample
+//! A sampling profile of the CPU time a piece of code spends, by kind of tensor operation:
+//! pprof's SIGPROF sampler (every thread, rayon's workers included), each sample
 //! charged to the innermost frame of its stack that names an operation.
 
 use std::collections::BTreeMap;

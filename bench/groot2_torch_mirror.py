@@ -1,5 +1,5 @@
 """PyTorch mirror of groot's training step, read from the same TOML config, for side-by-side
-throughput on the same cores (issue 10). `groot bench train --peer PYTHON` runs it
+throughput on the same cores. `groot bench train --peer PYTHON` runs it
 alternately with groot's own step; it can also run alone:
 
     python bench/groot2_torch_mirror.py --config assets/configs/cpu.toml --steps 20

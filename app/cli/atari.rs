@@ -33,8 +33,8 @@ pub struct PlayArgs {
     /// In [0, 1]: 0 plays uniformly at random, 1 as well as the player can.
     #[arg(long, default_value_t = 1.0)]
     skill: f32,
-    /// Who plays Demon Attack and Name This Game: the lookahead (atari4b), the scripts that
-    /// read the screen (atari4c), or those with Demon Attack's guard (`guard`).
+    /// Who plays Demon Attack and Name This Game: the lookahead (`lookahead`), the scripts
+    /// that read the screen (`screen`), or those with Demon Attack's guard (`guard`).
     #[arg(long, default_value = "lookahead", value_parser = Players::parse)]
     players: Players,
     /// Episodes, seeded seed, seed + 1, ...
@@ -154,8 +154,8 @@ pub struct GenAtariArgs {
     /// Episodes per shard file.
     #[arg(long, default_value_t = 50)]
     episodes_per_shard: usize,
-    /// Who plays Demon Attack and Name This Game: the lookahead (atari4b), the scripts that
-    /// read the screen (atari4c), or those with Demon Attack's guard (`guard`).
+    /// Who plays Demon Attack and Name This Game: the lookahead (`lookahead`), the scripts
+    /// that read the screen (`screen`), or those with Demon Attack's guard (`guard`).
     #[arg(long, default_value = "lookahead", value_parser = Players::parse)]
     players: Players,
     /// A folder of ROMs (default: as `groot atari roms` puts them).

@@ -1,4 +1,4 @@
-//! The return panel, for Atari runs (DESIGN §7, issue 13): the latent map of reference
+//! The return panel, for Atari runs (docs/design.md, Atari): the latent map of reference
 //! episodes coloured by their normalised return, with e(z | r) for a ladder of returns placed
 //! on it; a return slider as the instruction of a rollout played in ALE and stepped frame by
 //! frame; and the target-against-achieved plot of an evaluation run from the panel or read

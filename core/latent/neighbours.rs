@@ -117,7 +117,7 @@ fn squared_distance(a: &[f32], b: &[f32]) -> f32 {
     lanes.iter().sum::<f32>() + tail
 }
 
-/// `n` points in `dim` dimensions around 10 seeded centres (N(0, 16) per coordinate), each
+/// `n` points in `dim` dimensions about 10 seeded centres (N(0, 16) per coordinate), each
 /// point its centre plus N(0, 1) noise; the cluster of point i is i % 10. The synthetic input
 /// of `groot bench tsne` and the t-SNE tests.
 pub fn ten_clusters(n: usize, dim: usize, seed: u64) -> Vec<Vec<f32>> {

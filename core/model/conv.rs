@@ -1,5 +1,5 @@
 //! A channels-last 2-D convolution as im2col and one matmul, forward and backward, for the
-//! conv stem on the CPU (issue 10).
+//! conv stem on the CPU.
 //!
 //! burn-flex 0.22's conv2d spends most of a training step of the cpu config: its forward
 //! takes 136 ms for the stem's first layer (3 -> 16 channels, 5 x 5 / 2, 320 frames of

@@ -1,4 +1,4 @@
-//! Layer norm as one parallel pass forward and one backward on the CPU (issue 10).
+//! Layer norm as one parallel pass forward and one backward on the CPU.
 //!
 //! burn-flex 0.22 has a fused, parallel layer norm, but burn's autodiff does not know it: in
 //! training it decomposes layer norm into a mean, a subtraction, a square, a second mean,

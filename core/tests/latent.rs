@@ -59,7 +59,7 @@ fn a_perplexity_too_large_for_the_points_is_an_error() {
     assert!(e.to_string().contains("perplexity 50"), "{e}");
 }
 
-/// `n` points around 10 centres in 32-d, 8 apart on average; the cluster of point i is i % 10.
+/// `n` points about 10 centres in 32-d, 8 apart on average; the cluster of point i is i % 10.
 fn ten_clusters(n: usize) -> Vec<Vec<f32>> {
     groot_core::latent::ten_clusters(n, 32, 7)
 }

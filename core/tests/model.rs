@@ -728,7 +728,7 @@ fn training_posterior_matches_encode_video(config: Config) {
         worst < 1e-5,
         "training and evaluation posteriors differ by {worst}"
     );
-    // And it depends on the last frame, which no training window of round 1 showed it.
+    // And it depends on the last frame, which a training window alone would not show it.
     let mut changed = whole.clone();
     *changed.last_mut().unwrap() = corpus.episode((episode + 1) % corpus.len()).frame(0);
     assert_ne!(agent.encode_video(&changed).unwrap().mu, evaluated);

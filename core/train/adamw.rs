@@ -1,5 +1,5 @@
 //! AdamW with the global gradient-norm clip folded in, as one pass over each parameter split
-//! across the cores (issue 10).
+//! across the cores.
 //!
 //! burn's `AdamW` is a dozen elementwise tensor ops per parameter, each a serial pass that
 //! allocates its result on Flex, and the clip was two more (the squares' sum and the scaling).
@@ -21,7 +21,7 @@ use rayon::prelude::*;
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 
 use crate::data::shard::{from_le_bytes, le_bytes};
-use crate::model::{Groot, TrainConfig};
+use crate::model::TrainConfig;
 
 /// Elements per parallel task: large enough that a task outweighs rayon's hand-off.
 const CHUNK: usize = 1 << 14;
@@ -61,13 +61,13 @@ impl AdamW {
     /// Scales the gradients together so that their global L2 norm is at most `clip` (as
     /// PyTorch's `clip_grad_norm_`), then takes one AdamW step at learning rate `lr`.
     /// Returns the updated model and the norm before clipping.
-    pub fn step(
+    pub fn step<M: Module>(
         &mut self,
         lr: f64,
-        model: Groot,
+        model: M,
         mut grads: GradientsParams,
         clip: f32,
-    ) -> (Groot, f32) {
+    ) -> (M, f32) {
         let mut taken = TakeGrads {
             grads: &mut grads,
             out: HashMap::new(),
@@ -258,7 +258,7 @@ impl ModuleMapper for Update<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::Config;
+    use crate::model::{Config, Groot};
     use burn::optim::AdamWConfig;
     use burn::tensor::Device;
 

@@ -157,7 +157,7 @@ pub struct AtariManifest {
     pub noop_max: usize,
     /// Episode step cap of the games whose records keep none of their own.
     pub max_steps: usize,
-    /// Who played Demon Attack and Name This Game (absent before atari4c: the lookahead).
+    /// Who played Demon Attack and Name This Game (absent in the oldest datasets: the lookahead).
     #[serde(default)]
     pub players: Players,
     /// The games, with their action sets and return statistics.

@@ -8,10 +8,10 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Players {
-    /// The lookahead player, firing among equals (atari4b, the bundled run's data).
+    /// The lookahead player, firing among equals.
     #[default]
     Lookahead,
-    /// Scripts that read the screen (atari4c).
+    /// Scripts that read the screen.
     Screen,
     /// The screen scripts, but Demon Attack's player guards the cannon's starting column:
     /// it fires from there and steps away from lasers close by, all of which the frames
