@@ -4,6 +4,7 @@
 //! its training and its evaluation. This crate never depends on a GUI, a windowing
 //! system or a recording format: the `groot` application builds those on top.
 
+pub mod baseline;
 pub mod data;
 pub mod env;
 pub mod eval;

@@ -1,10 +1,10 @@
 //! `groot embed`: latents of dataset videos and their instructions, with a t-SNE layout.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args;
 use groot_core::data::Dataset;
-use groot_core::latent::embed::retrieval;
+use groot_core::latent::embed::{LatentPoint, Retrieval, retrieval};
 use groot_core::latent::{TsneOptions, embed_dataset, tsne};
 use groot_core::model::Agent;
 
@@ -34,6 +34,9 @@ pub struct EmbedArgs {
     /// Write the points (mu and t-SNE coordinates) as JSON here.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Print the retrieval as one JSON object instead of sentences.
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(args: EmbedArgs) -> anyhow::Result<()> {
@@ -55,6 +58,18 @@ pub fn run(args: EmbedArgs) -> anyhow::Result<()> {
         p.episode = indices[p.episode]; // the dataset's index
     }
     let r = retrieval(&points);
+    if args.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        print_retrieval(&r, what, &data);
+    }
+    if let Some(out) = &args.out {
+        write_map(&points, args.perplexity, out)?;
+    }
+    Ok(())
+}
+
+fn print_retrieval(r: &Retrieval, what: &str, data: &Path) {
     println!("{} {what} of {}:", r.videos, data.display());
     println!(
         "  nearest sentence of the video's family: {:.1}% (chance {:.1}%)",
@@ -69,27 +84,29 @@ pub fn run(args: EmbedArgs) -> anyhow::Result<()> {
         100.0 * r.own_chance.1,
         r.sentences
     );
-    if let Some(out) = &args.out {
-        let options = TsneOptions {
-            perplexity: args.perplexity,
-            ..TsneOptions::default()
-        };
-        let bar = progress::bar(options.epochs, "t-SNE epochs");
-        let mus: Vec<Vec<f32>> = points.iter().map(|p| p.mu.clone()).collect();
-        let xy = tsne(&mus, options, |_| bar.inc(1))
-            .map_err(|e| anyhow::anyhow!("--perplexity: {e}"))?;
-        bar.finish_and_clear();
-        let rows: Vec<serde_json::Value> = points
-            .iter()
-            .zip(&xy)
-            .map(|(p, xy)| {
-                let mut v = serde_json::to_value(p).expect("plain data");
-                v["xy"] = serde_json::json!(xy);
-                v
-            })
-            .collect();
-        groot_core::data::write::write_atomic(out, &serde_json::to_vec(&rows)?)?;
-        println!("wrote {} points to {}", rows.len(), out.display());
-    }
+}
+
+/// The points with their t-SNE coordinates, as JSON in `out`.
+fn write_map(points: &[LatentPoint], perplexity: f32, out: &Path) -> anyhow::Result<()> {
+    let options = TsneOptions {
+        perplexity,
+        ..TsneOptions::default()
+    };
+    let bar = progress::bar(options.epochs, "t-SNE epochs");
+    let mus: Vec<Vec<f32>> = points.iter().map(|p| p.mu.clone()).collect();
+    let xy =
+        tsne(&mus, options, |_| bar.inc(1)).map_err(|e| anyhow::anyhow!("--perplexity: {e}"))?;
+    bar.finish_and_clear();
+    let rows: Vec<serde_json::Value> = points
+        .iter()
+        .zip(&xy)
+        .map(|(p, xy)| {
+            let mut v = serde_json::to_value(p).expect("plain data");
+            v["xy"] = serde_json::json!(xy);
+            v
+        })
+        .collect();
+    groot_core::data::write::write_atomic(out, &serde_json::to_vec(&rows)?)?;
+    println!("wrote {} points to {}", rows.len(), out.display());
     Ok(())
 }

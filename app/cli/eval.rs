@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
 use groot_core::env::tabletop::TabletopConfig;
+use groot_core::env::tabletop::tasks::Family;
 use groot_core::eval::{self, Column, Condition, InstructionKind, References, Summary};
 use groot_core::model::Agent;
 use groot_core::model::agent::Decoding;
@@ -298,6 +299,24 @@ fn run_atari(args: EvalArgs) -> anyhow::Result<()> {
 }
 
 fn json(columns: &[Column]) -> serde_json::Value {
+    let object = columns
+        .iter()
+        .map(|c| {
+            let cells = summary_json(&c.families, &c.overall, &c.named, &c.named_overall);
+            (c.condition.name().to_string(), cells)
+        })
+        .collect();
+    serde_json::Value::Object(object)
+}
+
+/// One column's cells: each family's and the overall rate, and the named-block rates under
+/// `named_block`.
+pub fn summary_json(
+    families: &[(Family, Summary)],
+    overall: &Summary,
+    named: &[(Family, Summary)],
+    named_overall: &Summary,
+) -> serde_json::Value {
     let cell = |s: &Summary| {
         serde_json::json!({
             "mean": s.mean,
@@ -307,26 +326,17 @@ fn json(columns: &[Column]) -> serde_json::Value {
             "episodes": s.episodes,
         })
     };
-    let object = columns
-        .iter()
-        .map(|c| {
-            let mut families: serde_json::Map<String, serde_json::Value> = c
-                .families
-                .iter()
-                .map(|(f, s)| (f.name().to_string(), cell(s)))
-                .collect();
-            families.insert("overall".into(), cell(&c.overall));
-            let mut named: serde_json::Map<String, serde_json::Value> = c
-                .named
-                .iter()
-                .map(|(f, s)| (f.name().to_string(), cell(s)))
-                .collect();
-            named.insert("overall".into(), cell(&c.named_overall));
-            families.insert("named_block".into(), named.into());
-            (c.condition.name().to_string(), families.into())
-        })
-        .collect();
-    serde_json::Value::Object(object)
+    let by_family = |rows: &[(Family, Summary)], total: &Summary| {
+        let mut map: serde_json::Map<String, serde_json::Value> = rows
+            .iter()
+            .map(|(f, s)| (f.name().to_string(), cell(s)))
+            .collect();
+        map.insert("overall".into(), cell(total));
+        map
+    };
+    let mut cells = by_family(families, overall);
+    cells.insert("named_block".into(), by_family(named, named_overall).into());
+    cells.into()
 }
 
 /// Two Markdown tables, success and then the named-block rate: a row per family and
@@ -350,7 +360,7 @@ fn markdown(columns: &[Column], episodes: usize, seeds: &[u64]) -> String {
 }
 
 type Rates<'a> = (
-    &'a Vec<(groot_core::env::tabletop::tasks::Family, Summary)>,
+    &'a Vec<(Family, Summary)>,
     &'a Summary,
 );
 

@@ -9,6 +9,8 @@ mod embed;
 mod eval;
 #[cfg(feature = "atari")]
 mod eval_returns;
+mod experiment;
+mod experiment_report;
 mod export;
 mod generate;
 mod inspect;
@@ -20,6 +22,7 @@ mod rollout;
 mod rollout_atari;
 mod screenshot;
 mod spectrum;
+mod state_policy;
 mod table;
 mod train;
 
@@ -53,6 +56,11 @@ enum Command {
     Plot(plot::PlotArgs),
     /// Score dataset segments with a checkpoint: BC, KL and R = BC/(BC+KL).
     Spectrum(spectrum::SpectrumArgs),
+    /// Run an experiment end to end: train its rows, evaluate them, write the report.
+    #[command(subcommand)]
+    Experiment(experiment::ExperimentCommand),
+    /// Train and evaluate the state-input baseline: the true positions instead of pixels.
+    StatePolicy(state_policy::StatePolicyArgs),
     /// Copy a run's latest checkpoint without optimiser state, optionally in f16.
     Export(export::ExportArgs),
     /// Embed dataset videos and their instructions; report retrieval; t-SNE them to JSON.
@@ -86,6 +94,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(args) => eval::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Spectrum(args) => spectrum::run(args),
+        Command::Experiment(command) => experiment::run(command),
+        Command::StatePolicy(args) => state_policy::run(args),
         Command::Export(args) => export::run(args),
         Command::Embed(args) => embed::run(args),
         Command::Rollout(args) => rollout::run(args),
