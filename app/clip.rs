@@ -118,6 +118,60 @@ pub fn rollout_frames(record: &Record, scale: u32) -> anyhow::Result<Vec<RgbImag
     Ok(pad_to_tallest(frames))
 }
 
+/// Two rollouts of one episode side by side, step for step (the shorter held at its last
+/// frame), each under its run's name; from the step where they part on, the names say so.
+pub fn pair_frames(
+    records: [&Record; 2],
+    names: [&str; 2],
+    divergence: Option<usize>,
+    scale: u32,
+) -> anyhow::Result<Vec<RgbImage>> {
+    let [a, b] = [
+        rollout_frames(records[0], scale)?,
+        rollout_frames(records[1], scale)?,
+    ];
+    let size = (a[0].width() as f32 / 18.0).clamp(10.0, 18.0);
+    let steps = a.len().max(b.len());
+    let frames = (0..steps)
+        .map(|t| {
+            let parted = divergence.is_some_and(|d| t > d);
+            let side = |frames: &[RgbImage], name: &str| {
+                let frame = &frames[t.min(frames.len() - 1)];
+                let status = match divergence {
+                    Some(d) if parted => format!("acting apart since step {d}"),
+                    Some(d) => format!("acting alike (they part at step {d})"),
+                    None => "acting alike throughout".into(),
+                };
+                let lines = [
+                    text::Line {
+                        text: name,
+                        size,
+                        colour: [20, 20, 20],
+                    },
+                    text::Line {
+                        text: &status,
+                        size: size * 0.75,
+                        colour: [110, 110, 110],
+                    },
+                ];
+                stack(&text::caption(&lines, frame.width()), frame)
+            };
+            let (left, right) = (side(&a, names[0]), side(&b, names[1]));
+            let tallest = left.height().max(right.height());
+            let pad = |f: RgbImage| {
+                let filler = RgbImage::from_pixel(
+                    f.width(),
+                    tallest - f.height(),
+                    image::Rgb([255, 255, 255]),
+                );
+                stack(&f, &filler)
+            };
+            side_by_side(&pad(left), &pad(right))
+        })
+        .collect();
+    Ok(pad_to_tallest(frames))
+}
+
 /// `picture` above a title line and a smaller grey status line.
 fn captioned(picture: &RgbImage, title: &str, status: &str, size: f32) -> RgbImage {
     let lines = [
@@ -148,7 +202,6 @@ fn pad_to_tallest(frames: Vec<RgbImage>) -> Vec<RgbImage> {
         .collect()
 }
 
-/// `top` above `bottom`, both the same width.
 /// `left` and `right` (of one height) in one picture, a 4-pixel dark gap between them.
 fn side_by_side(left: &RgbImage, right: &RgbImage) -> RgbImage {
     const GAP: u32 = 4;
@@ -162,6 +215,7 @@ fn side_by_side(left: &RgbImage, right: &RgbImage) -> RgbImage {
     out
 }
 
+/// `top` above `bottom`, both the same width.
 fn stack(top: &RgbImage, bottom: &RgbImage) -> RgbImage {
     let mut out = RgbImage::new(top.width(), top.height() + bottom.height());
     imageops::replace(&mut out, top, 0, 0);
@@ -184,5 +238,5 @@ pub fn write_gif(frames: &[RgbImage], fps: f32, path: &Path) -> anyhow::Result<(
                 .with_context(|| format!("{}: cannot encode", path.display()))?;
         }
     }
-    groot_core::data::write::write_atomic(path, &bytes)
+    groot_core::atomic::write_atomic(path, &bytes)
 }

@@ -4,6 +4,7 @@
 
 pub mod cli;
 pub mod clip;
+pub mod compare;
 pub mod inspector;
 pub mod mp4;
 pub mod plot;

@@ -7,7 +7,7 @@ use image::RgbImage;
 use tiny_skia::{Color, Paint, PathBuilder, Pixmap, Stroke, Transform};
 
 use crate::text;
-use groot_core::latent::SpectrumSummary;
+use groot_core::train::spectrum::SpectrumSummary;
 use groot_core::train::{StepMetrics, ValidationLine};
 
 const PANEL_W: u32 = 520;

@@ -60,7 +60,7 @@ const KINDS: &[(&str, &[&str])] = &[
     ),
     (
         "conv",
-        &["conv2d", "conv3d", "im2col", "conv_", "model::conv::"],
+        &["conv2d", "conv3d", "im2col", "conv_", "kernels::conv::"],
     ),
     ("matmul", &["gemm", "float_matmul", "matmul"]),
     ("softmax", &["softmax"]),

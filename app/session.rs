@@ -445,7 +445,7 @@ pub fn mixture_sample(a: &Latent, b: &Latent, alpha: f32, seed: u64) -> Vec<f32>
     pick.mu
         .iter()
         .zip(&pick.log_var)
-        .map(|(m, lv)| m + (0.5 * lv).exp() * groot_core::train::batch::normal(&mut rng))
+        .map(|(m, lv)| m + (0.5 * lv).exp() * groot_core::seed::normal(&mut rng))
         .collect()
 }
 

@@ -94,9 +94,9 @@ fn apply(
     match update {
         Update::Record(r) => {
             rec.reset_time();
-            rrd::log_header(rec, &r)?;
+            rrd::log_header(rec, "", &r)?;
             for t in 0..r.frames.len() {
-                rrd::log_observation(rec, &r, t)?;
+                rrd::log_observation(rec, "", &r, t)?;
             }
             *record = Some(*r);
         }
@@ -107,14 +107,14 @@ fn apply(
             r.states.push(state);
             r.steps.push(step);
             r.done = done;
-            rrd::log_step(rec, r, t)?;
-            rrd::log_frame(rec, r, t + 1)?;
+            rrd::log_step(rec, "", r, t)?;
+            rrd::log_frame(rec, "", r, t + 1)?;
         }
         Update::Steered(steer) => {
             let Some(r) = record else { return Ok(()) };
             r.truncate(steer.from);
             r.steers.push(steer);
-            rrd::log_frame(rec, r, r.frames.len() - 1)?;
+            rrd::log_frame(rec, "", r, r.frames.len() - 1)?;
         }
     }
     Ok(())

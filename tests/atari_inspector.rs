@@ -15,7 +15,8 @@ use groot_core::data::atari::generate::{AtariGenConfig, generate};
 use groot_core::env::atari::{Game, RomDir};
 use groot_core::eval::returns::skill_imitator;
 use groot_core::model::Config;
-use groot_core::train::{HeldOut, TrainOptions, train};
+use groot_core::run::HeldOut;
+use groot_core::train::{TrainOptions, train};
 
 mod common;
 use common::harness;

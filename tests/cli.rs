@@ -3,29 +3,8 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-fn groot(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_groot"))
-        .args(args)
-        .output()
-        .expect("the groot binary runs")
-}
-
-fn stdout(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-/// A failing command: exit code non-zero, and one line on standard error.
-fn one_line_error(out: &Output) -> String {
-    assert!(
-        !out.status.success(),
-        "expected failure, got: {}",
-        stdout(out)
-    );
-    let err = String::from_utf8_lossy(&out.stderr).trim().to_string();
-    assert_eq!(err.lines().count(), 1, "error is not one line: {err}");
-    assert!(err.starts_with("error:"), "{err}");
-    err
-}
+mod common;
+use common::{groot, one_line_error, stdout};
 
 /// `groot data gif DIR --episode K --out OUT`.
 fn gif(dir: &Path, episode: &str, out: &Path) -> Output {
@@ -248,7 +227,7 @@ fn gen_crashing(out: &Path, seed: &str, crash: Option<usize>) -> Output {
         out.to_str().unwrap(),
     ]);
     if let Some(n) = crash {
-        command.env(groot_core::data::write::CRASH_AT, n.to_string());
+        command.env(groot_core::atomic::CRASH_AT, n.to_string());
     }
     command.output().expect("the groot binary runs")
 }

@@ -47,7 +47,7 @@ fn the_bundled_demo_dataset_replays_exactly() {
 #[test]
 fn the_bundled_demo_data_is_episodes_its_run_held_out_and_some_it_trained_on() {
     let data = Dataset::open(&demo().join("data")).unwrap();
-    let held = groot_core::train::HeldOut::read(&demo().join("run"))
+    let held = groot_core::run::HeldOut::read(&demo().join("run"))
         .unwrap()
         .unwrap();
     let split: Vec<Option<bool>> = (0..data.len()).map(|k| held.trained_on(&data, k)).collect();

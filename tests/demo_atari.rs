@@ -15,6 +15,7 @@ use groot_core::model::Agent;
 use groot_core::train::atari::read_games;
 
 mod common;
+use common::groot;
 
 fn run() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo-atari/run")
@@ -81,13 +82,6 @@ fn the_inspector_opens_the_bundled_atari_run_on_the_return_panel() {
     let app = h.state();
     assert!(app.errors().is_empty(), "{:?}", app.errors());
     assert_eq!(app.tab, Tab::Returns);
-}
-
-fn groot(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_groot"))
-        .args(args)
-        .output()
-        .unwrap()
 }
 
 #[test]

@@ -3,7 +3,6 @@
 //! column per instruction kind.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
 use burn::tensor::Device;
 use groot_core::env::Environment;
@@ -14,6 +13,9 @@ use groot_core::eval::{
     Condition, Curated, InstructionKind, Instructor, References, eval_seed, reference_video,
 };
 use groot_core::model::{Agent, Config, Groot, WordPieces};
+
+mod common;
+use common::{groot, ok, p};
 
 fn small_table() -> TabletopConfig {
     TabletopConfig {
@@ -196,26 +198,6 @@ fn print_curated_references() {
         families.insert(family.name().into(), serde_json::to_value(picked).unwrap());
     }
     println!("{}", serde_json::to_string_pretty(&families).unwrap());
-}
-
-fn groot(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_groot"))
-        .args(args)
-        .output()
-        .expect("the groot binary runs")
-}
-
-fn ok(out: Output) -> String {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-fn p(path: &Path) -> &str {
-    path.to_str().unwrap()
 }
 
 #[test]

@@ -17,7 +17,7 @@ use groot_core::data::generate::{GenConfig, generate};
 use groot_core::data::manifest::FrameStorage;
 use groot_core::env::tabletop::TabletopConfig;
 use groot_core::model::Config;
-use groot_core::model::checkpoint::Run;
+use groot_core::run::Run;
 use groot_core::train::{TrainOptions, train};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -314,9 +314,8 @@ fn shard_of(dir: &Path) -> &'static str {
 }
 
 fn targets(f: &Fixtures) -> Vec<Target> {
-    let weights = Box::leak(
-        format!("checkpoint/{}", groot_core::model::checkpoint::WEIGHTS_FILE).into_boxed_str(),
-    );
+    let weights =
+        Box::leak(format!("checkpoint/{}", groot_core::run::WEIGHTS_FILE).into_boxed_str());
     let dataset =
         |name, fixture: &PathBuf, file, mutate: fn(&[u8], &mut ChaCha8Rng) -> Vec<u8>| Target {
             name,

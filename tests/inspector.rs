@@ -289,7 +289,7 @@ fn hovering_a_marker_and_using_its_clip_instructs_the_rollout() {
 fn a_dataset_segment_becomes_the_rollout_instruction() {
     let data = groot_core::data::Dataset::open(&demo_paths()[1]).unwrap();
     let record = &data.manifest().episodes[2];
-    let segment = groot_core::model::checkpoint::Run::open(&demo_paths()[0])
+    let segment = groot_core::run::Run::open(&demo_paths()[0])
         .unwrap()
         .config
         .train
@@ -499,4 +499,143 @@ fn an_mp4_dropped_on_the_window_becomes_the_rollouts_instruction() {
         "video: reference.mp4 (10 frames)"
     );
     assert_eq!(record.header.reference.as_ref().unwrap().frames.len(), 10);
+}
+
+/// The demo and an export of it named `demo-copy` (the same weights), opened with the demo's
+/// slice, the demo first: it acts, the copy is there to compare with.
+fn demo_and_its_copy(dir: &Path) -> (Vec<PathBuf>, PathBuf) {
+    let copy = dir.join("demo-copy");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_groot"))
+        .arg("export")
+        .arg(&demo_paths()[0])
+        .arg("--out")
+        .arg(&copy)
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let demo = demo_paths();
+    (vec![demo[0].clone(), copy.clone(), demo[1].clone()], copy)
+}
+
+fn snapshot(h: &mut Harness<'_, Inspector>, name: &str, tolerance: usize) {
+    h.hover_at(egui::pos2(headless::SIZE[0] - 4.0, headless::SIZE[1] - 4.0));
+    for _ in 0..4 {
+        h.step();
+    }
+    let image = h.render().unwrap();
+    let options = SnapshotOptions::new()
+        .output_path(root().join("screenshots"))
+        .threshold(1.0)
+        .max_failed_pixels(tolerance);
+    try_image_snapshot_options(&image, name, &options)
+        .unwrap_or_else(|e| panic!("{name}: {e} (re-render with UPDATE_SNAPSHOTS=1 if intended)"));
+}
+
+#[test]
+fn the_ab_rollout_and_the_two_map_explorer_match_their_committed_screenshots() {
+    let dir = tempfile::tempdir().unwrap();
+    let (paths, copy) = demo_and_its_copy(dir.path());
+    let mut h = headless::harness(&paths);
+    headless::settle(&mut h).unwrap();
+    assert_eq!(
+        h.state().shared.checkpoint().unwrap().dir,
+        paths[0],
+        "the run given first acts, whichever load finished last"
+    );
+    let names: Vec<String> = h
+        .state()
+        .shared
+        .checkpoints
+        .iter()
+        .map(|c| c.name())
+        .collect();
+    assert_eq!(
+        names,
+        vec!["demo", "demo-copy"],
+        "listed in the order given"
+    );
+    let other = h.state().shared.checkpoints[1].clone();
+    assert_eq!(other.dir, copy);
+
+    h.state_mut().tab = Tab::Rollout;
+    h.state_mut().rollout.compare_with(Some(other.clone()));
+    headless::settle(&mut h).unwrap();
+    h.state_mut().rollout.seek(30);
+    headless::settle(&mut h).unwrap();
+    let rollout = &h.state().rollout;
+    let (a, b) = (
+        rollout.record().unwrap(),
+        rollout.counterpart().unwrap().record().unwrap(),
+    );
+    assert!(a.frames.len() > 1);
+    assert_eq!(a.frames, b.frames, "the same weights see the same episode");
+    assert_eq!(rollout.divergence(), None);
+    h.get_by_label("Their actions agree within a bin so far.");
+    snapshot(&mut h, "rollout-ab", 400);
+
+    h.state_mut().tab = Tab::Explorer;
+    h.state_mut().explorer.compare_with(Some(other));
+    headless::settle(&mut h).unwrap();
+    let explorer = &h.state().explorer;
+    let (a, b) = (
+        explorer.embedding().unwrap(),
+        explorer.other_embedding().unwrap(),
+    );
+    assert_eq!(a.points.len(), b.points.len());
+    for (p, q) in a.points.iter().zip(&b.points) {
+        assert_eq!(
+            (p.episode, p.video, &p.mu),
+            (q.episode, q.video, &q.mu),
+            "the same latents"
+        );
+    }
+    assert_eq!(a.retrieval, b.retrieval);
+    snapshot(&mut h, "explorer-compare", 250_000);
+}
+
+#[test]
+fn an_ab_rollout_of_two_different_runs_marks_where_they_part() {
+    let dir = tempfile::tempdir().unwrap();
+    let changed = dir.path().join("changed");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_groot"))
+        .args(["train", "--data"])
+        .arg(&demo_paths()[1])
+        .args(["--config", "cpu_third", "--init"])
+        .arg(&demo_paths()[0])
+        .args(["--set", "train.lr=0.02", "--set", "train.warmup=1"])
+        .args([
+            "--set",
+            "train.decay_steps=0",
+            "--set",
+            "train.val_episodes=0",
+        ])
+        .args(["--steps", "2", "--out"])
+        .arg(&changed)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let paths = vec![demo_paths()[0].clone(), changed, demo_paths()[1].clone()];
+    let mut h = harness(&paths);
+    let other = h.state().shared.checkpoints[1].clone();
+    h.state_mut().tab = Tab::Rollout;
+    h.state_mut().rollout.compare_with(Some(other));
+    headless::settle(&mut h).unwrap();
+    h.state_mut().rollout.seek(200);
+    headless::settle(&mut h).unwrap();
+    let rollout = &h.state().rollout;
+    let d = rollout.divergence().expect("the two policies part");
+    let (a, b) = (
+        rollout.record().unwrap(),
+        rollout.counterpart().unwrap().record().unwrap(),
+    );
+    assert_eq!(a.frames[0], b.frames[0], "one layout");
+    assert_eq!(Some(d), groot::compare::first_divergence(a, b));
+    h.step();
+    h.get_by_label(&format!("go to step {d}")).click();
+    h.step();
+    assert_eq!(h.state().rollout.cursor, d);
 }

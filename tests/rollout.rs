@@ -2,29 +2,13 @@
 //! what a recording holds is read back with the rerun crate.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use groot::session::{Blend, Instruction, Session, Setup, mean_blend, mixture_sample};
 use groot_core::env::tabletop::tasks::Family;
 use groot_core::model::Agent;
 
 mod common;
-use common::{read_rrd, viewer};
-
-fn groot() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_groot"))
-}
-
-/// Runs `command`; its standard output, after checking that it succeeded.
-fn run_ok(command: &mut Command) -> String {
-    let out = command.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
+use common::{groot_command as groot, read_rrd, run_ok, viewer};
 
 fn demo_run() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo/run")

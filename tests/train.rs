@@ -4,32 +4,8 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
-fn groot(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_groot"))
-        .args(args)
-        .output()
-        .expect("the groot binary runs")
-}
-
-fn ok(out: Output) -> String {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-fn one_line_error(out: &Output) -> String {
-    assert!(!out.status.success(), "expected failure");
-    let err = String::from_utf8_lossy(&out.stderr).trim().to_string();
-    assert_eq!(err.lines().count(), 1, "error is not one line: {err}");
-    err
-}
-
-fn p(path: &Path) -> &str {
-    path.to_str().unwrap()
-}
+mod common;
+use common::{groot, ok, one_line_error, p};
 
 #[test]
 fn train_resume_eval_and_plot_a_tiny_model() {
@@ -274,7 +250,7 @@ fn an_exported_half_precision_run_loads_and_a_slice_keeps_labels() {
     );
 
     // A slice of held-out and trained-on episodes remembers which is which.
-    let held = groot_core::train::HeldOut::read(&run).unwrap().unwrap();
+    let held = groot_core::run::HeldOut::read(&run).unwrap().unwrap();
     assert!(!held.validation.is_empty());
     let mixed = small.with_file_name("mixed");
     ok(groot(&[
@@ -429,7 +405,7 @@ fn train_crashing(args: &[&str], crash: Option<usize>) -> Output {
     let mut command = Command::new(env!("CARGO_BIN_EXE_groot"));
     command.arg("train").args(args);
     if let Some(n) = crash {
-        command.env(groot_core::data::write::CRASH_AT, n.to_string());
+        command.env(groot_core::atomic::CRASH_AT, n.to_string());
     }
     command.output().expect("the groot binary runs")
 }

@@ -1,5 +1,5 @@
 """Probe (PyTorch, not part of groot): which policy input learns the oracle's actions from 64x64
-tabletop frames on held-out layouts. The numbers in README's "What stops the agent" came from:
+tabletop frames on held-out layouts. The numbers in docs/experiments/tabletop-demo.md ("What stops the agent") came from:
 
   groot gen tabletop --episodes 4000 --seed 11 --frames stored --out p_train
   groot gen tabletop --episodes 500 --seed 999 --frames stored --out p_val

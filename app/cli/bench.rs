@@ -1,4 +1,4 @@
-//! `groot bench`: the inspector's speed targets, measured headlessly (DESIGN §7): start-up
+//! `groot bench`: the inspector's speed targets, measured headlessly (docs/design.md §9.2): start-up
 //! to the first frame, frame time while a rollout plays, and t-SNE at the sizes the
 //! explorer maps.
 
@@ -10,11 +10,10 @@ use groot_core::data::Dataset;
 use groot_core::latent::{TsneOptions, embed_dataset, knn_preservation, ten_clusters, tsne};
 use groot_core::model::Agent;
 use groot_core::model::agent::Decoding;
-use groot_core::train::batch::{Corpus, normal};
-use rand::SeedableRng;
+use groot_core::train::batch::Corpus;
 
 use crate::inspector::rollout::Source;
-use crate::inspector::{Tab, demo_paths, headless};
+use crate::inspector::{Panel, Tab, demo_paths, headless};
 
 #[derive(Subcommand, Debug)]
 pub enum BenchCommand {
@@ -94,9 +93,6 @@ pub struct TsneArgs {
     /// The dataset to embed.
     #[arg(long, requires = "ckpt")]
     data: Option<PathBuf>,
-    /// Also map with round 1's t-SNE (bhtsne 0.7) and print its time and quality.
-    #[arg(long)]
-    reference: bool,
 }
 
 pub fn run(command: BenchCommand) -> anyhow::Result<()> {
@@ -390,45 +386,16 @@ fn tsne_times(args: TsneArgs) -> anyhow::Result<()> {
         let map = tsne(points, options, |_| {})?;
         let seconds = start.elapsed().as_secs_f64();
         let quality = knn_preservation(points, &map, KEPT)?;
-        print!(
+        println!(
             "  {n:>6} points: groot {seconds:.2} s ({} epochs), quality {quality:.3}",
             options.epochs
         );
-        if args.reference {
-            let start = Instant::now();
-            let map = reference_tsne(points, options.perplexity, options.theta);
-            let seconds = start.elapsed().as_secs_f64();
-            let quality = knn_preservation(points, &map, KEPT)?;
-            print!(" | bhtsne 0.7 {seconds:.2} s (1000 epochs), quality {quality:.3}");
-        }
-        println!();
     }
     Ok(())
 }
 
 /// Neighbours per point in the map-quality measure.
 const KEPT: usize = 10;
-
-/// Round 1's t-SNE: bhtsne 0.7, 1000 epochs from a seeded N(0, 1e-4) start.
-fn reference_tsne(points: &[Vec<f32>], perplexity: f32, theta: f32) -> Vec<[f32; 2]> {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let initial: Vec<f32> = (0..2 * points.len())
-        .map(|_| 1e-4 * normal(&mut rng))
-        .collect();
-    let samples: Vec<&[f32]> = points.iter().map(|p| p.as_slice()).collect();
-    let mut tsne = bhtsne::tSNE::<f32, &[f32], 2>::new(&samples);
-    tsne.perplexity(perplexity)
-        .epochs(1000)
-        .initial_embedding(initial)
-        .barnes_hut(theta, |a, b| {
-            a.iter()
-                .zip(b.iter())
-                .map(|(x, y)| (x - y).powi(2))
-                .sum::<f32>()
-                .sqrt()
-        });
-    tsne.embedding().chunks(2).map(|c| [c[0], c[1]]).collect()
-}
 
 fn real_latents(
     ckpt: &std::path::Path,

@@ -12,9 +12,11 @@ use burn::tensor::Device;
 use clap::Args;
 use groot_core::data::Dataset;
 use groot_core::data::generate::{GenConfig, generate};
+use groot_core::kernels::AdamW;
 use groot_core::model::{Config, Groot, WordPieces};
-use groot_core::train::{AdamW, Corpus, Demonstrations, terms};
+use groot_core::train::{Corpus, Demonstrations, terms};
 
+use super::train::Backend;
 use crate::profile::{Profile, sample};
 
 #[derive(Args, Debug)]
@@ -40,35 +42,10 @@ pub struct TrainBenchArgs {
     /// A Python with torch: also time the PyTorch mirror of the config, alternately.
     #[arg(long)]
     peer: Option<PathBuf>,
-    /// burn's CPU backend: flex (groot's), or ndarray (with the cargo feature `ndarray`;
-    /// burn's own ops throughout, since groot's kernels extend Flex only).
-    #[arg(long, value_enum, default_value = "flex")]
-    device: CpuBackend,
-}
-
-/// `--device` values.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-enum CpuBackend {
-    Flex,
-    Ndarray,
-}
-
-impl CpuBackend {
-    fn device(self) -> anyhow::Result<Device> {
-        match self {
-            CpuBackend::Flex => Ok(Device::flex()),
-            // Deprecated in burn 0.22 (burn-ndarray is to be removed); kept to measure it.
-            #[cfg(feature = "ndarray")]
-            #[allow(deprecated)]
-            CpuBackend::Ndarray => Ok(Device::ndarray()),
-            #[cfg(not(feature = "ndarray"))]
-            CpuBackend::Ndarray => {
-                anyhow::bail!(
-                    "--device ndarray: this groot was built without the cargo feature ndarray"
-                )
-            }
-        }
-    }
+    /// Where to train: burn's Flex backend on every core, or wgpu (with the cargo feature
+    /// `wgpu`; on Mesa's lavapipe the number says nothing about a GPU).
+    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+    backend: Backend,
 }
 
 /// The phases of one step.
@@ -92,7 +69,7 @@ pub fn run(args: TrainBenchArgs) -> anyhow::Result<()> {
         config,
         corpus,
         tokenizer.vocab_size(),
-        args.device.device()?,
+        args.backend.device()?,
     );
     let script = mirror_script();
     if args.peer.is_some() {
@@ -107,7 +84,7 @@ pub fn run(args: TrainBenchArgs) -> anyhow::Result<()> {
         args.config,
         bench.config.train.batch,
         bench.config.train.segment,
-        args.device,
+        args.backend,
         args.steps,
         args.warmup,
         rayon::current_num_threads()
@@ -251,7 +228,7 @@ impl Bench {
         let device = device.autodiff();
         device.seed(config.train.seed);
         let model = Groot::init(&config.model, vocab, &device);
-        let optimizer = AdamW::new(&config.train);
+        let optimizer = config.train.optimizer();
         Self {
             config,
             corpus,

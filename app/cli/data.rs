@@ -103,7 +103,7 @@ fn slice(args: SliceArgs) -> anyhow::Result<()> {
     let indices: Vec<usize> = match &args.held_out_of {
         None => (0..args.episodes).collect(),
         Some(run) => {
-            let held = groot_core::train::HeldOut::read(run)?.ok_or_else(|| {
+            let held = groot_core::run::HeldOut::read(run)?.ok_or_else(|| {
                 anyhow::anyhow!("--held-out-of: {} has no validation.json", run.display())
             })?;
             anyhow::ensure!(

@@ -8,26 +8,17 @@ use groot_core::latent::embed::{LatentPoint, Retrieval, retrieval};
 use groot_core::latent::{TsneOptions, embed_dataset, tsne};
 use groot_core::model::Agent;
 
-use groot_core::model::checkpoint::Run;
+use groot_core::run::Run;
 use groot_core::train::Corpus;
 
-use super::spectrum::{Split, choose_episodes, scored_dataset};
+use super::spectrum::{ScoredEpisodes, choose_episodes, scored_dataset};
 use crate::progress;
 
 #[derive(Args, Debug)]
 pub struct EmbedArgs {
-    /// Run directory (from `groot train`).
-    #[arg(long)]
-    ckpt: PathBuf,
-    /// Dataset whose episodes are embedded (default: the run's own, from validation.json).
-    #[arg(long)]
-    data: Option<PathBuf>,
-    /// Which episodes of the run's own dataset: held out (default), training, or all.
-    #[arg(long, value_enum, default_value_t = Split::HeldOut)]
-    split: Split,
-    /// Episodes to embed at most: each gives a video point and a text point.
-    #[arg(long, default_value_t = 200)]
-    episodes: usize,
+    /// The run, and the episodes embedded: each gives a video point and a text point.
+    #[command(flatten)]
+    scored: ScoredEpisodes,
     /// t-SNE perplexity.
     #[arg(long, default_value_t = 30.0)]
     perplexity: f32,
@@ -40,17 +31,18 @@ pub struct EmbedArgs {
 }
 
 pub fn run(args: EmbedArgs) -> anyhow::Result<()> {
-    let run = Run::open(&args.ckpt).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
-    let agent = Agent::load(&args.ckpt)?;
-    let (data, held) = scored_dataset(&args.ckpt, args.data.as_deref())?;
+    let run = Run::open(&args.scored.ckpt).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
+    let agent = Agent::load(&args.scored.ckpt)?;
+    let (data, held) = scored_dataset(&args.scored.ckpt, args.scored.data.as_deref())?;
     let dataset = Dataset::open(&data).map_err(|e| anyhow::anyhow!("--data: {e:#}"))?;
-    let (mut indices, what) = choose_episodes(held.as_ref(), &data, args.split, dataset.len());
+    let (mut indices, what) =
+        choose_episodes(held.as_ref(), &data, args.scored.split, dataset.len());
     anyhow::ensure!(
         !indices.is_empty(),
         "{}: no {what} to embed",
         data.display()
     );
-    indices.truncate(args.episodes);
+    indices.truncate(args.scored.episodes);
     let corpus = Corpus::load_episodes(&dataset, &run.tokenizer, &run.config.model, &indices)?;
     let episodes: Vec<usize> = (0..corpus.len()).collect();
     let mut points = embed_dataset(&agent, &corpus, &episodes, run.config.train.segment, || {})?;
@@ -106,7 +98,7 @@ fn write_map(points: &[LatentPoint], perplexity: f32, out: &Path) -> anyhow::Res
             v
         })
         .collect();
-    groot_core::data::write::write_atomic(out, &serde_json::to_vec(&rows)?)?;
+    groot_core::atomic::write_atomic(out, &serde_json::to_vec(&rows)?)?;
     println!("wrote {} points to {}", rows.len(), out.display());
     Ok(())
 }

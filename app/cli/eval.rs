@@ -359,10 +359,7 @@ fn markdown(columns: &[Column], episodes: usize, seeds: &[u64]) -> String {
     out
 }
 
-type Rates<'a> = (
-    &'a Vec<(Family, Summary)>,
-    &'a Summary,
-);
+type Rates<'a> = (&'a Vec<(Family, Summary)>, &'a Summary);
 
 fn table(columns: &[Column], rates: impl Fn(&Column) -> Rates<'_>) -> String {
     let mut out = "| family |".to_string();

@@ -9,7 +9,8 @@ use groot_core::env::atari::{Game, RomDir};
 use groot_core::eval::atari::{ReturnEval, evaluate_returns};
 use groot_core::eval::returns::{ReturnColumn, ReturnInstruction};
 use groot_core::model::Agent;
-use groot_core::train::atari::{GAMES_FILE, read_games};
+use groot_core::run::GAMES_FILE;
+use groot_core::train::atari::read_games;
 
 use super::return_table::markdown;
 use super::spectrum::scored_dataset;
@@ -103,7 +104,7 @@ pub fn run(args: ReturnArgs) -> anyhow::Result<()> {
 fn held_out(
     dataset: &AtariDataset,
     dir: &Path,
-    held: Option<&groot_core::train::HeldOut>,
+    held: Option<&groot_core::run::HeldOut>,
 ) -> Vec<usize> {
     match held {
         Some(h) if Path::new(&h.dataset) == dir => h.validation.clone(),

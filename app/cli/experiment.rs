@@ -11,12 +11,11 @@ use std::time::Instant;
 
 use anyhow::{Context, bail, ensure};
 use clap::{Args, Subcommand};
-use groot_core::data::write::write_atomic;
-use groot_core::model::checkpoint::{CHECKPOINT_DIR, CONFIG_FILE, METRICS_FILE, read_state};
-use groot_core::train::validate::{VALIDATION_LOG, read_validation};
-use serde::{Deserialize, Serialize};
+use groot_core::atomic::write_atomic;
+use groot_core::run::{CHECKPOINT_DIR, CONFIG_FILE, METRICS_FILE, VALIDATION_LOG, read_state};
+use groot_core::train::read_validation;
 
-use super::experiment_report;
+use super::experiment_report::{self, ROW_FILE, RowResult, read_row};
 
 #[derive(Subcommand, Debug)]
 pub enum ExperimentCommand {
@@ -99,48 +98,91 @@ const fn row(
 
 /// The rows, in the order they run: the paper's comparisons first.
 pub const ROWS: [Row; 12] = [
-    row("groot2-50", "full", 0.5, false, "the paper's model: GROOT-2, 50% labels, no heads"),
-    row("groot2-0", "full", 0.0, false, "L_dem alone, first-frame prior, no labels, no heads"),
-    row("no-l-lab", "no_l_lab", 0.5, false, "without L_lab (labels unused), no heads"),
-    row("self-supervised", "self_supervised", 0.5, false, "GROOT-1 style: ELBO to N(0, I), no labels"),
-    row("groot2-50-heads", "full", 0.5, true, "GROOT-2, 50% labels, goal and block heads (the demo's)"),
-    row("groot2-0-heads", "full", 0.0, true, "no labels, with the heads"),
-    row("no-l-dem", "no_l_dem", 0.5, false, "without L_dem (autoencoder on unlabeled), no heads"),
-    row("language-only", "language_only", 0.5, false, "BC from the sentence on the labeled half"),
-    row("unconditioned", "unconditioned", 0.5, false, "BC with z = 0: no instruction"),
-    row("groot2-10-heads", "full", 0.1, true, "10% labels, with the heads"),
-    row("groot2-25-heads", "full", 0.25, true, "25% labels, with the heads"),
-    row("groot2-100-heads", "full", 1.0, true, "every episode labeled, with the heads"),
+    row(
+        "groot2-50",
+        "full",
+        0.5,
+        false,
+        "the paper's model: GROOT-2, 50% labels, no heads",
+    ),
+    row(
+        "groot2-0",
+        "full",
+        0.0,
+        false,
+        "L_dem alone, first-frame prior, no labels, no heads",
+    ),
+    row(
+        "no-l-lab",
+        "no_l_lab",
+        0.5,
+        false,
+        "without L_lab (labels unused), no heads",
+    ),
+    row(
+        "self-supervised",
+        "self_supervised",
+        0.5,
+        false,
+        "GROOT-1 style: ELBO to N(0, I), no labels",
+    ),
+    row(
+        "groot2-50-heads",
+        "full",
+        0.5,
+        true,
+        "GROOT-2, 50% labels, goal and block heads (the demo's)",
+    ),
+    row(
+        "groot2-0-heads",
+        "full",
+        0.0,
+        true,
+        "no labels, with the heads",
+    ),
+    row(
+        "no-l-dem",
+        "no_l_dem",
+        0.5,
+        false,
+        "without L_dem (autoencoder on unlabeled), no heads",
+    ),
+    row(
+        "language-only",
+        "language_only",
+        0.5,
+        false,
+        "BC from the sentence on the labeled half",
+    ),
+    row(
+        "unconditioned",
+        "unconditioned",
+        0.5,
+        false,
+        "BC with z = 0: no instruction",
+    ),
+    row(
+        "groot2-10-heads",
+        "full",
+        0.1,
+        true,
+        "10% labels, with the heads",
+    ),
+    row(
+        "groot2-25-heads",
+        "full",
+        0.25,
+        true,
+        "25% labels, with the heads",
+    ),
+    row(
+        "groot2-100-heads",
+        "full",
+        1.0,
+        true,
+        "every episode labeled, with the heads",
+    ),
 ];
-
-/// A finished row's results: what `row.json` holds.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct RowResult {
-    pub name: String,
-    pub objective: String,
-    pub label_fraction: f64,
-    pub heads: bool,
-    pub about: String,
-    /// Optimiser steps trained.
-    pub steps: usize,
-    /// Segments trained on.
-    pub segments: u64,
-    /// Seconds spent in training steps, over all resumptions (validation passes and
-    /// checkpoints not counted).
-    pub train_seconds: f64,
-    /// The commands that made the row, in order.
-    pub commands: Vec<String>,
-    /// Wall-clock seconds of each command as this measurement ran it (a training run
-    /// resumed more than once counts only its last part here).
-    pub wall_seconds: Vec<f64>,
-    /// `groot eval --json`.
-    pub eval: serde_json::Value,
-    /// The last held-out validation line (BC under posterior, prior, sentence; KL, R;
-    /// KL(text || posterior)).
-    pub held_out: serde_json::Value,
-    /// `groot embed --json`: a video's nearest sentence.
-    pub retrieval: serde_json::Value,
-}
 
 pub fn run(command: ExperimentCommand) -> anyhow::Result<()> {
     match command {
@@ -167,7 +209,11 @@ fn tabletop(args: TabletopArgs) -> anyhow::Result<()> {
             run_row(&args, r)?;
         }
     }
-    experiment_report::write(&args.out, &ROWS)
+    let mut results = Vec::new();
+    for r in &ROWS {
+        results.extend(read_row(&args.out.join(r.name).join(ROW_FILE))?);
+    }
+    experiment_report::write(&args.out, &results)
 }
 
 fn chosen_rows(names: &[String]) -> anyhow::Result<Vec<Row>> {
@@ -195,7 +241,15 @@ fn train_command(args: &TabletopArgs, r: &Row) -> Vec<String> {
         args.config.clone(),
     ];
     if !r.heads {
-        c.extend(["--set", "model.goal_head=false", "--set", "model.block_head=false"].map(String::from));
+        c.extend(
+            [
+                "--set",
+                "model.goal_head=false",
+                "--set",
+                "model.block_head=false",
+            ]
+            .map(String::from),
+        );
     }
     c.extend([
         "--objective".into(),
@@ -218,7 +272,7 @@ fn run_dir(args: &TabletopArgs, r: &Row) -> PathBuf {
 /// its results already stand for that many steps.
 fn run_row(args: &TabletopArgs, r: &Row) -> anyhow::Result<()> {
     let out = args.out.join(r.name);
-    let row_file = out.join("row.json");
+    let row_file = out.join(ROW_FILE);
     if let Some(done) = read_row(&row_file)?
         && done.steps >= args.steps
     {
@@ -261,8 +315,18 @@ fn run_row(args: &TabletopArgs, r: &Row) -> anyhow::Result<()> {
     let ckpt = dir.display().to_string();
     let seeds: Vec<String> = args.seeds.iter().map(u64::to_string).collect();
     let eval = [
-        "eval", "--ckpt", &ckpt, "--instruction", "all", "--references", "random,curated",
-        "--seeds", &seeds.join(","), "--episodes", &args.episodes.to_string(), "--json",
+        "eval",
+        "--ckpt",
+        &ckpt,
+        "--instruction",
+        "all",
+        "--references",
+        "random,curated",
+        "--seeds",
+        &seeds.join(","),
+        "--episodes",
+        &args.episodes.to_string(),
+        "--json",
     ]
     .map(String::from)
     .to_vec();
@@ -271,7 +335,12 @@ fn run_row(args: &TabletopArgs, r: &Row) -> anyhow::Result<()> {
     let eval_json = json_of(&groot(&eval, None)?, "groot eval")?;
     wall.push(started.elapsed().as_secs_f64());
     let embed = [
-        "embed", "--ckpt", &ckpt, "--episodes", &args.embed_episodes.to_string(), "--json",
+        "embed",
+        "--ckpt",
+        &ckpt,
+        "--episodes",
+        &args.embed_episodes.to_string(),
+        "--json",
     ]
     .map(String::from)
     .to_vec();
@@ -291,7 +360,10 @@ fn run_row(args: &TabletopArgs, r: &Row) -> anyhow::Result<()> {
             .with_context(|| format!("{}: cannot read {file}", dir.display()))?;
         write_atomic(&out.join(file), &bytes)?;
     }
-    write_atomic(&out.join("eval.json"), &serde_json::to_vec_pretty(&eval_json)?)?;
+    write_atomic(
+        &out.join("eval.json"),
+        &serde_json::to_vec_pretty(&eval_json)?,
+    )?;
     let result = RowResult {
         name: r.name.into(),
         objective: r.objective.into(),
@@ -301,7 +373,10 @@ fn run_row(args: &TabletopArgs, r: &Row) -> anyhow::Result<()> {
         steps: state.step,
         segments: state.samples,
         train_seconds: state.seconds,
-        commands: commands.iter().map(|c| format!("groot {}", c.join(" "))).collect(),
+        commands: commands
+            .iter()
+            .map(|c| format!("groot {}", c.join(" ")))
+            .collect(),
         wall_seconds: wall,
         eval: eval_json,
         held_out: serde_json::to_value(&held_out.all)?,
@@ -310,17 +385,6 @@ fn run_row(args: &TabletopArgs, r: &Row) -> anyhow::Result<()> {
     write_atomic(&row_file, &serde_json::to_vec_pretty(&result)?)?;
     println!("{}: results in {}", r.name, out.display());
     Ok(())
-}
-
-/// A row's results, if it has been measured.
-pub fn read_row(path: &Path) -> anyhow::Result<Option<RowResult>> {
-    match std::fs::read(path) {
-        Ok(bytes) => serde_json::from_slice(&bytes)
-            .map(Some)
-            .with_context(|| format!("{}: not a row's results", path.display())),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(e).with_context(|| format!("{}: cannot read", path.display())),
-    }
 }
 
 /// Steps a run directory's checkpoint has taken (0 for none).

@@ -6,13 +6,14 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use groot_core::data::write::write_atomic;
+use anyhow::Context;
+use groot_core::atomic::write_atomic;
 use groot_core::env::tabletop::tasks::Family;
 use image::RgbImage;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use tiny_skia::{Color, Paint, Pixmap, Rect, Transform};
 
-use super::experiment::{Row, RowResult, read_row};
 use crate::plot::{COLOURS, stroke, to_rgb};
 use crate::text;
 
@@ -29,20 +30,60 @@ const CONDITIONS: [(&str, &str); 4] = [
 /// labeled trajectories).
 const PAPER_LABEL_CURVE: [(f64, f64); 4] = [(0.0, 0.10), (0.25, 0.65), (0.5, 0.82), (0.8, 0.83)];
 
-/// Gathers the finished rows of `rows` found under `out` and writes the report there.
-pub fn write(out: &Path, rows: &[Row]) -> anyhow::Result<()> {
-    let mut results = Vec::new();
-    for r in rows {
-        if let Some(result) = read_row(&out.join(r.name).join("row.json"))? {
-            results.push(result);
-        }
+/// Each row's results, in its folder of the experiment's output.
+pub const ROW_FILE: &str = "row.json";
+
+/// A finished row's results: what `row.json` holds.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RowResult {
+    pub name: String,
+    pub objective: String,
+    pub label_fraction: f64,
+    pub heads: bool,
+    pub about: String,
+    /// Optimiser steps trained.
+    pub steps: usize,
+    /// Segments trained on.
+    pub segments: u64,
+    /// Seconds spent in training steps, over all resumptions (validation passes and
+    /// checkpoints not counted).
+    pub train_seconds: f64,
+    /// The commands that made the row, in order.
+    pub commands: Vec<String>,
+    /// Wall-clock seconds of each command as this measurement ran it (a training run
+    /// resumed more than once counts only its last part here).
+    pub wall_seconds: Vec<f64>,
+    /// `groot eval --json`.
+    pub eval: serde_json::Value,
+    /// The last held-out validation line (BC under posterior, prior, sentence; KL, R;
+    /// KL(text || posterior)).
+    pub held_out: serde_json::Value,
+    /// `groot embed --json`: a video's nearest sentence.
+    pub retrieval: serde_json::Value,
+}
+
+/// A row's results, if it has been measured.
+pub fn read_row(path: &Path) -> anyhow::Result<Option<RowResult>> {
+    match std::fs::read(path) {
+        Ok(bytes) => serde_json::from_slice(&bytes)
+            .map(Some)
+            .with_context(|| format!("{}: not a row's results", path.display())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("{}: cannot read", path.display())),
     }
+}
+
+/// Writes the report of the finished rows `results` into `out`.
+pub fn write(out: &Path, results: &[RowResult]) -> anyhow::Result<()> {
     if results.is_empty() {
         println!("{}: no row is finished yet; no report", out.display());
         return Ok(());
     }
     let rows_json: Vec<Value> = results.iter().map(columns).collect();
-    write_atomic(&out.join("results.json"), &serde_json::to_vec_pretty(&rows_json)?)?;
+    write_atomic(
+        &out.join("results.json"),
+        &serde_json::to_vec_pretty(&rows_json)?,
+    )?;
     write_atomic(&out.join("results.md"), markdown(&rows_json).as_bytes())?;
     save_png(&out.join("matrix.png"), &matrix_plot(&rows_json))?;
     save_png(&out.join("label-curve.png"), &label_curve_plot(&rows_json))?;
@@ -56,7 +97,10 @@ pub fn write(out: &Path, rows: &[Row]) -> anyhow::Result<()> {
 
 fn save_png(path: &Path, image: &RgbImage) -> anyhow::Result<()> {
     let mut bytes = Vec::new();
-    image.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)?;
+    image.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )?;
     write_atomic(path, &bytes)
 }
 
@@ -124,7 +168,11 @@ fn markdown(rows: &[Value]) -> String {
             "| {} | {:.0}% | {} | {} | {} | {} | {} | {} | {} / {} / {} | {} | {} | {} ({}) | {} | {} |",
             r["name"].as_str().unwrap_or("?"),
             100.0 * r["label_fraction"].as_f64().unwrap_or(0.0),
-            if r["heads"].as_bool() == Some(true) { "yes" } else { "no" },
+            if r["heads"].as_bool() == Some(true) {
+                "yes"
+            } else {
+                "no"
+            },
             percent(&r["text"]["overall"]),
             percent(&r["video"]["overall"]),
             percent(&r["video_curated"]["overall"]),
@@ -180,7 +228,13 @@ fn rect(pixmap: &mut Pixmap, (x0, y0, x1, y1): (f32, f32, f32, f32), colour: [u8
 fn axis(pixmap: &mut Pixmap, labels: &mut Vec<(String, f32, f32)>, y: &dyn Fn(f64) -> f32) {
     for k in 0..=5 {
         let v = 0.2 * k as f64;
-        stroke(pixmap, &[(LEFT, y(v)), (W as f32 - 20.0, y(v))], [220, 220, 220], 1.0, 255);
+        stroke(
+            pixmap,
+            &[(LEFT, y(v)), (W as f32 - 20.0, y(v))],
+            [220, 220, 220],
+            1.0,
+            255,
+        );
         labels.push((format!("{:.0}%", 100.0 * v), 20.0, y(v) - 8.0));
     }
 }
@@ -191,7 +245,11 @@ fn matrix_plot(rows: &[Value]) -> RgbImage {
     pixmap.fill(Color::WHITE);
     let y1 = H as f32 - BOTTOM;
     let y = |v: f64| y1 - (y1 - TOP) * v.clamp(0.0, 1.0) as f32;
-    let mut labels = vec![("success on held-out layouts (mean ± s.e. over seeds)".to_string(), LEFT, 12.0)];
+    let mut labels = vec![(
+        "success on held-out layouts (mean ± s.e. over seeds)".to_string(),
+        LEFT,
+        12.0,
+    )];
     axis(&mut pixmap, &mut labels, &y);
     let group = (W as f32 - LEFT - 20.0) / rows.len().max(1) as f32;
     let bar = group * 0.8 / CONDITIONS.len() as f32;
@@ -205,7 +263,13 @@ fn matrix_plot(rows: &[Value]) -> RgbImage {
             let x = x0 + bar * k as f32;
             rect(&mut pixmap, (x, y(0.0), x + bar - 2.0, y(m)), COLOURS[k]);
             let mid = x + bar / 2.0 - 1.0;
-            stroke(&mut pixmap, &[(mid, y(m - se)), (mid, y(m + se))], [40, 40, 40], 1.5, 255);
+            stroke(
+                &mut pixmap,
+                &[(mid, y(m - se)), (mid, y(m + se))],
+                [40, 40, 40],
+                1.5,
+                255,
+            );
         }
         let name = r["name"].as_str().unwrap_or("?").to_string();
         labels.push((name, x0, y1 + 8.0 + 16.0 * (i % 2) as f32));
@@ -213,7 +277,14 @@ fn matrix_plot(rows: &[Value]) -> RgbImage {
     let mut image = to_rgb(&pixmap);
     for (k, (_, head)) in CONDITIONS.iter().enumerate() {
         let x = LEFT + 180.0 * k as f32;
-        text::draw(&mut image, &format!("■ {head}"), x, H as f32 - 40.0, 15.0, COLOURS[k]);
+        text::draw(
+            &mut image,
+            &format!("■ {head}"),
+            x,
+            H as f32 - 40.0,
+            15.0,
+            COLOURS[k],
+        );
     }
     for (s, x, yy) in labels {
         text::draw(&mut image, &s, x, yy, 14.0, [60, 60, 60]);
@@ -239,37 +310,90 @@ fn label_curve_plot(rows: &[Value]) -> RgbImage {
     for f in [0.0, 0.1, 0.25, 0.5, 0.8, 1.0] {
         labels.push((format!("{:.0}%", 100.0 * f), x(f) - 12.0, y1 + 8.0));
     }
-    let paper: Vec<(f32, f32)> = PAPER_LABEL_CURVE.iter().map(|&(f, v)| (x(f), y(v))).collect();
+    let paper: Vec<(f32, f32)> = PAPER_LABEL_CURVE
+        .iter()
+        .map(|&(f, v)| (x(f), y(v)))
+        .collect();
     stroke(&mut pixmap, &paper, [150, 150, 150], 2.0, 255);
     let full: Vec<&Value> = rows.iter().filter(|r| r["objective"] == "full").collect();
     for (k, (key, _)) in CONDITIONS.iter().enumerate() {
         let point = |r: &Value| {
             let c = &r[*key]["overall"];
-            Some((r["label_fraction"].as_f64()?, c["mean"].as_f64()?, c["se"].as_f64()?))
+            Some((
+                r["label_fraction"].as_f64()?,
+                c["mean"].as_f64()?,
+                c["se"].as_f64()?,
+            ))
         };
-        let mut line: Vec<(f64, f64, f64)> =
-            full.iter().filter(|r| r["heads"] == true).filter_map(|r| point(r)).collect();
+        let mut line: Vec<(f64, f64, f64)> = full
+            .iter()
+            .filter(|r| r["heads"] == true)
+            .filter_map(|r| point(r))
+            .collect();
         line.sort_by(|a, b| a.0.total_cmp(&b.0));
         let px: Vec<(f32, f32)> = line.iter().map(|&(f, m, _)| (x(f), y(m))).collect();
         stroke(&mut pixmap, &px, COLOURS[k], 2.5, 255);
         for &(f, m, se) in &line {
-            stroke(&mut pixmap, &[(x(f), y(m - se)), (x(f), y(m + se))], COLOURS[k], 1.5, 255);
+            stroke(
+                &mut pixmap,
+                &[(x(f), y(m - se)), (x(f), y(m + se))],
+                COLOURS[k],
+                1.5,
+                255,
+            );
         }
-        for (f, m, se) in full.iter().filter(|r| r["heads"] == false).filter_map(|r| point(r)) {
+        for (f, m, se) in full
+            .iter()
+            .filter(|r| r["heads"] == false)
+            .filter_map(|r| point(r))
+        {
             let (cx, cy) = (x(f) + 6.0, y(m));
-            let square = [(cx - 5.0, cy - 5.0), (cx + 5.0, cy - 5.0), (cx + 5.0, cy + 5.0), (cx - 5.0, cy + 5.0), (cx - 5.0, cy - 5.0)];
+            let square = [
+                (cx - 5.0, cy - 5.0),
+                (cx + 5.0, cy - 5.0),
+                (cx + 5.0, cy + 5.0),
+                (cx - 5.0, cy + 5.0),
+                (cx - 5.0, cy - 5.0),
+            ];
             stroke(&mut pixmap, &square, COLOURS[k], 2.0, 255);
-            stroke(&mut pixmap, &[(cx, y(m - se)), (cx, y(m + se))], COLOURS[k], 1.0, 255);
+            stroke(
+                &mut pixmap,
+                &[(cx, y(m - se)), (cx, y(m + se))],
+                COLOURS[k],
+                1.0,
+                255,
+            );
         }
     }
     let mut image = to_rgb(&pixmap);
     for (k, (_, head)) in CONDITIONS.iter().enumerate() {
         let xx = LEFT + 160.0 * k as f32;
-        text::draw(&mut image, &format!("— {head}"), xx, H as f32 - 60.0, 15.0, COLOURS[k]);
+        text::draw(
+            &mut image,
+            &format!("— {head}"),
+            xx,
+            H as f32 - 60.0,
+            15.0,
+            COLOURS[k],
+        );
     }
     let paper_label = "— the paper's Language Table, text (0% 10, 25% 65, 50% 82, 80% 83)";
-    text::draw(&mut image, paper_label, LEFT, H as f32 - 36.0, 15.0, [150, 150, 150]);
-    text::draw(&mut image, "labeled fraction", x1 - 120.0, y1 + 28.0, 14.0, [60, 60, 60]);
+    text::draw(
+        &mut image,
+        paper_label,
+        LEFT,
+        H as f32 - 36.0,
+        15.0,
+        [150, 150, 150],
+    );
+    text::draw(
+        &mut image,
+        "labeled fraction",
+        x1 - 120.0,
+        y1 + 28.0,
+        14.0,
+        [60, 60, 60],
+    );
     for (s, xx, yy) in labels {
         text::draw(&mut image, &s, xx, yy, 14.0, [60, 60, 60]);
     }

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::Args;
-use groot_core::model::checkpoint::{Run, export};
+use groot_core::run::{Run, export};
 
 #[derive(Args, Debug)]
 pub struct ExportArgs {

@@ -78,7 +78,7 @@ fn plot_returns(specs: &[String], out: PathBuf) -> anyhow::Result<()> {
 fn write_png(image: &image::RgbImage, out: &std::path::Path) -> anyhow::Result<()> {
     let mut png = std::io::Cursor::new(Vec::new());
     image.write_to(&mut png, image::ImageFormat::Png)?;
-    groot_core::data::write::write_atomic(out, png.get_ref())?;
+    groot_core::atomic::write_atomic(out, png.get_ref())?;
     println!("wrote {}", out.display());
     Ok(())
 }

@@ -7,22 +7,26 @@ use clap::{Args, ValueEnum};
 use groot_core::env::tabletop::tasks::Family;
 use groot_core::model::Agent;
 
+use crate::compare::Pair;
 use crate::session::{Instruction, Session, Setup};
 use crate::stream::{Stream, Update};
 use crate::{clip, rrd, video};
 
 #[derive(Args, Debug)]
 pub struct RolloutArgs {
-    /// Run directory (from `groot train`) whose latest checkpoint acts.
+    /// Run directory (from `groot train`) whose latest checkpoint acts. Give it twice for
+    /// an A/B rollout: both checkpoints on the same episode and instruction, side by side,
+    /// with the step at which their actions first differ by more than a bin.
     #[arg(long, required_unless_present = "policy")]
-    ckpt: Option<PathBuf>,
+    ckpt: Vec<PathBuf>,
     /// Who acts: the checkpoint's agent, or the scripted oracle (no checkpoint needed).
     #[arg(long, value_enum, default_value_t = PolicyArg::Agent)]
     policy: PolicyArg,
     /// Tell the agent this sentence (default: the episode's own generated sentence).
     #[arg(long, conflicts_with_all = ["video", "demonstration"])]
     text: Option<String>,
-    /// Show the agent this reference video: a .gif, a folder of PNGs, or DATASET#EPISODE.
+    /// Show the agent this reference video: a .gif, an .mp4 (H.264), a folder of PNGs, or
+    /// DATASET#EPISODE.
     #[arg(long, conflicts_with = "demonstration")]
     video: Option<PathBuf>,
     /// Show the agent an oracle demonstration of the episode's task from another layout.
@@ -92,21 +96,33 @@ pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
         "nothing to write: give --rrd, --gif and/or --connect"
     );
     anyhow::ensure!((1..=16).contains(&args.scale), "--scale must be 1 to 16");
-    if let Some(run) = args.ckpt.as_deref()
+    anyhow::ensure!(
+        args.ckpt.len() <= 2,
+        "--ckpt: one run, or two for an A/B rollout"
+    );
+    if let Some(run) = args.ckpt.first()
         && groot_core::train::atari::is_atari_run(run)
     {
+        anyhow::ensure!(
+            args.ckpt.len() == 1,
+            "--ckpt: an A/B rollout is for tabletop runs"
+        );
         return run_atari(run, &args);
     }
     if let Some(flag) = args.atari_only_flag() {
         anyhow::bail!("{flag} applies to Atari runs only");
     }
     let family = Family::from_name(&args.family).map_err(|e| anyhow::anyhow!("--family: {e}"))?;
-    let agent = match &args.ckpt {
-        Some(run) => Some(Agent::load(run).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?),
-        None => None,
-    };
+    let agents = (args.ckpt.iter())
+        .map(|run| Agent::load(run).map_err(|e| anyhow::anyhow!("--ckpt {}: {e:#}", run.display())))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let agent = agents.first();
     let oracle = args.policy == PolicyArg::Oracle;
-    let size = agent.as_ref().map_or(64, |a| a.config().image_size as u32);
+    anyhow::ensure!(
+        agents.len() < 2 || !oracle,
+        "--policy oracle: an A/B rollout compares two checkpoints' agents"
+    );
+    let size = agent.map_or(64, |a| a.config().image_size as u32);
     let instruction = match (&args.text, &args.video) {
         (Some(text), _) => Instruction::Text(text.clone()),
         (None, Some(path)) => Instruction::Video(
@@ -121,11 +137,14 @@ pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
         instruction,
         oracle,
     };
+    if let [a, b] = agents.as_slice() {
+        return run_pair(a, b, &setup, &args);
+    }
     let stream = match &args.connect {
         Some(addr) => Some(Stream::connect(addr).map_err(|e| anyhow::anyhow!("--connect: {e:#}"))?),
         None => None,
     };
-    let mut session = Session::start(agent.as_ref(), &setup)?;
+    let mut session = Session::start(agent, &setup)?;
     if let Some(stream) = &stream {
         stream.send(Update::Record(Box::new(session.record().clone())));
     }
@@ -165,6 +184,66 @@ pub fn run(args: RolloutArgs) -> anyhow::Result<()> {
         record.header.instruction,
     );
     Ok(())
+}
+
+/// Both checkpoints on one episode: the GIF side by side, the recording with a tree each.
+fn run_pair(a: &Agent, b: &Agent, setup: &Setup, args: &RolloutArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        args.connect.is_none(),
+        "--connect streams one rollout: write an A/B rollout with --rrd or --gif"
+    );
+    let mut pair = Pair::start(a, b, setup)?;
+    pair.run()?;
+    let names = tree_names(&args.ckpt[0], &args.ckpt[1]);
+    let divergence = pair.divergence();
+    let (ra, rb) = (pair.a.record(), pair.b.record());
+    if let Some(path) = &args.rrd {
+        rrd::write_trees(&[(&names[0], ra), (&names[1], rb)], divergence, path)?;
+    }
+    if let Some(path) = &args.gif {
+        let frames = clip::pair_frames([ra, rb], [&names[0], &names[1]], divergence, args.scale)?;
+        clip::write_gif(&frames, 10.0, path)?;
+    }
+    for (name, r) in names.iter().zip([ra, rb]) {
+        println!(
+            "{name}: {} after {} steps ({:.3} m from the goal)",
+            if r.success() { "solved" } else { "not solved" },
+            r.steps.len(),
+            r.steps.last().map_or(f32::NAN, |s| s.distance),
+        );
+    }
+    match divergence {
+        Some(t) => println!("the actions first differ by more than a bin at step {t}"),
+        None => println!("the actions never differ by more than a bin"),
+    }
+    println!(
+        "task: {}; {}",
+        ra.header.task_sentence, ra.header.instruction
+    );
+    Ok(())
+}
+
+/// Entity roots for the two runs: their directory names, or `a` and `b` when those match.
+fn tree_names(a: &std::path::Path, b: &std::path::Path) -> [String; 2] {
+    let name = |p: &std::path::Path| {
+        let n = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        n.chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect::<String>()
+    };
+    match (name(a), name(b)) {
+        (x, y) if x.is_empty() || y.is_empty() || x == y => ["a".into(), "b".into()],
+        (x, y) => [x, y],
+    }
 }
 
 #[cfg(feature = "atari")]

@@ -9,7 +9,8 @@ use groot_core::env::atari::preprocess::gray_frame;
 use groot_core::env::atari::{Game, OBSERVATION_SIDE, RomDir};
 use groot_core::eval::atari::{ReturnEval, play_one};
 use groot_core::model::Agent;
-use groot_core::train::atari::{GAMES_FILE, read_games};
+use groot_core::run::GAMES_FILE;
+use groot_core::train::atari::read_games;
 use image::{RgbImage, imageops};
 
 use crate::clip::write_gif;

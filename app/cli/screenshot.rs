@@ -38,7 +38,7 @@ pub fn run(args: ScreenshotArgs) -> anyhow::Result<()> {
             &mut std::io::Cursor::new(&mut bytes),
             image::ImageFormat::Png,
         )?;
-        groot_core::data::write::write_atomic(&path, &bytes)?;
+        groot_core::atomic::write_atomic(&path, &bytes)?;
         println!("wrote {}", path.display());
     }
     Ok(())

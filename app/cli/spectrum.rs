@@ -8,28 +8,34 @@ use std::path::{Path, PathBuf};
 use clap::{Args, ValueEnum};
 use groot_core::data::Dataset;
 use groot_core::data::atari::{AtariDataset, is_atari};
-use groot_core::latent::spectrum::by_group;
-use groot_core::latent::{Coverage, SegmentPoint, SpectrumSummary, spectrum};
 use groot_core::model::Objective;
-use groot_core::model::checkpoint::Run;
-use groot_core::train::{AtariCorpus, Corpus, Demonstrations, HeldOut};
+use groot_core::run::HeldOut;
+use groot_core::run::Run;
+use groot_core::train::spectrum::{Coverage, SegmentPoint, SpectrumSummary, by_group, spectrum};
+use groot_core::train::{AtariCorpus, Corpus, Demonstrations};
+
+/// A run and the episodes it is measured on: `groot spectrum` and `groot embed` share these.
+#[derive(Args, Debug)]
+pub struct ScoredEpisodes {
+    /// Run directory (from `groot train`).
+    #[arg(long)]
+    pub ckpt: PathBuf,
+    /// Dataset whose episodes are used (default: the run's own, from its validation.json).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Which episodes of the run's own dataset: those it held out, those it trained on, or
+    /// all. Another dataset than the run's is used whole.
+    #[arg(long, value_enum, default_value_t = Split::HeldOut)]
+    pub split: Split,
+    /// Episodes to use at most.
+    #[arg(long, default_value_t = 200)]
+    pub episodes: usize,
+}
 
 #[derive(Args, Debug)]
 pub struct SpectrumArgs {
-    /// Run directory (from `groot train`).
-    #[arg(long)]
-    ckpt: PathBuf,
-    /// Dataset directory whose segments are scored (default: the run's training dataset,
-    /// from its validation.json).
-    #[arg(long)]
-    data: Option<PathBuf>,
-    /// Which episodes of the run's own dataset: those it held out, those it trained on, or
-    /// all. Another dataset than the run's is scored whole.
-    #[arg(long, value_enum, default_value_t = Split::HeldOut)]
-    split: Split,
-    /// Episodes to score at most (each contributes every step, in training's segment length).
-    #[arg(long, default_value_t = 200)]
-    episodes: usize,
+    #[command(flatten)]
+    scored: ScoredEpisodes,
     /// Print every segment as JSON lines instead of a summary.
     #[arg(long)]
     json: bool,
@@ -99,11 +105,17 @@ fn same_dir(a: &Path, b: &Path) -> bool {
 }
 
 pub fn run(args: SpectrumArgs) -> anyhow::Result<()> {
-    let run = Run::open(&args.ckpt).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
+    let run = Run::open(&args.scored.ckpt).map_err(|e| anyhow::anyhow!("--ckpt: {e:#}"))?;
     let device = burn::tensor::Device::flex();
     let (model, state) = run.load_model(&device)?;
-    let (data, held) = scored_dataset(&args.ckpt, args.data.as_deref())?;
-    let scored = load_scored(&run, &data, held.as_ref(), args.split, args.episodes)?;
+    let (data, held) = scored_dataset(&args.scored.ckpt, args.scored.data.as_deref())?;
+    let scored = load_scored(
+        &run,
+        &data,
+        held.as_ref(),
+        args.scored.split,
+        args.scored.episodes,
+    )?;
     let corpus = scored.corpus.as_ref();
     let all: Vec<usize> = (0..corpus.episodes()).collect();
     let len = run.config.train.segment;
@@ -132,7 +144,7 @@ pub fn run(args: SpectrumArgs) -> anyhow::Result<()> {
     }
     println!(
         "{} at step {}: {} {len}-step segments covering {} {} of {}",
-        args.ckpt.display(),
+        args.scored.ckpt.display(),
         state.step,
         points.len(),
         scored.indices.len(),

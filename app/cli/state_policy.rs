@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use groot_core::baseline::{
-    StatePolicyOptions, StateSteps, evaluate_state_policy, train_state_policy,
+    StatePolicyOptions, StateSteps, evaluate_state_policy, frequency_bc, train_state_policy,
 };
 use groot_core::data::Dataset;
 use groot_core::env::tabletop::TabletopConfig;
@@ -16,7 +16,7 @@ use groot_core::env::tabletop::tasks::Family;
 use groot_core::eval::{FamilyResult, Score, Summary, overall, overall_named};
 use groot_core::model::Config;
 use groot_core::model::action::Bins;
-use groot_core::train::HeldOut;
+use groot_core::run::HeldOut;
 
 use super::eval::summary_json;
 use crate::progress;
@@ -56,7 +56,8 @@ pub struct StatePolicyArgs {
     /// Seeds of the evaluation layouts, comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
     seeds: Vec<u64>,
-    /// Print one JSON object (history -> held-out BC curve and success) instead of tables.
+    /// Print one JSON object instead of tables: `frequency_bc` (the held-out BC of the
+    /// actions' own frequencies), then per history its held-out BC curve and success.
     #[arg(long)]
     json: bool,
 }
@@ -84,14 +85,18 @@ pub fn run(args: StatePolicyArgs) -> anyhow::Result<()> {
         ..TabletopConfig::default()
     };
     let device = burn::tensor::Device::flex();
+    let frequencies = frequency_bc(&train_steps, &held_steps, bins.count);
     let mut out = serde_json::Map::new();
+    out.insert("frequency_bc".into(), frequencies.into());
     for &history in &args.history {
         let options = StatePolicyOptions {
             history,
             width: args.width,
             depth: args.depth,
             steps: args.steps,
-            batch: args.batch.unwrap_or(config.train.batch * config.train.segment),
+            batch: args
+                .batch
+                .unwrap_or(config.train.batch * config.train.segment),
             val_every: config.train.val_every,
         };
         let bar = progress::bar(args.steps, "steps");
@@ -113,13 +118,20 @@ pub fn run(args: StatePolicyArgs) -> anyhow::Result<()> {
             .iter()
             .map(|&seed| {
                 evaluate_state_policy(
-                    &policy, history, bins, &tabletop, &Family::ALL, args.episodes, seed, &device,
+                    &policy,
+                    history,
+                    bins,
+                    &tabletop,
+                    &Family::ALL,
+                    args.episodes,
+                    seed,
+                    &device,
                 )
             })
             .collect::<anyhow::Result<Vec<_>>>()?;
         let held_out = curve.last().expect("at least one step").bc;
         if !args.json {
-            print_result(history, held_out, &per_seed);
+            print_result(history, held_out, frequencies, &per_seed);
         }
         out.insert(
             format!("history_{history}"),
@@ -159,8 +171,10 @@ fn column_json(per_seed: &[Vec<FamilyResult>]) -> serde_json::Value {
     )
 }
 
-fn print_result(history: usize, held_out: f32, per_seed: &[Vec<FamilyResult>]) {
-    println!("state policy, history {history}: held-out BC per step {held_out:.3}");
+fn print_result(history: usize, held_out: f32, frequencies: f32, per_seed: &[Vec<FamilyResult>]) {
+    println!(
+        "state policy, history {history}: held-out BC per step {held_out:.3} (the actions' own frequencies: {frequencies:.3})"
+    );
     let families = Family::ALL.len();
     for i in 0..families {
         let scores: Vec<Score> = per_seed.iter().map(|s| s[i].score).collect();
@@ -173,5 +187,10 @@ fn print_result(history: usize, held_out: f32, per_seed: &[Vec<FamilyResult>]) {
         );
     }
     let all = Summary::of(&per_seed.iter().map(|s| overall(s)).collect::<Vec<_>>());
-    println!("  {:<34} {:5.1}% ± {:.1}", "overall", 100.0 * all.mean, 100.0 * all.standard_error);
+    println!(
+        "  {:<34} {:5.1}% ± {:.1}",
+        "overall",
+        100.0 * all.mean,
+        100.0 * all.standard_error
+    );
 }

@@ -97,7 +97,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     if !args.resume && config.is_none() {
         bail!(
             "--config is required for a new run (a file, or one of {})",
-            groot_core::model::config::bundled_names()
+            groot_core::model::config_file::bundled_names()
         );
     }
     let options = TrainOptions {

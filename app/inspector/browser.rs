@@ -10,6 +10,7 @@ use groot_core::env::tabletop::render::Renderer;
 use groot_core::env::tabletop::scene::Scene;
 use groot_core::env::tabletop::tasks::{Family, Objective};
 
+use super::Panel;
 use super::job::{Job, progress_ui};
 use super::paint::{CachedTexture, color_image, label_colour};
 use super::{Action, Shared};
@@ -78,11 +79,6 @@ impl Default for Browser {
 }
 
 impl Browser {
-    /// Whether an episode is loading.
-    pub fn busy(&self) -> bool {
-        self.job.is_some()
-    }
-
     /// The dataset changed: show its first episode.
     pub fn refresh(&mut self, shared: &Shared, repaint: Option<egui::Context>) {
         self.repaint = repaint;
@@ -117,22 +113,6 @@ impl Browser {
                 data.episode(index)
             },
         ));
-    }
-
-    /// Takes what worker threads finished (every frame, whichever panel is shown).
-    pub fn poll(&mut self) {
-        if let Some(job) = &mut self.job
-            && let Some(result) = job.poll()
-        {
-            self.job = None;
-            match result {
-                Ok(e) => {
-                    self.episode = Some(Arc::new(e));
-                    self.error = None;
-                }
-                Err(e) => self.error = Some(format!("{e:#}")),
-            }
-        }
     }
 
     /// Draws the panel.
@@ -381,5 +361,27 @@ impl Browser {
                 actions.push(Action::UseText(episode.record.instruction.clone()));
             }
         });
+    }
+}
+
+impl Panel for Browser {
+    /// Whether an episode is loading.
+    fn busy(&self) -> bool {
+        self.job.is_some()
+    }
+    /// Takes what worker threads finished (every frame, whichever panel is shown).
+    fn poll(&mut self) {
+        if let Some(job) = &mut self.job
+            && let Some(result) = job.poll()
+        {
+            self.job = None;
+            match result {
+                Ok(e) => {
+                    self.episode = Some(Arc::new(e));
+                    self.error = None;
+                }
+                Err(e) => self.error = Some(format!("{e:#}")),
+            }
+        }
     }
 }

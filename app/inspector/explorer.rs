@@ -11,15 +11,23 @@ use std::sync::Arc;
 use egui::{Color32, TextureHandle, Vec2};
 use egui_plot::{Arrows, MarkerShape, Plot, PlotPoint, Points};
 use groot_core::data::Dataset;
-use groot_core::env::tabletop::tasks::Family;
 use groot_core::model::Agent;
-use groot_core::train::validate::HeldOut;
+use groot_core::run::HeldOut;
 
+use super::Panel;
 use super::job::{Job, progress_ui};
-use super::latent_map::{Embedding, MapPoint, NEIGHBOURS, embed, map, place, write_csv, write_png};
-use super::paint::{block_colour, color_image, family_colour, label_colour, ramp};
-use super::{Action, Shared};
-use crate::video::{Staging, Video};
+use super::latent_map::{Embedding, MapPoint, embed, map, place};
+use super::paint::{block_colour, color_image, family_colour, label_colour};
+use super::{Action, Checkpoint, Shared};
+use crate::video::Video;
+
+mod details;
+
+mod controls;
+
+mod compare;
+
+pub use compare::{Layout, Which};
 
 /// Frames kept per clip for the hover preview.
 const THUMBS: usize = 6;
@@ -80,6 +88,15 @@ pub struct Explorer {
     error: Option<String>,
     repaint: Option<egui::Context>,
     source: Option<(Agent, Option<Arc<HeldOut>>, Arc<Dataset>, usize)>,
+    /// The run whose map of the same episodes is drawn beside this one's.
+    pub compare: Option<Arc<Checkpoint>>,
+    other: Option<Arc<Embedding>>,
+    other_job: Option<Job<Embedding>>,
+    /// How the two maps share the panel.
+    pub layout: Layout,
+    /// Which map is drawn when they are toggled.
+    pub which: Which,
+    transform_b: Option<egui_plot::PlotTransform>,
 }
 
 impl Default for Explorer {
@@ -106,19 +123,17 @@ impl Default for Explorer {
             error: None,
             repaint: None,
             source: None,
+            compare: None,
+            other: None,
+            other_job: None,
+            layout: Layout::SideBySide,
+            which: Which::A,
+            transform_b: None,
         }
     }
 }
 
 impl Explorer {
-    /// Whether embedding, t-SNE or a save is running.
-    pub fn busy(&self) -> bool {
-        self.job.is_some()
-            || self.rerun.is_some()
-            || self.probe_job.is_some()
-            || self.export_job.is_some()
-    }
-
     /// Selects marker `i` (as a click does).
     pub fn select(&mut self, i: usize) {
         self.selected = Some(i);
@@ -158,6 +173,11 @@ impl Explorer {
             )),
             _ => None,
         };
+        if let (Some(a), Some(b)) = (shared.checkpoint(), &self.compare)
+            && Arc::ptr_eq(a, b)
+        {
+            self.compare = None;
+        }
         self.compute();
     }
 
@@ -187,6 +207,7 @@ impl Explorer {
                 w,
             )
         }));
+        self.compute_other(n);
     }
 
     /// Re-runs t-SNE alone at the current perplexity.
@@ -245,60 +266,6 @@ impl Explorer {
         }));
     }
 
-    /// Takes what worker threads finished (every frame, whichever panel is shown).
-    pub fn poll(&mut self) {
-        if let Some(job) = &mut self.job
-            && let Some(result) = job.poll()
-        {
-            self.job = None;
-            match result {
-                Ok(e) => self.embedding = Some(Arc::new(e)),
-                Err(e) => self.error = Some(format!("latents: {e:#}")),
-            }
-        }
-        if let Some(job) = &mut self.rerun
-            && let Some(result) = job.poll()
-        {
-            self.rerun = None;
-            match (result, &self.embedding) {
-                (Ok((xy, perplexity, seconds)), Some(old)) => {
-                    let e = Embedding {
-                        points: old.points.clone(),
-                        xy,
-                        clips: old.clips.clone(),
-                        perplexity,
-                        tsne_seconds: seconds,
-                        retrieval: old.retrieval.clone(),
-                        alignment: old.alignment.clone(),
-                    };
-                    self.embedding = Some(Arc::new(e));
-                    self.probes.clear();
-                    self.steered = None;
-                }
-                (Err(e), _) => self.error = Some(format!("t-SNE: {e:#}")),
-                _ => {}
-            }
-        }
-        if let Some(job) = &mut self.probe_job
-            && let Some(result) = job.poll()
-        {
-            self.probe_job = None;
-            match result {
-                Ok(p) => self.probes.push(p),
-                Err(e) => self.error = Some(format!("embedding: {e:#}")),
-            }
-        }
-        if let Some(job) = &mut self.export_job
-            && let Some(result) = job.poll()
-        {
-            self.export_job = None;
-            match result {
-                Ok(written) => self.exported = Some(written),
-                Err(e) => self.error = Some(format!("save map: {e:#}")),
-            }
-        }
-    }
-
     /// Marks where the rollout's steered latent `z` lands on the map (replacing the last
     /// mark), or forgets the mark when there is no map.
     pub fn mark_rollout_z(&mut self, said: &str, z: &[f32]) {
@@ -312,32 +279,6 @@ impl Explorer {
     /// The rollout's steered latent on the map, if one is marked.
     pub fn rollout_mark(&self) -> Option<&Probe> {
         self.steered.as_ref()
-    }
-
-    /// Writes the map as it is coloured now to `<stem>.png` and its points to `<stem>.csv`,
-    /// on a worker.
-    pub fn save_map(&mut self) {
-        let Some(e) = self.embedding.clone() else {
-            self.error = Some("save map: there is no map yet".into());
-            return;
-        };
-        let colours: Vec<[u8; 3]> = e
-            .points
-            .iter()
-            .map(|p| {
-                let c = self.colour(p);
-                [c.r(), c.g(), c.b()]
-            })
-            .collect();
-        let stem = std::path::PathBuf::from(&self.export_stem);
-        self.exported = None;
-        self.export_job = Some(Job::spawn("save map", self.repaint.clone(), move |w| {
-            w.stage("writing", 0);
-            let (png, csv) = (stem.with_extension("png"), stem.with_extension("csv"));
-            write_png(&e, &colours, &png)?;
-            write_csv(&e, &csv)?;
-            Ok(format!("wrote {} and {}", png.display(), csv.display()))
-        }));
     }
 
     /// Draws the panel.
@@ -371,66 +312,16 @@ impl Explorer {
                 .available_height()
                 .min(ui.available_width() - 300.0)
                 .max(200.0);
-            ui.vertical(|ui| {
-                ui.set_width(side);
-                self.map(ui, &embedding, side);
-            });
+            if self.compare.is_some() {
+                let name = shared.checkpoint().map_or(String::new(), |c| c.name());
+                ui.vertical(|ui| self.compared_maps(ui, &embedding, &name, side));
+            } else {
+                ui.vertical(|ui| {
+                    ui.set_width(side);
+                    self.map(ui, &embedding, side, Which::A);
+                });
+            }
             ui.vertical(|ui| self.details(ui, &embedding, actions));
-        });
-    }
-
-    fn controls(&mut self, ui: &mut egui::Ui, shared: &Shared) {
-        let limit = shared.data.as_ref().map_or(1, |d| d.len());
-        ui.horizontal_wrapped(|ui| {
-            let name = ui.label("episodes").id;
-            ui.add(egui::DragValue::new(&mut self.episodes).range(4..=limit.max(4)))
-                .labelled_by(name);
-            if ui
-                .button("Embed")
-                .on_hover_text("embed the episodes' videos and instructions, then t-SNE")
-                .clicked()
-            {
-                self.compute();
-            }
-            ui.separator();
-            let n = self
-                .embedding
-                .as_ref()
-                .map_or(2 * self.episodes.min(limit), |e| e.points.len());
-            let top = ((n.saturating_sub(1)) as f32 / 3.0 - 0.01).max(2.0);
-            ui.add(
-                egui::Slider::new(&mut self.perplexity, 2.0..=top.min(100.0))
-                    .max_decimals(1)
-                    .text("perplexity"),
-            );
-            let ready = self.embedding.is_some() && self.rerun.is_none();
-            if ui
-                .add_enabled(ready, egui::Button::new("Run t-SNE"))
-                .clicked()
-            {
-                self.rerun_tsne();
-            }
-            ui.separator();
-            ui.label("colour by");
-            ui.selectable_value(&mut self.colouring, Colouring::Family, "family");
-            ui.selectable_value(&mut self.colouring, Colouring::Block, "block");
-            ui.selectable_value(&mut self.colouring, Colouring::Label, "label");
-            ui.selectable_value(&mut self.colouring, Colouring::Split, "held out")
-                .on_hover_text("whether the checkpoint trained on the episode (known for its own dataset and slices of it)");
-            ui.checkbox(&mut self.join, "join video ↔ own text");
-        });
-        ui.horizontal(|ui| {
-            ui.label("sentence:");
-            let field = ui.add(
-                egui::TextEdit::singleline(&mut self.sentence)
-                    .desired_width(320.0)
-                    .hint_text("a sentence to embed"),
-            );
-            let enter = field.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
-            if ui.button("Embed sentence").clicked() || enter {
-                self.embed_sentence(shared);
-            }
-            ui.weak("(drop a GIF or PNG folder on the window to embed a video)");
         });
     }
 
@@ -456,7 +347,7 @@ impl Explorer {
         }
     }
 
-    fn map(&mut self, ui: &mut egui::Ui, e: &Embedding, side: f32) {
+    fn map(&mut self, ui: &mut egui::Ui, e: &Embedding, side: f32, which: Which) {
         let mut groups: Vec<Group> = Vec::new();
         for (p, xy) in e.points.iter().zip(&e.xy) {
             let name = self.group(p);
@@ -483,7 +374,11 @@ impl Explorer {
             .as_ref()
             .map(|p| (p.name.clone(), [f64::from(p.xy[0]), f64::from(p.xy[1])]));
         legend(ui, &groups);
-        let response = Plot::new("latent map")
+        let id = match which {
+            Which::A => "latent map",
+            Which::B => "latent map B",
+        };
+        let response = Plot::new(id)
             .width(side)
             .height(side.min(ui.available_height()))
             .data_aspect(1.0)
@@ -545,8 +440,11 @@ impl Explorer {
                 }
                 plot.pointer_coordinate().map(|p| plot.screen_from_plot(p))
             });
-        self.transform = Some(response.transform);
-        self.hovered = response.inner.and_then(|pointer| {
+        match which {
+            Which::A => self.transform = Some(response.transform),
+            Which::B => self.transform_b = Some(response.transform),
+        }
+        let hovered = response.inner.and_then(|pointer| {
             nearest_on_screen(
                 e,
                 |xy| {
@@ -557,7 +455,11 @@ impl Explorer {
                 pointer,
             )
         });
-        if let Some(i) = self.hovered {
+        // The maps hold the same episodes in the same order: hovering either marks both.
+        if which == Which::A || hovered.is_some() {
+            self.hovered = hovered;
+        }
+        if let Some(i) = hovered {
             if response.response.clicked() {
                 self.selected = Some(i);
             }
@@ -603,94 +505,6 @@ impl Explorer {
             })
             .clone()
     }
-
-    fn details(&mut self, ui: &mut egui::Ui, e: &Embedding, actions: &mut Vec<Action>) {
-        let videos = e.points.iter().filter(|p| p.video).count();
-        ui.label(format!(
-            "{} videos (●) and {} texts (◆); t-SNE perplexity {:.1}, {:.2} s",
-            videos,
-            e.points.len() - videos,
-            e.perplexity,
-            e.tsne_seconds
-        ));
-        ui.weak("Hover a marker to see its clip; click to select it.");
-        ui.horizontal(|ui| {
-            let name = ui.label("save as").id;
-            ui.add(
-                egui::TextEdit::singleline(&mut self.export_stem)
-                    .desired_width(160.0)
-                    .hint_text("path without extension"),
-            )
-            .labelled_by(name);
-            let idle = self.export_job.is_none();
-            if ui
-                .add_enabled(idle, egui::Button::new("Save map (PNG + CSV)"))
-                .on_hover_text(
-                    "the map as coloured now to .png, every point's position and labels to .csv",
-                )
-                .clicked()
-            {
-                self.save_map();
-            }
-        });
-        if let Some(written) = &self.exported {
-            ui.weak(written);
-        }
-        ui.weak(format!("Pink stars (videos) and crosses (sentences) are yours, placed at the weighted mean position of their {NEIGHBOURS} nearest latents in z (t-SNE is not re-run)."));
-        for p in &self.probes {
-            ui.label(format!("• {}", p.name));
-        }
-        if let Some(p) = &self.steered {
-            ui.label(
-                egui::RichText::new(format!("□ {}", p.name)).color(Color32::from_rgb(255, 215, 0)),
-            );
-        }
-        ui.separator();
-        alignment_view(ui, e);
-        ui.separator();
-        let Some(i) = self.selected else {
-            return;
-        };
-        let p = &e.points[i];
-        ui.heading(format!("episode {}", p.episode));
-        ui.label(&p.instruction);
-        ui.label(format!(
-            "{} · moves the {} · {} · {} · {}",
-            p.family,
-            p.block.full_name(),
-            if p.labeled { "labeled" } else { "label hidden" },
-            split_name(p.trained),
-            if p.video {
-                "video latent"
-            } else {
-                "text latent"
-            }
-        ));
-        if ui.button("Play in the dataset browser").clicked() {
-            actions.push(Action::ShowEpisode(p.episode));
-        }
-        if ui
-            .button("Use the clip as the rollout's instruction")
-            .clicked()
-            && let Some(frames) = e.clips.get(&p.episode)
-        {
-            let staging = self.source.as_ref().and_then(|(_, _, data, _)| {
-                let episode = data.episode(p.episode).ok()?;
-                Staging::of_episode(&episode, 0..=frames.len() - 1).ok()
-            });
-            actions.push(Action::UseVideo(Video {
-                name: format!("episode {} (first segment)", p.episode),
-                frames: frames.clone(),
-                staging,
-            }));
-        }
-        if ui
-            .button("Use the sentence as the rollout's instruction")
-            .clicked()
-        {
-            actions.push(Action::UseText(p.instruction.clone()));
-        }
-    }
 }
 
 fn nearest_on_screen(
@@ -730,57 +544,6 @@ fn legend(ui: &mut egui::Ui, groups: &[Group]) {
     });
 }
 
-/// Whether video latents land among their own family's sentences: retrieval with chance
-/// beside it, the confusion of video families by nearest-sentence family, and per family
-/// the distance from a video to its own sentence against the other sentences.
-fn alignment_view(ui: &mut egui::Ui, e: &Embedding) {
-    let r = &e.retrieval;
-    ui.label(egui::RichText::new("Does a video land on its sentence?").strong());
-    ui.label(format!(
-        "nearest sentence of the video's family: {:.0}% (chance {:.0}%); its own sentence nearest {:.1}%, in the 5 nearest {:.1}% (chance {:.1}% / {:.1}%, {} sentences)",
-        100.0 * r.family_top1,
-        100.0 * r.family_chance,
-        100.0 * r.own_top1,
-        100.0 * r.own_top5,
-        100.0 * r.own_chance.0,
-        100.0 * r.own_chance.1,
-        r.sentences
-    ));
-    let a = &e.alignment;
-    egui::Grid::new("alignment")
-        .striped(true)
-        .spacing([6.0, 2.0])
-        .show(ui, |ui| {
-            ui.weak("video \\ nearest sentence");
-            for f in Family::ALL {
-                ui.weak(short(f));
-            }
-            ui.weak("own");
-            ui.weak("others");
-            ui.end_row();
-            for (v, f) in Family::ALL.iter().enumerate() {
-                ui.label(short(*f));
-                let total = a.confusion[v].iter().sum::<usize>().max(1) as f32;
-                for (s, &count) in a.confusion[v].iter().enumerate() {
-                    let share = count as f32 / total;
-                    let text = egui::RichText::new(format!("{count:>3}"))
-                        .monospace()
-                        .background_color(ramp(share).gamma_multiply(0.8))
-                        .color(if v == s {
-                            Color32::WHITE
-                        } else {
-                            Color32::LIGHT_GRAY
-                        });
-                    ui.label(text);
-                }
-                ui.monospace(format!("{:.2}", a.own_distance[v]));
-                ui.monospace(format!("{:.2}", a.other_distance[v]));
-                ui.end_row();
-            }
-        });
-    ui.weak("rows: videos by family; columns: the family of their nearest sentence in z; own / others: mean distance to the video's own sentence and to the other sentences");
-}
-
 /// Where an episode stands for the checkpoint, in words.
 fn split_name(trained: Option<bool>) -> &'static str {
     match trained {
@@ -798,13 +561,67 @@ fn split_colour(trained: Option<bool>) -> Color32 {
     }
 }
 
-/// A family's name in a few letters, for table headings.
-fn short(f: Family) -> &'static str {
-    match f {
-        Family::BlockToBlock => "b2b",
-        Family::BlockToAbsoluteLocation => "abs",
-        Family::BlockToRelativeLocation => "rel",
-        Family::BlockToBlockRelativeLocation => "b2b-rel",
-        Family::Separate => "sep",
+impl Panel for Explorer {
+    /// Whether embedding, t-SNE or a save is running.
+    fn busy(&self) -> bool {
+        self.job.is_some()
+            || self.rerun.is_some()
+            || self.probe_job.is_some()
+            || self.export_job.is_some()
+            || self.other_job.is_some()
+    }
+    /// Takes what worker threads finished (every frame, whichever panel is shown).
+    fn poll(&mut self) {
+        self.poll_other();
+        if let Some(job) = &mut self.job
+            && let Some(result) = job.poll()
+        {
+            self.job = None;
+            match result {
+                Ok(e) => self.embedding = Some(Arc::new(e)),
+                Err(e) => self.error = Some(format!("latents: {e:#}")),
+            }
+        }
+        if let Some(job) = &mut self.rerun
+            && let Some(result) = job.poll()
+        {
+            self.rerun = None;
+            match (result, &self.embedding) {
+                (Ok((xy, perplexity, seconds)), Some(old)) => {
+                    let e = Embedding {
+                        points: old.points.clone(),
+                        xy,
+                        clips: old.clips.clone(),
+                        perplexity,
+                        tsne_seconds: seconds,
+                        retrieval: old.retrieval.clone(),
+                        alignment: old.alignment.clone(),
+                    };
+                    self.embedding = Some(Arc::new(e));
+                    self.probes.clear();
+                    self.steered = None;
+                }
+                (Err(e), _) => self.error = Some(format!("t-SNE: {e:#}")),
+                _ => {}
+            }
+        }
+        if let Some(job) = &mut self.probe_job
+            && let Some(result) = job.poll()
+        {
+            self.probe_job = None;
+            match result {
+                Ok(p) => self.probes.push(p),
+                Err(e) => self.error = Some(format!("embedding: {e:#}")),
+            }
+        }
+        if let Some(job) = &mut self.export_job
+            && let Some(result) = job.poll()
+        {
+            self.export_job = None;
+            match result {
+                Ok(written) => self.exported = Some(written),
+                Err(e) => self.error = Some(format!("save map: {e:#}")),
+            }
+        }
     }
 }

@@ -10,8 +10,8 @@ use groot_core::env::tabletop::tasks::{Family, Objective};
 use groot_core::latent::embed::{Alignment, Retrieval, alignment, retrieval};
 use groot_core::latent::{TsneOptions, embed_dataset, tsne};
 use groot_core::model::Agent;
+use groot_core::run::HeldOut;
 use groot_core::train::batch::Corpus;
-use groot_core::train::validate::HeldOut;
 
 use super::job::Worker;
 
@@ -267,7 +267,7 @@ pub fn write_csv(e: &Embedding, path: &std::path::Path) -> anyhow::Result<()> {
             p.instruction.replace('"', "\"\"")
         );
     }
-    groot_core::data::write::write_atomic(path, out.as_bytes())
+    groot_core::atomic::write_atomic(path, out.as_bytes())
 }
 
 /// Side of the PNG [`write_png`] draws, pixels.
@@ -308,7 +308,7 @@ pub fn write_png(e: &Embedding, colours: &[[u8; 3]], path: &std::path::Path) -> 
         &mut std::io::Cursor::new(&mut bytes),
         image::ImageFormat::Png,
     )?;
-    groot_core::data::write::write_atomic(path, &bytes)
+    groot_core::atomic::write_atomic(path, &bytes)
 }
 
 /// Where a map position lands in [`write_png`]'s picture: the points' bounding square with

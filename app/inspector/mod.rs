@@ -1,4 +1,4 @@
-//! The inspector (DESIGN §7): a window onto a checkpoint and a dataset with four panels.
+//! The inspector (docs/design.md §9.2): a window onto a checkpoint and a dataset with five panels.
 //! The app struct owns the panels and what they share (checkpoints, dataset, errors) and
 //! does nothing else; every panel is a plain struct with `show`, so tests and
 //! `groot screenshot` drive the same code through egui_kittest.
@@ -22,11 +22,11 @@ use std::sync::Arc;
 use groot_core::data::Dataset;
 use groot_core::data::atari::{AtariDataset, is_atari};
 use groot_core::model::Agent;
-use groot_core::model::checkpoint::{Run, read_state};
 use groot_core::model::config::Config;
+use groot_core::run::{HeldOut, Run, read_state};
 use groot_core::train::atari::{TrainedGames, is_atari_run, read_games};
 use groot_core::train::run::{StepMetrics, read_metrics};
-use groot_core::train::validate::{HeldOut, ValidationLine, read_validation};
+use groot_core::train::validate::{ValidationLine, read_validation};
 
 use crate::video::{self, Source, Video};
 use job::Job;
@@ -75,12 +75,18 @@ impl Checkpoint {
 
     /// "name @ step".
     pub fn label(&self) -> String {
-        let name = self
-            .dir
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| self.dir.display().to_string());
-        format!("{name} @ {}", self.step)
+        format!("{} @ {}", self.name(), self.step)
+    }
+
+    /// The run's name: its directory's, or the folder's above for one called `run` (as
+    /// the bundled demo's `assets/demo/run` is).
+    pub fn name(&self) -> String {
+        let name = |p: &Path| p.file_name().map(|n| n.to_string_lossy().into_owned());
+        match name(&self.dir) {
+            Some(n) if n == "run" => self.dir.parent().and_then(name).unwrap_or(n),
+            Some(n) => n,
+            None => self.dir.display().to_string(),
+        }
     }
 }
 
@@ -205,7 +211,8 @@ pub enum Action {
 }
 
 enum Loaded {
-    Checkpoint(Checkpoint),
+    /// A run, with the place it was opened in.
+    Checkpoint(Checkpoint, usize),
     Dataset(Dataset),
     Atari(AtariDataset),
     Video(Video),
@@ -229,6 +236,12 @@ pub struct Inspector {
     pub returns: returns::ReturnsPanel,
     open: open::OpenDialog,
     loads: Vec<Job<Loaded>>,
+    /// Paths opened so far (the next one's place in the run list).
+    opened: usize,
+    /// Each open run's place, in the order of `shared.checkpoints`.
+    places: Vec<usize>,
+    /// The run opened first at start-up: it acts once loaded, whichever finishes last.
+    startup: Option<PathBuf>,
     errors: Vec<String>,
     status: String,
     repaint: Option<egui::Context>,
@@ -248,6 +261,12 @@ impl Inspector {
             returns: returns::ReturnsPanel::default(),
             open: open::OpenDialog::default(),
             loads: Vec::new(),
+            opened: 0,
+            places: Vec::new(),
+            startup: paths
+                .iter()
+                .find(|p| p.join(groot_core::run::CONFIG_FILE).is_file())
+                .cloned(),
             errors: Vec::new(),
             status: String::new(),
             repaint,
@@ -265,12 +284,28 @@ impl Inspector {
 
     /// Whether anything is still loading or computing.
     pub fn busy(&self) -> bool {
-        !self.loads.is_empty()
-            || self.explorer.busy()
-            || self.spectrum.busy()
-            || self.rollout.busy()
-            || self.browser.busy()
-            || self.returns.busy()
+        !self.loads.is_empty() || self.panels().iter().any(|p| p.busy())
+    }
+
+    /// Every panel, in tab order.
+    fn panels(&self) -> [&dyn Panel; 5] {
+        [
+            &self.explorer,
+            &self.spectrum,
+            &self.rollout,
+            &self.browser,
+            &self.returns,
+        ]
+    }
+
+    fn panels_mut(&mut self) -> [&mut dyn Panel; 5] {
+        [
+            &mut self.explorer,
+            &mut self.spectrum,
+            &mut self.rollout,
+            &mut self.browser,
+            &mut self.returns,
+        ]
     }
 
     /// Starts loading whatever `path` is; an unreadable path becomes an error in the window.
@@ -281,10 +316,12 @@ impl Inspector {
         };
         let size = self.shared.image_size();
         let name = format!("opening {}", path.display());
+        let place = self.opened;
+        self.opened += 1;
         let job = Job::spawn(name, self.repaint.clone(), move |w| {
             w.stage("reading", 0);
             Ok(match source {
-                Source::Checkpoint(dir) => Loaded::Checkpoint(Checkpoint::load(&dir)?),
+                Source::Checkpoint(dir) => Loaded::Checkpoint(Checkpoint::load(&dir)?, place),
                 Source::Dataset(dir) if is_atari(&dir) => Loaded::Atari(AtariDataset::open(&dir)?),
                 Source::Dataset(dir) => Loaded::Dataset(Dataset::open(&dir)?),
                 Source::Video(path) => Loaded::Video(video::load(&path, size)?),
@@ -296,14 +333,12 @@ impl Inspector {
     /// Draws one frame of the whole window into `ui`.
     pub fn show(&mut self, ui: &mut egui::Ui) {
         self.poll_loads();
-        self.explorer.poll();
-        self.spectrum.poll();
-        self.rollout.poll();
+        for panel in self.panels_mut() {
+            panel.poll();
+        }
         if let Some(steer) = self.rollout.take_steered() {
             self.explorer.mark_rollout_z(&steer.said, &steer.z);
         }
-        self.browser.poll();
-        self.returns.poll();
         self.take_dropped_files(ui.ctx());
         let mut actions = Vec::new();
         egui::Panel::top("menu").show(ui, |ui| self.top_bar(ui, &mut actions));
@@ -353,14 +388,25 @@ impl Inspector {
                 Err(e) => self.errors.push(format!("{name}: {e:#}")),
             }
         }
+        if self.loads.is_empty() {
+            self.startup = None;
+        }
     }
 
     fn loaded(&mut self, loaded: Loaded) {
         match loaded {
-            Loaded::Checkpoint(c) => {
+            Loaded::Checkpoint(c, place) => {
                 let atari = c.atari;
-                self.shared.checkpoints.push(Arc::new(c));
-                self.shared.active = self.shared.checkpoints.len() - 1;
+                // Runs are listed in the order they were opened, however their loads finish;
+                // the newest acts, except that at start-up the first one given does.
+                let at = self.places.partition_point(|&p| p < place);
+                self.places.insert(at, place);
+                self.shared.checkpoints.insert(at, Arc::new(c));
+                let first = self
+                    .startup
+                    .as_ref()
+                    .and_then(|dir| self.shared.checkpoints.iter().position(|c| &c.dir == dir));
+                self.shared.active = first.unwrap_or(at);
                 if atari {
                     self.tab = Tab::Returns;
                 }
@@ -491,6 +537,33 @@ impl Inspector {
 impl eframe::App for Inspector {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         self.show(ui);
+    }
+}
+
+/// What the app asks of every panel each frame, whichever is shown.
+pub trait Panel {
+    /// Whether it is still loading or computing.
+    fn busy(&self) -> bool;
+    /// Takes what its worker threads finished.
+    fn poll(&mut self);
+}
+
+/// A panel that steps through frames: the stepper keys drive it.
+pub trait Stepper {
+    /// Plays or pauses.
+    fn toggle_play(&mut self);
+    /// Pauses and shows the next step (`forward`) or the one before.
+    fn step_by_one(&mut self, forward: bool);
+}
+
+/// Space plays or pauses `panel`, → and ← step it; none while a text field has focus.
+pub fn stepper_keyboard(ui: &egui::Ui, panel: &mut impl Stepper) {
+    let (space, right, left) = stepper_keys(ui);
+    if space {
+        panel.toggle_play();
+    }
+    if right || left {
+        panel.step_by_one(right);
     }
 }
 

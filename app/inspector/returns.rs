@@ -7,17 +7,24 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use egui::{Color32, Key, Vec2};
-use egui_plot::{Line, MarkerShape, Plot, PlotPoints, Points};
 use groot_core::data::atari::{AtariDataset, GameRecord};
-use groot_core::env::atari::{Game, OBSERVATION_SIDE};
-use groot_core::eval::returns::{Played, References, ReturnColumn, ReturnInstruction};
-use groot_core::model::Agent;
+use groot_core::env::atari::Game;
+use groot_core::eval::returns::{Played, ReturnColumn, ReturnInstruction};
 
 use super::job::{Job, Worker, progress_ui};
-use super::latent_map::{map, place_among};
-use super::paint::{CachedTexture, PALETTE, ramp};
+use super::latent_map::place_among;
+use super::paint::CachedTexture;
 use super::{Checkpoint, Shared};
+use super::{Panel, Stepper};
+
+mod results;
+use results::*;
+pub use results::{read_results, spearman_lines};
+
+mod map;
+use map::*;
+
+mod frames;
 
 /// Normalised returns the colour ramp spans (beyond them it saturates).
 const LEVELS: (f64, f64) = (-2.0, 2.0);
@@ -200,11 +207,6 @@ impl Default for ReturnsPanel {
 }
 
 impl ReturnsPanel {
-    /// Whether the map, a rollout or an evaluation is being computed.
-    pub fn busy(&self) -> bool {
-        self.map_job.is_some() || self.play_job.is_some() || self.eval_job.is_some()
-    }
-
     /// The map, once computed.
     pub fn map(&self) -> Option<&ReturnMap> {
         self.map.as_deref()
@@ -273,41 +275,6 @@ impl ReturnsPanel {
             self.map_job = Some(Job::spawn("return map", self.repaint.clone(), move |w| {
                 build_map(&agent, held.as_deref(), &data, w)
             }));
-        }
-    }
-
-    /// Takes what worker threads finished.
-    pub fn poll(&mut self) {
-        if let Some(job) = &mut self.map_job
-            && let Some(result) = job.poll()
-        {
-            self.map_job = None;
-            match result {
-                Ok(m) => self.map = Some(Arc::new(m)),
-                Err(e) => self.error = Some(format!("return map: {e:#}")),
-            }
-        }
-        if let Some(job) = &mut self.play_job
-            && let Some(result) = job.poll()
-        {
-            self.play_job = None;
-            match result {
-                Ok(s) => {
-                    self.shown = Some(s);
-                    self.generation += 1;
-                    self.cursor = 0;
-                }
-                Err(e) => self.error = Some(format!("rollout: {e:#}")),
-            }
-        }
-        if let Some(job) = &mut self.eval_job
-            && let Some(result) = job.poll()
-        {
-            self.eval_job = None;
-            match result {
-                Ok(r) => self.set_results(r),
-                Err(e) => self.error = Some(format!("evaluation: {e:#}")),
-            }
         }
     }
 
@@ -392,7 +359,7 @@ impl ReturnsPanel {
             }
             return;
         };
-        self.keyboard(ui);
+        super::stepper_keyboard(ui, self);
         self.advance(ui);
         self.controls(ui, &s);
         // progress_ui is true when its Cancel was clicked: the job is dropped.
@@ -466,30 +433,6 @@ impl ReturnsPanel {
         });
     }
 
-    fn keyboard(&mut self, ui: &egui::Ui) {
-        let (space, right, left) = super::stepper_keys(ui);
-        if space {
-            self.toggle_play();
-        }
-        if right {
-            self.playing = false;
-            self.seek(self.cursor + 1);
-        }
-        if left {
-            self.playing = false;
-            self.seek(self.cursor.saturating_sub(1));
-        }
-    }
-
-    /// Plays or pauses the frames; playing from the last frame starts again at the first.
-    fn toggle_play(&mut self) {
-        self.playing = !self.playing;
-        let len = self.shown.as_ref().map_or(0, Shown::observations);
-        if self.playing && self.cursor + 1 >= len {
-            self.cursor = 0;
-        }
-    }
-
     /// Moves the shown step on at 15 steps/s while playing.
     fn advance(&mut self, ui: &egui::Ui) {
         if !self.playing {
@@ -508,181 +451,6 @@ impl ReturnsPanel {
         }
         ui.ctx()
             .request_repaint_after(std::time::Duration::from_secs_f64(period));
-    }
-
-    fn map_view(&mut self, ui: &mut egui::Ui, s: &Source, side: f32) {
-        ui.label(egui::RichText::new("Reference episodes in z").strong());
-        let Some(m) = self.map.clone() else {
-            if s.data.is_none() {
-                ui.label(
-                    "Open the run's Atari dataset (File ▸ Open…, or drop it) to map its episodes.",
-                );
-            }
-            return;
-        };
-        ui.weak(format!(
-            "{} {}: e(z | o_1:N) by t-SNE (perplexity {:.0}, {:.1} s), coloured by normalised return; ◆ e(z | r) for r = -2 … 2; + the slider's target",
-            m.points.len(),
-            m.which,
-            m.tsne.0,
-            m.tsne.1
-        ));
-        ramp_key(ui);
-        let shapes: Vec<String> = s
-            .games
-            .iter()
-            .enumerate()
-            .map(|(g, r)| format!("{} {}", r.game.name(), SHAPE_NAMES[g % SHAPE_NAMES.len()]))
-            .collect();
-        ui.weak(format!("markers: {}", shapes.join(", ")));
-        let target = (!self.no_instruction).then(|| self.target_on(&m, s));
-        let games: Vec<Game> = s.games.iter().map(|g| g.game).collect();
-        Plot::new("return map")
-            .width(side)
-            .height(side)
-            .data_aspect(1.0)
-            .show_axes(false)
-            .show(ui, |plot| {
-                for (p, xy) in m.points.iter().zip(&m.xy) {
-                    let g = games.iter().position(|&g| g == p.game).unwrap_or(0);
-                    plot.add(
-                        Points::new(p.game.name(), vec![[xy[0].into(), xy[1].into()]])
-                            .shape(game_shape(g))
-                            .color(level_colour(p.level))
-                            .radius(3.5),
-                    );
-                }
-                let ladder: Vec<[f64; 2]> = m
-                    .ladder
-                    .iter()
-                    .map(|(_, xy)| [xy[0].into(), xy[1].into()])
-                    .collect();
-                plot.add(
-                    Line::new("e(z | r)", PlotPoints::from(ladder.clone()))
-                        .color(Color32::from_gray(160)),
-                );
-                for ((r, _), at) in m.ladder.iter().zip(ladder) {
-                    plot.add(
-                        Points::new("e(z | r)", vec![at])
-                            .shape(MarkerShape::Diamond)
-                            .color(level_colour(f64::from(*r)))
-                            .radius(6.0),
-                    );
-                }
-                if let Some(xy) = target {
-                    plot.add(
-                        Points::new("target", vec![[xy[0].into(), xy[1].into()]])
-                            .shape(MarkerShape::Plus)
-                            .color(Color32::from_rgb(230, 0, 120))
-                            .radius(10.0),
-                    );
-                }
-            });
-    }
-
-    /// Where e(z | target) lands on the map, computed once per target.
-    fn target_on(&mut self, m: &ReturnMap, s: &Source) -> [f32; 2] {
-        match self.target_at {
-            Some((r, xy)) if r == self.target => xy,
-            _ => {
-                let xy = m.place(&s.checkpoint.agent.encode_return(self.target).mu);
-                self.target_at = Some((self.target, xy));
-                xy
-            }
-        }
-    }
-
-    fn rollout_view(&mut self, ui: &mut egui::Ui) {
-        ui.label(egui::RichText::new("Rollout").strong());
-        let Some(shown) = &self.shown else {
-            ui.label(if cfg!(feature = "atari") {
-                "Set a target and press New rollout: the agent plays one episode in ALE (sticky actions off), told e(z | r)."
-            } else {
-                disabled_reason()
-            });
-            return;
-        };
-        let len = shown.observations();
-        ui.label(format!("{} · {}", shown.game.name(), shown.told));
-        let t = self.cursor.min(len.saturating_sub(1));
-        {
-            let p = &shown.played;
-            let so_far: f32 = p.rewards[..t].iter().sum();
-            ui.label(format!(
-                "return {:.0} (normalised {:+.2}) in {} steps · step {t}: {so_far:.0} so far{}",
-                p.episode_return,
-                shown.normalised,
-                p.actions.len(),
-                p.actions
-                    .get(t)
-                    .map_or(String::new(), |&a| format!(", then {}", action_name(a)))
-            ));
-            let key = (self.generation, t);
-            let frame = &p.observations[t];
-            let texture = self
-                .picture
-                .get(ui.ctx(), "atari frame", &key, || gray_image(frame));
-            let drawn = ui.image((texture.id(), Vec2::splat(OBSERVATION_SIDE as f32 * ZOOM)));
-            self.frame_rect = Some(drawn.rect);
-        }
-        ui.horizontal(|ui| {
-            let play = if self.playing {
-                "‖ pause"
-            } else {
-                "▶ play"
-            };
-            if ui.button(play).on_hover_text("space").clicked() {
-                self.toggle_play();
-            }
-            let mut at = t;
-            let slider = egui::Slider::new(&mut at, 0..=len.saturating_sub(1)).text("step");
-            if ui.add(slider).changed() {
-                self.playing = false;
-                self.seek(at);
-            }
-        });
-        ui.weak("space plays, ← → step");
-    }
-
-    fn plot_view(&mut self, ui: &mut egui::Ui, side: f32) {
-        ui.label(egui::RichText::new("Target against achieved").strong());
-        ui.horizontal_wrapped(|ui| {
-            let name = ui.label("rollouts").id;
-            ui.add(egui::DragValue::new(&mut self.rollouts).range(1..=100))
-                .labelled_by(name);
-            let can = cfg!(feature = "atari") && self.eval_job.is_none();
-            if ui
-                .add_enabled(can, egui::Button::new("Evaluate this game"))
-                .on_hover_text("targets -1, 0, 1 through e(z | r), and no instruction")
-                .on_disabled_hover_text(disabled_reason())
-                .clicked()
-            {
-                self.evaluate();
-            }
-        });
-        ui.horizontal(|ui| {
-            let name = ui.label("or plot").id;
-            let field = ui
-                .add(
-                    egui::TextEdit::singleline(&mut self.results_path)
-                        .desired_width(side - 90.0)
-                        .hint_text("groot eval --json output"),
-                )
-                .labelled_by(name);
-            let enter = field.lost_focus() && ui.input(|i| i.key_pressed(Key::Enter));
-            if ui.button("Load").clicked() || enter {
-                let path = std::path::PathBuf::from(&self.results_path);
-                self.load_results(&path);
-            }
-        });
-        if self.results.is_empty() {
-            ui.weak("No evaluation yet.");
-            return;
-        }
-        results_plot(ui, &self.results, side);
-        for line in &self.results_lines {
-            ui.monospace(line);
-        }
     }
 }
 
@@ -723,57 +491,6 @@ fn source(shared: &Shared) -> anyhow::Result<Option<Source>> {
         max_steps,
         data,
     }))
-}
-
-/// Embeds the reference episodes (the run's held-out ones when `data` is its dataset, else
-/// every episode) and maps them, with e(z | r) over the ladder placed among them.
-fn build_map(
-    agent: &Agent,
-    held: Option<&groot_core::train::HeldOut>,
-    data: &AtariDataset,
-    w: &Worker,
-) -> anyhow::Result<ReturnMap> {
-    let own = held.filter(|h| same_dir(Path::new(&h.dataset), data.dir()));
-    let (episodes, which) = match own {
-        Some(h) => (h.validation.clone(), "held-out episodes"),
-        None => (
-            (0..data.len()).collect(),
-            "episodes (of a dataset the run does not name)",
-        ),
-    };
-    w.stage("embedding episodes", episodes.len());
-    let refs = References::embed(agent, data, &episodes, || {
-        w.abort_if_cancelled();
-        w.tick();
-    })?;
-    anyhow::ensure!(
-        refs.latents.len() >= 4,
-        "{}: fewer than 4 episodes to map",
-        data.dir().display()
-    );
-    let (xy, perplexity, seconds) = map(&refs.latents, 30.0, w)?;
-    let mus: Vec<&[f32]> = refs.latents.iter().map(Vec::as_slice).collect();
-    let ladder = LADDER
-        .iter()
-        .map(|&r| (r, place_among(&mus, &xy, &agent.encode_return(r).mu)))
-        .collect();
-    let ids = refs.episodes.iter().zip(&refs.games).zip(&refs.levels);
-    let points: Vec<ReturnPoint> = ids
-        .zip(refs.latents)
-        .map(|(((&episode, &game), &level), mu)| ReturnPoint {
-            episode,
-            game,
-            level,
-            mu,
-        })
-        .collect();
-    Ok(ReturnMap {
-        points,
-        xy,
-        ladder,
-        which,
-        tsne: (perplexity, seconds),
-    })
 }
 
 #[cfg(feature = "atari")]
@@ -836,125 +553,6 @@ fn evaluate(_: &Source, _: How, _: usize, _: &Worker) -> anyhow::Result<Vec<Retu
     anyhow::bail!(disabled_reason())
 }
 
-/// The columns of a `groot eval --json` file of an Atari run.
-pub fn read_results(path: &Path) -> anyhow::Result<Vec<ReturnColumn>> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| anyhow::anyhow!("{}: cannot read ({e})", path.display()))?;
-    let columns: Vec<ReturnColumn> = serde_json::from_str(&text).map_err(|e| {
-        anyhow::anyhow!(
-            "{}: not the output of `groot eval --json` on an Atari run ({e})",
-            path.display()
-        )
-    })?;
-    anyhow::ensure!(!columns.is_empty(), "{}: no results", path.display());
-    Ok(columns)
-}
-
-/// Target against achieved mean normalised return, per game and instruction, with the
-/// diagonal and each game's no-instruction level as a dashed line.
-fn results_plot(ui: &mut egui::Ui, columns: &[ReturnColumn], side: f32) {
-    let games: Vec<Game> = columns
-        .iter()
-        .flat_map(|c| c.games.iter().map(|g| g.game))
-        .fold(Vec::new(), |mut v, g| {
-            if !v.contains(&g) {
-                v.push(g);
-            }
-            v
-        });
-    Plot::new("returns plot")
-        .width(side)
-        .height(side * 0.8)
-        .x_axis_label("target r")
-        .y_axis_label("achieved (normalised)")
-        .legend(egui_plot::Legend::default())
-        .show(ui, |plot| {
-            plot.add(
-                Line::new(
-                    "target = achieved",
-                    PlotPoints::from(vec![[-2.0, -2.0], [2.0, 2.0]]),
-                )
-                .color(Color32::from_gray(120)),
-            );
-            for c in columns {
-                for g in &c.games {
-                    let colour = PALETTE
-                        [games.iter().position(|&x| x == g.game).unwrap_or(0) % PALETTE.len()];
-                    let name = format!("{} · {}", g.game.name(), c.instruction.name());
-                    if c.instruction == ReturnInstruction::None {
-                        let level = g.targets.first().map_or(0.0, |t| t.achieved().0);
-                        plot.add(
-                            Line::new(name, PlotPoints::from(vec![[-2.0, level], [2.0, level]]))
-                                .color(colour)
-                                .style(egui_plot::LineStyle::dashed_dense()),
-                        );
-                        continue;
-                    }
-                    let at: Vec<[f64; 2]> = g
-                        .targets
-                        .iter()
-                        .filter_map(|t| t.target.map(|r| [r, t.achieved().0]))
-                        .collect();
-                    plot.add(Line::new(name.clone(), PlotPoints::from(at.clone())).color(colour));
-                    plot.add(Points::new(name, at).color(colour).radius(4.0));
-                }
-            }
-        });
-}
-
-/// "breakout · return: -1: -1.07 ± 0.02 (412 steps), ... (Spearman +0.44, 95% +0.21 to
-/// +0.62, 60 rollouts)", one line per game and instruction; the interval is the
-/// bootstrap's.
-pub fn spearman_lines(columns: &[ReturnColumn]) -> Vec<String> {
-    let mut lines = Vec::new();
-    for c in columns {
-        for g in &c.games {
-            let n: usize = g.targets.iter().map(|t| t.normalised.len()).sum();
-            let rho = match (g.spearman, g.spearman_interval()) {
-                (Some(r), Some([lo, hi])) => format!("{r:+.2}, 95% {lo:+.2} to {hi:+.2}"),
-                (Some(r), None) => format!("{r:+.2}"),
-                _ => "undefined".to_string(),
-            };
-            let mean = |t: &groot_core::eval::returns::TargetResult| match t.target {
-                Some(r) => format!("{r:+}: {}", t.summary()),
-                None => t.summary(),
-            };
-            let rows: Vec<String> = g.targets.iter().map(mean).collect();
-            lines.push(format!(
-                "{} · {}: {} (Spearman {rho}, {n} rollouts)",
-                g.game.name(),
-                c.instruction.name(),
-                rows.join(", ")
-            ));
-        }
-    }
-    lines
-}
-
-/// An ALE action number by its name ("FIRE", "UPLEFT").
-fn action_name(action: i32) -> String {
-    let name = usize::try_from(action)
-        .ok()
-        .and_then(|a| groot_core::env::atari::ACTION_NAMES.get(a));
-    name.map_or(format!("action {action}"), |n| n.to_string())
-}
-
-fn level_colour(level: f64) -> Color32 {
-    ramp(((level - LEVELS.0) / (LEVELS.1 - LEVELS.0)) as f32)
-}
-
-/// A game's marker on the map, by its place in the run's games.
-fn game_shape(g: usize) -> MarkerShape {
-    [
-        MarkerShape::Circle,
-        MarkerShape::Square,
-        MarkerShape::Up,
-        MarkerShape::Down,
-        MarkerShape::Left,
-        MarkerShape::Right,
-    ][g % SHAPE_NAMES.len()]
-}
-
 /// [`game_shape`]'s markers in words, for the key.
 const SHAPE_NAMES: [&str; 6] = [
     "circles",
@@ -965,27 +563,69 @@ const SHAPE_NAMES: [&str; 6] = [
     "triangles right",
 ];
 
-/// The colour ramp's key, -2 to 2.
-fn ramp_key(ui: &mut egui::Ui) {
-    ui.horizontal(|ui| {
-        ui.weak(format!("{:+}", LEVELS.0));
-        for k in 0..=16 {
-            let level = LEVELS.0 + (LEVELS.1 - LEVELS.0) * k as f64 / 16.0;
-            ui.colored_label(level_colour(level), "■");
-        }
-        ui.weak(format!("{:+} normalised return", LEVELS.1));
-    });
-}
-
-fn gray_image(gray: &[u8]) -> egui::ColorImage {
-    let side = OBSERVATION_SIDE as usize;
-    let rgb: Vec<u8> = gray.iter().flat_map(|&v| [v, v, v]).collect();
-    egui::ColorImage::from_rgb([side, side], &rgb)
-}
-
 fn same_dir(a: &Path, b: &Path) -> bool {
     match (a.canonicalize(), b.canonicalize()) {
         (Ok(a), Ok(b)) => a == b,
         _ => a == b,
+    }
+}
+
+impl Panel for ReturnsPanel {
+    /// Whether the map, a rollout or an evaluation is being computed.
+    fn busy(&self) -> bool {
+        self.map_job.is_some() || self.play_job.is_some() || self.eval_job.is_some()
+    }
+    /// Takes what worker threads finished.
+    fn poll(&mut self) {
+        if let Some(job) = &mut self.map_job
+            && let Some(result) = job.poll()
+        {
+            self.map_job = None;
+            match result {
+                Ok(m) => self.map = Some(Arc::new(m)),
+                Err(e) => self.error = Some(format!("return map: {e:#}")),
+            }
+        }
+        if let Some(job) = &mut self.play_job
+            && let Some(result) = job.poll()
+        {
+            self.play_job = None;
+            match result {
+                Ok(s) => {
+                    self.shown = Some(s);
+                    self.generation += 1;
+                    self.cursor = 0;
+                }
+                Err(e) => self.error = Some(format!("rollout: {e:#}")),
+            }
+        }
+        if let Some(job) = &mut self.eval_job
+            && let Some(result) = job.poll()
+        {
+            self.eval_job = None;
+            match result {
+                Ok(r) => self.set_results(r),
+                Err(e) => self.error = Some(format!("evaluation: {e:#}")),
+            }
+        }
+    }
+}
+
+impl Stepper for ReturnsPanel {
+    /// Plays or pauses the frames; playing from the last frame starts again at the first.
+    fn toggle_play(&mut self) {
+        self.playing = !self.playing;
+        let len = self.shown.as_ref().map_or(0, Shown::observations);
+        if self.playing && self.cursor + 1 >= len {
+            self.cursor = 0;
+        }
+    }
+
+    fn step_by_one(&mut self, forward: bool) {
+        self.playing = false;
+        match forward {
+            true => self.seek(self.cursor + 1),
+            false => self.seek(self.cursor.saturating_sub(1)),
+        }
     }
 }

@@ -3,7 +3,9 @@
 //! time as a heat map, and the distance to the goal; export the episode to Rerun.
 //!
 //! The episode runs on its own thread ([`Runner`]), which steps only as far as the panel
-//! asks, so stepping and playing never block the window.
+//! asks, so stepping and playing never block the window. An A/B rollout runs a second open
+//! checkpoint on the same episode beside it ([`Counterpart`]), on the same timeline, with
+//! the step at which their actions first differ by more than a bin marked.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -13,17 +15,24 @@ use groot_core::env::tabletop::render::Renderer;
 use groot_core::env::tabletop::tasks::Family;
 use groot_core::model::Agent;
 
-use super::job::{Job, progress_ui};
+use super::Panel;
+use super::job::Job;
 use super::paint::{CachedTexture, color_image, ramp};
 use super::rollout_views::{
     caption, current_distribution, distance_plot, heat_image, latent_strip,
 };
 use super::runner::{Command, Event, Runner};
 use super::{Action, Checkpoint, Shared};
-use crate::session::{Blend, Instruction, Record, Setup, Steer};
+use crate::compare::first_divergence;
+use crate::session::{Instruction, Record, Setup, Steer};
 use crate::stream::{DEFAULT_ADDR, Stream, Update};
 use crate::video::Video;
-use crate::{clip, rrd};
+use compare::Counterpart;
+
+mod compare;
+mod export;
+mod steer;
+mod transport;
 
 /// Side of the large frame, pixels.
 const PICTURE: u32 = 512;
@@ -118,6 +127,9 @@ pub struct RolloutPanel {
     repaint: Option<egui::Context>,
     agent: Option<Agent>,
     acting: Option<Arc<Checkpoint>>,
+    /// The run an A/B rollout sets beside the acting one.
+    pub compare: Option<Arc<Checkpoint>>,
+    counterpart: Option<Counterpart>,
 }
 
 impl Default for RolloutPanel {
@@ -158,19 +170,29 @@ impl Default for RolloutPanel {
             repaint: None,
             agent: None,
             acting: None,
+            compare: None,
+            counterpart: None,
         }
     }
 }
 
 impl RolloutPanel {
-    /// Whether the episode is still being set up or stepped to where it was asked.
-    pub fn busy(&self) -> bool {
-        let stepping = self.runner.is_some()
-            && match &self.record {
-                None => self.error.is_none(),
-                Some(r) => !r.done && r.steps.len() < self.requested,
-            };
-        stepping || self.steering || self.export.is_some() || self.connecting.is_some()
+    /// The A/B rollout's other episode, while one runs.
+    pub fn counterpart(&self) -> Option<&Counterpart> {
+        self.counterpart.as_ref()
+    }
+
+    /// The step at which the two rollouts' actions first differ by more than a bin, as far
+    /// as both have gone.
+    pub fn divergence(&self) -> Option<usize> {
+        let (a, b) = (self.record.as_ref()?, self.counterpart.as_ref()?.record()?);
+        first_divergence(a, b)
+    }
+
+    /// Sets `other` beside the acting run (None: one rollout) and starts over.
+    pub fn compare_with(&mut self, other: Option<Arc<Checkpoint>>) {
+        self.compare = other;
+        self.reset();
     }
 
     /// The rollout so far.
@@ -190,6 +212,11 @@ impl RolloutPanel {
             return;
         }
         self.acting = shared.checkpoint().cloned();
+        if let (Some(a), Some(b)) = (&self.acting, &self.compare)
+            && Arc::ptr_eq(a, b)
+        {
+            self.compare = None;
+        }
         let had_agent = self.agent.is_some();
         self.agent = shared.checkpoint().map(|c| c.agent.clone());
         match (had_agent, self.agent.is_some()) {
@@ -235,6 +262,14 @@ impl RolloutPanel {
             instruction,
             oracle: self.oracle,
         };
+        self.counterpart = match (&self.compare, self.oracle) {
+            (Some(other), false) => Some(Counterpart::start(
+                other.clone(),
+                setup.clone(),
+                self.repaint.clone(),
+            )),
+            _ => None,
+        };
         self.runner = Some(Runner::spawn(
             self.agent.clone(),
             setup,
@@ -261,79 +296,6 @@ impl RolloutPanel {
         })
     }
 
-    /// From the observation shown on, acts on the episode's latent blended `alpha` of the
-    /// way towards `steer_towards` (its mean, or with `sample` a draw from the mixture);
-    /// the steps after it are dropped and recomputed.
-    pub fn steer(&mut self, sample: bool) {
-        let towards = match self.instruction(self.steer_towards, &self.steer_text) {
-            Ok(i) => i,
-            Err(e) => {
-                self.error = Some(e);
-                return;
-            }
-        };
-        let Some(runner) = &self.runner else { return };
-        self.samples += u64::from(sample);
-        let blend = Blend {
-            towards,
-            alpha: self.alpha,
-            sample: sample.then(|| groot_core::seed::derive(self.seed, 0x57ee, self.samples)),
-        };
-        self.steering = runner
-            .target
-            .send(Command::Steer(self.shown(), blend))
-            .is_ok();
-        self.error = None;
-    }
-
-    /// Whether every step goes to a Rerun viewer as it is computed.
-    pub fn streaming(&self) -> bool {
-        self.stream.is_some()
-    }
-
-    /// Starts streaming to the viewer at `stream_addr` (on a worker: connecting may take
-    /// a moment), or stops.
-    pub fn set_streaming(&mut self, on: bool) {
-        if !on {
-            self.stream = None;
-            self.connecting = None;
-            return;
-        }
-        if self.stream.is_some() || self.connecting.is_some() {
-            return;
-        }
-        let addr = self.stream_addr.clone();
-        self.connecting = Some(Job::spawn(
-            "connect to Rerun",
-            self.repaint.clone(),
-            move |w| {
-                w.stage(&format!("connecting to {addr}"), 0);
-                Stream::connect(&addr)
-            },
-        ));
-    }
-
-    /// Passes what the runner did on to the viewer being streamed to.
-    fn forward(&self, event: &Event) {
-        let Some(stream) = &self.stream else { return };
-        match event {
-            Event::Started(record) => stream.send(Update::Record(record.clone())),
-            Event::Step(frame, state, step, done) => stream.send(Update::Step(
-                frame.clone(),
-                state.clone(),
-                step.clone(),
-                *done,
-            )),
-            Event::Steered(steer) => stream.send(Update::Steered(steer.clone())),
-            Event::Failed(_) | Event::SteerFailed(_) => {}
-        }
-    }
-
-    /// The latest steer, once: for the explorer to mark where z went.
-    pub fn take_steered(&mut self) -> Option<Steer> {
-        self.steered.take()
-    }
-
     /// Moves the cursor to observation `t`, asking the runner for the steps it needs; the
     /// frame shown catches up as they arrive.
     pub fn seek(&mut self, t: usize) {
@@ -349,6 +311,9 @@ impl RolloutPanel {
     }
 
     fn request(&mut self, steps: usize) {
+        if let Some(other) = &mut self.counterpart {
+            other.request(steps);
+        }
         if steps > self.requested
             && let Some(runner) = &self.runner
         {
@@ -366,82 +331,19 @@ impl RolloutPanel {
         }
     }
 
-    /// Takes what worker threads finished (every frame, whichever panel is shown).
-    pub fn poll(&mut self) {
-        let Some(runner) = &self.runner else { return };
-        let events: Vec<Event> = runner.events.try_iter().collect();
-        for event in events {
-            self.forward(&event);
-            match event {
-                Event::Started(record) => self.record = Some(*record),
-                Event::Step(frame, state, step, done) => {
-                    if let Some(r) = &mut self.record {
-                        r.frames.push(frame);
-                        r.states.push(state);
-                        r.steps.push(step);
-                        r.done = done;
-                    }
-                }
-                Event::Steered(steer) => {
-                    if let Some(r) = &mut self.record {
-                        r.truncate(steer.from);
-                        r.steers.push(steer.clone());
-                    }
-                    self.cursor = steer.from;
-                    self.generation += 1;
-                    self.steering = false;
-                    self.steered = Some(steer);
-                }
-                Event::Failed(e) => {
-                    self.error = Some(e);
-                    self.playing = false;
-                }
-                Event::SteerFailed(e) => {
-                    self.error = Some(e);
-                    self.steering = false;
-                }
-            }
-        }
-        if let Some(job) = &mut self.connecting
-            && let Some(result) = job.poll()
-        {
-            self.connecting = None;
-            match result {
-                Ok(stream) => {
-                    if let Some(r) = &self.record {
-                        stream.send(Update::Record(Box::new(r.clone())));
-                    }
-                    self.error = Some(format!(
-                        "streaming every step to the Rerun viewer at {}",
-                        stream.addr
-                    ));
-                    self.stream = Some(stream);
-                }
-                Err(e) => self.error = Some(format!("Stream to Rerun: {e:#}")),
-            }
-        }
-        if let Some(job) = &mut self.export
-            && let Some(result) = job.poll()
-        {
-            self.export = None;
-            match result {
-                Ok(path) => self.error = Some(format!("wrote {}", path.display())),
-                Err(e) => self.error = Some(format!("export failed: {e:#}")),
-            }
-        }
-    }
-
     /// Draws the panel.
     pub fn show(&mut self, ui: &mut egui::Ui, shared: &Shared, _actions: &mut Vec<Action>) {
         if self.runner.is_none() && self.error.is_none() {
             self.refresh(shared, Some(ui.ctx().clone()));
         }
         self.poll();
-        self.keyboard(ui);
+        super::stepper_keyboard(ui, self);
         self.play(ui);
         self.setup_row(ui, shared);
         self.transport_row(ui);
-        if !self.oracle && self.record.is_some() {
+        if self.counterpart.is_some() {
+            self.divergence_row(ui);
+        } else if !self.oracle && self.record.is_some() {
             self.steer_row(ui);
         }
         if let Some(e) = &self.error {
@@ -463,61 +365,6 @@ impl RolloutPanel {
             return;
         }
         self.body(ui);
-    }
-
-    fn keyboard(&mut self, ui: &egui::Ui) {
-        let (space, right, left) = super::stepper_keys(ui);
-        if space {
-            self.toggle_play();
-        }
-        if right {
-            self.playing = false;
-            self.seek(self.cursor + 1);
-        }
-        if left {
-            self.playing = false;
-            self.seek(self.shown().saturating_sub(1));
-        }
-    }
-
-    fn toggle_play(&mut self) {
-        self.playing = !self.playing;
-        if self.playing {
-            let at_end = self
-                .record
-                .as_ref()
-                .is_some_and(|r| r.done && self.shown() + 1 >= r.frames.len());
-            if at_end {
-                self.cursor = 0;
-            }
-            self.seek(self.cursor);
-        }
-    }
-
-    fn play(&mut self, ui: &egui::Ui) {
-        if !self.playing {
-            return;
-        }
-        let now = ui.input(|i| i.time);
-        let period = 1.0 / f64::from(self.speed.max(0.1));
-        if now - self.last_advance >= period {
-            let Some(r) = &self.record else { return };
-            let (len, done) = (r.frames.len(), r.done);
-            if self.cursor + 1 < len {
-                self.last_advance = now;
-                self.seek(self.cursor + 1);
-            } else if self.cursor + 1 > len {
-                // Still catching up with an earlier seek.
-            } else if done {
-                self.playing = false;
-            } else {
-                self.seek(self.cursor);
-            }
-        }
-        // Wake for the next step, not every frame: on a software renderer each frame costs.
-        let wait = (self.last_advance + period - now).clamp(0.0, period);
-        ui.ctx()
-            .request_repaint_after(std::time::Duration::from_secs_f64(wait));
     }
 
     fn setup_row(&mut self, ui: &mut egui::Ui, shared: &Shared) {
@@ -579,157 +426,10 @@ impl RolloutPanel {
                 .labelled_by(name)
                 .changed();
             reset |= ui.button("Reset").clicked();
+            reset |= self.compare_ui(ui, shared);
         });
         if reset {
             self.reset();
-        }
-    }
-
-    fn steer_row(&mut self, ui: &mut egui::Ui) {
-        let mut apply = false;
-        let mut sample = false;
-        ui.horizontal_wrapped(|ui| {
-            let name = ui.label("Steer: blend with").id;
-            egui::ComboBox::from_id_salt("steer towards")
-                .selected_text(self.steer_towards.title())
-                .show_ui(ui, |ui| {
-                    for s in Source::ALL {
-                        ui.selectable_value(&mut self.steer_towards, s, s.title());
-                    }
-                })
-                .response
-                .labelled_by(name);
-            if self.steer_towards == Source::Typed {
-                ui.add(
-                    egui::TextEdit::singleline(&mut self.steer_text)
-                        .desired_width(220.0)
-                        .hint_text("the other sentence"),
-                );
-            }
-            let slider = ui
-                .add(egui::Slider::new(&mut self.alpha, 0.0..=1.0).text("of the way"))
-                .on_hover_text("0: the episode's instruction; 1: the other alone. Releasing the slider steers from this step.");
-            apply |= slider.drag_stopped();
-            apply |= ui
-                .button(format!("Steer from step {}", self.shown()))
-                .on_hover_text("go back to this step and act on the blend of the two means from here")
-                .clicked();
-            sample |= ui
-                .button("Sample z")
-                .on_hover_text("act on a draw from the mixture of the two instructions' Gaussians instead of the mean")
-                .clicked();
-        });
-        if apply || sample {
-            self.steer(sample);
-        }
-    }
-
-    fn transport_row(&mut self, ui: &mut egui::Ui) {
-        let (len, done) = self
-            .record
-            .as_ref()
-            .map_or((1, false), |r| (r.frames.len(), r.done));
-        ui.horizontal_wrapped(|ui| {
-            if ui.button("|◀").on_hover_text("first step").clicked() {
-                self.playing = false;
-                self.seek(0);
-            }
-            if ui.button("◀").on_hover_text("step back (←)").clicked() {
-                self.playing = false;
-                self.seek(self.shown().saturating_sub(1));
-            }
-            let play = if self.playing {
-                "‖ pause"
-            } else {
-                "▶ play"
-            };
-            if ui.button(play).on_hover_text("space").clicked() {
-                self.toggle_play();
-            }
-            if ui.button("▶|").on_hover_text("step (→)").clicked() {
-                self.playing = false;
-                self.seek(self.cursor + 1);
-            }
-            ui.add(
-                egui::Slider::new(&mut self.speed, 1.0..=60.0)
-                    .text("steps/s")
-                    .logarithmic(true),
-            );
-            let mut t = self.shown();
-            let slider = egui::Slider::new(&mut t, 0..=len - 1).text(if done {
-                "step (done)"
-            } else {
-                "step"
-            });
-            if ui.add(slider).changed() {
-                self.playing = false;
-                self.seek(t);
-            }
-            ui.checkbox(&mut self.goal, "goal region");
-            ui.separator();
-            self.export_ui(ui);
-        });
-    }
-
-    fn export_ui(&mut self, ui: &mut egui::Ui) {
-        if let Some(job) = &self.connecting
-            && progress_ui(ui, job)
-        {
-            self.connecting = None;
-        }
-        let mut on = self.stream.is_some() || self.connecting.is_some();
-        if ui
-            .checkbox(&mut on, "Stream to Rerun")
-            .on_hover_text("send every step, as it is computed, to a running Rerun viewer (`rerun`) at this address")
-            .changed()
-        {
-            self.set_streaming(on);
-        }
-        let at = ui.label("at").id;
-        ui.add_enabled(
-            self.stream.is_none(),
-            egui::TextEdit::singleline(&mut self.stream_addr)
-                .desired_width(120.0)
-                .hint_text("host:port of a `rerun` viewer"),
-        )
-        .labelled_by(at);
-        if let Some(job) = &self.export {
-            if progress_ui(ui, job) {
-                self.export = None;
-            }
-            return;
-        }
-        let Some(record) = &self.record else { return };
-        if self.export_path.is_empty() {
-            self.export_path = format!(
-                "rollout-{}-seed{}.rrd",
-                record.header.family, record.header.seed
-            );
-        }
-        ui.add(
-            egui::TextEdit::singleline(&mut self.export_path)
-                .desired_width(200.0)
-                .hint_text("file.rrd"),
-        );
-        let rerun = ui.button("Export to Rerun").clicked();
-        let gif = ui
-            .button("Export GIF")
-            .on_hover_text("every step at 10 frames/s, the frame with its caption (the file name's extension becomes .gif)")
-            .clicked();
-        if rerun || gif {
-            let record = record.clone();
-            let extension = if gif { "gif" } else { "rrd" };
-            let path = PathBuf::from(&self.export_path).with_extension(extension);
-            self.export_path = path.display().to_string();
-            self.export = Some(Job::spawn("export", self.repaint.clone(), move |w| {
-                w.stage(&format!("writing .{extension}"), 0);
-                if gif {
-                    clip::write_gif(&clip::rollout_frames(&record, 2)?, 10.0, &path)?;
-                } else {
-                    rrd::write(&record, &path)?;
-                }
-                Ok(path)
-            }));
         }
     }
 
@@ -737,6 +437,11 @@ impl RolloutPanel {
         self.clamp_cursor();
         ui.horizontal_top(|ui| {
             ui.vertical(|ui| self.picture(ui));
+            let (t, goal, generation) = (self.shown(), self.goal, self.generation);
+            if let Some(other) = &mut self.counterpart {
+                let side = (ui.available_height() - 90.0).clamp(200.0, PICTURE as f32);
+                ui.vertical(|ui| other.show(ui, t, goal, generation, side));
+            }
             if self
                 .record
                 .as_ref()
@@ -774,7 +479,19 @@ impl RolloutPanel {
         let texture = self.picture.get(ui.ctx(), "rollout frame", &key, || {
             color_image(&record.picture(t, renderer, goal))
         });
-        let side = (ui.available_height() - 70.0).clamp(200.0, PICTURE as f32);
+        if self.counterpart.is_some() {
+            let name = self
+                .acting
+                .as_ref()
+                .map_or("the agent".into(), |c| c.name());
+            ui.label(egui::RichText::new(format!("A: {name}")).strong());
+        }
+        let room = if self.counterpart.is_some() {
+            90.0
+        } else {
+            70.0
+        };
+        let side = (ui.available_height() - room).clamp(200.0, PICTURE as f32);
         ui.image((texture.id(), Vec2::splat(side)));
         caption(ui, record, t);
     }
@@ -828,9 +545,100 @@ impl RolloutPanel {
         }
         let uv = egui::Rect::from_min_max(egui::pos2(0.0, 0.0), egui::pos2(1.0, 1.0));
         painter.image(texture.id(), rect, uv, Color32::WHITE);
+        let x_of = |t: usize| rect.left() + (t as f32 + 0.5) / steps as f32 * rect.width();
+        if let Some(d) = self.divergence().filter(|&d| d < steps) {
+            painter.vline(
+                x_of(d),
+                rect.y_range(),
+                Stroke::new(2.0, compare::DIVERGENCE),
+            );
+        }
         if self.shown() < steps {
-            let x = rect.left() + (self.shown() as f32 + 0.5) / steps as f32 * rect.width();
-            painter.vline(x, rect.y_range(), Stroke::new(1.5, Color32::WHITE));
+            painter.vline(
+                x_of(self.shown()),
+                rect.y_range(),
+                Stroke::new(1.5, Color32::WHITE),
+            );
+        }
+    }
+}
+
+impl Panel for RolloutPanel {
+    /// Whether the episode is still being set up or stepped to where it was asked.
+    fn busy(&self) -> bool {
+        let stepping = self.runner.is_some()
+            && match &self.record {
+                None => self.error.is_none(),
+                Some(r) => !r.done && r.steps.len() < self.requested,
+            };
+        let other = self.counterpart.as_ref().is_some_and(Counterpart::busy);
+        stepping || other || self.steering || self.export.is_some() || self.connecting.is_some()
+    }
+    /// Takes what worker threads finished (every frame, whichever panel is shown).
+    fn poll(&mut self) {
+        if let Some(other) = &mut self.counterpart {
+            other.poll();
+        }
+        let Some(runner) = &self.runner else { return };
+        let events: Vec<Event> = runner.events.try_iter().collect();
+        for event in events {
+            self.forward(&event);
+            match event {
+                Event::Started(record) => self.record = Some(*record),
+                Event::Step(frame, state, step, done) => {
+                    if let Some(r) = &mut self.record {
+                        r.frames.push(frame);
+                        r.states.push(state);
+                        r.steps.push(step);
+                        r.done = done;
+                    }
+                }
+                Event::Steered(steer) => {
+                    if let Some(r) = &mut self.record {
+                        r.truncate(steer.from);
+                        r.steers.push(steer.clone());
+                    }
+                    self.cursor = steer.from;
+                    self.generation += 1;
+                    self.steering = false;
+                    self.steered = Some(steer);
+                }
+                Event::Failed(e) => {
+                    self.error = Some(e);
+                    self.playing = false;
+                }
+                Event::SteerFailed(e) => {
+                    self.error = Some(e);
+                    self.steering = false;
+                }
+            }
+        }
+        if let Some(job) = &mut self.connecting
+            && let Some(result) = job.poll()
+        {
+            self.connecting = None;
+            match result {
+                Ok(stream) => {
+                    if let Some(r) = &self.record {
+                        stream.send(Update::Record(Box::new(r.clone())));
+                    }
+                    self.error = Some(format!(
+                        "streaming every step to the Rerun viewer at {}",
+                        stream.addr
+                    ));
+                    self.stream = Some(stream);
+                }
+                Err(e) => self.error = Some(format!("Stream to Rerun: {e:#}")),
+            }
+        }
+        if let Some(job) = &mut self.export
+            && let Some(result) = job.poll()
+        {
+            self.export = None;
+            match result {
+                Ok(path) => self.error = Some(format!("wrote {}", path.display())),
+                Err(e) => self.error = Some(format!("export failed: {e:#}")),
+            }
         }
     }
 }

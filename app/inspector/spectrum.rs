@@ -7,10 +7,11 @@ use std::sync::Arc;
 
 use egui_plot::{Bar, BarChart, Legend, Line, Plot, Points};
 use groot_core::data::Dataset;
-use groot_core::latent::spectrum::{Coverage, SegmentPoint, spectrum};
 use groot_core::train::batch::Corpus;
 use groot_core::train::run::StepMetrics;
+use groot_core::train::spectrum::{Coverage, SegmentPoint, spectrum};
 
+use super::Panel;
 use super::job::{Job, Worker, finished, progress_ui};
 use super::paint::{PALETTE, label_colour};
 use super::{Action, Checkpoint, Shared};
@@ -107,11 +108,6 @@ impl Default for SpectrumPanel {
 }
 
 impl SpectrumPanel {
-    /// Whether any checkpoint is being scored.
-    pub fn busy(&self) -> bool {
-        !self.jobs.is_empty()
-    }
-
     /// The spectra computed so far.
     pub fn scores(&self) -> &[Arc<Scores>] {
         &self.scores
@@ -156,16 +152,6 @@ impl SpectrumPanel {
                 .push(Job::spawn(label.clone(), self.repaint.clone(), move |w| {
                     score(&c, &data, n, w)
                 }));
-        }
-    }
-
-    /// Takes what worker threads finished (every frame, whichever panel is shown).
-    pub fn poll(&mut self) {
-        for (name, result) in finished(&mut self.jobs) {
-            match result {
-                Ok(s) => self.scores.push(Arc::new(s)),
-                Err(e) => self.errors.push(format!("{name}: {e:#}")),
-            }
         }
     }
 
@@ -483,7 +469,7 @@ fn gain(ui: &mut egui::Ui, s: &Scores) {
 /// The validation curves of one run: posterior, prior, shuffled posterior, sentence and
 /// another sentence on held-out episodes (solid) and on the training probe (dashed).
 fn validation_plot(ui: &mut egui::Ui, c: &Checkpoint) {
-    type Pick = fn(&groot_core::latent::SpectrumSummary) -> f32;
+    type Pick = fn(&groot_core::train::spectrum::SpectrumSummary) -> f32;
     let series: [(&str, Pick); 5] = [
         ("posterior", |s| s.bc),
         ("prior", |s| s.bc_prior),
@@ -549,4 +535,20 @@ fn smooth(metrics: &[StepMetrics], curve: Curve, window: usize) -> Vec<[f64; 2]>
         out.push([step as f64, sum / n]);
     }
     out
+}
+
+impl Panel for SpectrumPanel {
+    /// Whether any checkpoint is being scored.
+    fn busy(&self) -> bool {
+        !self.jobs.is_empty()
+    }
+    /// Takes what worker threads finished (every frame, whichever panel is shown).
+    fn poll(&mut self) {
+        for (name, result) in finished(&mut self.jobs) {
+            match result {
+                Ok(s) => self.scores.push(Arc::new(s)),
+                Err(e) => self.errors.push(format!("{name}: {e:#}")),
+            }
+        }
+    }
 }

@@ -16,7 +16,6 @@ use crate::env::tabletop::{MAX_STEPS, Tabletop, TabletopConfig, TaskSpec};
 use crate::eval::{FamilyResult, Score, eval_seed, moved_the_named_block};
 use crate::model::action::Bins;
 use crate::model::{ModelConfig, TrainConfig};
-use crate::train::AdamW;
 use crate::train::optim::learning_rate;
 pub use state_policy::{STEP_FEATURES, StatePolicy, StateSteps, step_features, with_history};
 
@@ -63,9 +62,14 @@ pub fn train_state_policy(
     anyhow::ensure!(!held_out.is_empty(), "no held-out steps");
     let autodiff = device.clone().autodiff();
     autodiff.seed(train.seed);
-    let mut policy =
-        StatePolicy::new(options.history, options.width, options.depth, model, &autodiff);
-    let mut optimizer = AdamW::new(train);
+    let mut policy = StatePolicy::new(
+        options.history,
+        options.width,
+        options.depth,
+        model,
+        &autodiff,
+    );
+    let mut optimizer = train.optimizer();
     let mut rng = state_policy::rng(train.seed);
     let mut curve = Vec::new();
     for step in 0..options.steps {
@@ -89,7 +93,12 @@ pub fn train_state_policy(
 const SCORE_BATCH: usize = 4096;
 
 /// Mean BC per step over every step of `steps`.
-pub fn held_out_bc(policy: &StatePolicy, steps: &StateSteps, history: usize, device: &Device) -> f32 {
+pub fn held_out_bc(
+    policy: &StatePolicy,
+    steps: &StateSteps,
+    history: usize,
+    device: &Device,
+) -> f32 {
     let all = steps.every_step();
     let mut total = 0.0f64;
     for chunk in all.chunks(SCORE_BATCH) {
@@ -97,6 +106,39 @@ pub fn held_out_bc(policy: &StatePolicy, steps: &StateSteps, history: usize, dev
         total += policy.bc(x, actions).into_scalar::<f32>() as f64 * chunk.len() as f64;
     }
     (total / all.len() as f64) as f32
+}
+
+/// BC per step of a policy that reads nothing: each axis's bin frequencies over every step
+/// of `training` (add-one smoothed), scored on every step of `held_out`. What the state
+/// policy must beat to be reading the state at all.
+pub fn frequency_bc(training: &StateSteps, held_out: &StateSteps, bins: usize) -> f32 {
+    let mut counts = vec![vec![1.0f64; bins]; crate::model::AXES];
+    for actions in &training.actions {
+        for a in actions {
+            for (axis, &bin) in a.iter().enumerate() {
+                counts[axis][bin as usize] += 1.0;
+            }
+        }
+    }
+    let log_p: Vec<Vec<f64>> = counts
+        .iter()
+        .map(|c| {
+            let total: f64 = c.iter().sum();
+            c.iter().map(|n| (n / total).ln()).collect()
+        })
+        .collect();
+    let (mut nll, mut steps) = (0.0f64, 0usize);
+    for actions in &held_out.actions {
+        for a in actions {
+            nll -= a
+                .iter()
+                .enumerate()
+                .map(|(axis, &bin)| log_p[axis][bin as usize])
+                .sum::<f64>();
+            steps += 1;
+        }
+    }
+    (nll / steps.max(1) as f64) as f32
 }
 
 /// Rolls the state policy out on `episodes` evaluation layouts per family (those `groot

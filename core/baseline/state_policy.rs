@@ -53,7 +53,10 @@ pub fn step_features(
     let moved = task.moved_block();
     let base = 2 + 4 * Block::ALL.len();
     f[base + block_index(moved)] = 1.0;
-    let family = Family::ALL.iter().position(|&x| x == task.family()).expect("a family");
+    let family = Family::ALL
+        .iter()
+        .position(|&x| x == task.family())
+        .expect("a family");
     f[base + Block::ALL.len() + family] = 1.0;
     let goal = board_units(task.goal(&now_scene, &start_scene));
     let at = board_units(now_scene.position(moved));
@@ -64,7 +67,10 @@ pub fn step_features(
 }
 
 fn block_index(block: Block) -> usize {
-    Block::ALL.iter().position(|&b| b == block).expect("every block is in Block::ALL")
+    Block::ALL
+        .iter()
+        .position(|&b| b == block)
+        .expect("every block is in Block::ALL")
 }
 
 /// The policy's input at step `t` of an episode whose steps' features are `steps`: the last
@@ -85,7 +91,13 @@ pub struct StatePolicy {
 impl StatePolicy {
     /// `depth` hidden layers of `width` on `history + 1` steps' features; the head's bins are
     /// `model`'s.
-    pub fn new(history: usize, width: usize, depth: usize, model: &ModelConfig, device: &Device) -> Self {
+    pub fn new(
+        history: usize,
+        width: usize,
+        depth: usize,
+        model: &ModelConfig,
+        device: &Device,
+    ) -> Self {
         let mut layers = Vec::new();
         let mut inputs = STEP_FEATURES * (history + 1);
         for _ in 0..depth {
@@ -262,13 +274,29 @@ mod tests {
         let scene = Scene::new(&blocks, &state);
         assert_eq!(&f[..2], &[0.0, 0.0], "the effector at the board's centre");
         let at = |b: usize| 2 + 4 * b;
-        assert_eq!(&f[at(1)..at(1) + 2], &board_units(scene.position(Block::ALL[1])));
-        assert_eq!(&f[at(4)..at(4) + 2], &board_units(scene.position(Block::ALL[4])));
-        assert!((f[at(4) + 2]).abs() < 1e-6 && (f[at(4) + 3] - 1.0).abs() < 1e-6, "yaw pi/2");
-        assert!(f[at(0)..at(0) + 4].iter().all(|&v| v == 0.0), "a block not on the table");
+        assert_eq!(
+            &f[at(1)..at(1) + 2],
+            &board_units(scene.position(Block::ALL[1]))
+        );
+        assert_eq!(
+            &f[at(4)..at(4) + 2],
+            &board_units(scene.position(Block::ALL[4]))
+        );
+        assert!(
+            (f[at(4) + 2]).abs() < 1e-6 && (f[at(4) + 3] - 1.0).abs() < 1e-6,
+            "yaw pi/2"
+        );
+        assert!(
+            f[at(0)..at(0) + 4].iter().all(|&v| v == 0.0),
+            "a block not on the table"
+        );
         let base = 2 + 4 * Block::ALL.len();
         let one_hot: Vec<usize> = (base..base + 13).filter(|&k| f[k] == 1.0).collect();
-        assert_eq!(one_hot, vec![base + 4, base + Block::ALL.len() + 1], "moved block, family");
+        assert_eq!(
+            one_hot,
+            vec![base + 4, base + Block::ALL.len() + 1],
+            "moved block, family"
+        );
         let goal = board_units(Location::Center.point());
         let k = base + 13;
         assert_eq!(&f[k..k + 2], &goal);

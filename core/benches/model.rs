@@ -10,8 +10,8 @@ use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_mai
 use groot_core::data::Dataset;
 use groot_core::data::generate::{GenConfig, generate};
 use groot_core::env::Frame;
+use groot_core::kernels::AdamW;
 use groot_core::model::{Agent, Config, Groot, Memory, WordPieces};
-use groot_core::train::AdamW;
 use groot_core::train::{Corpus, Demonstrations, terms};
 
 fn cpu_config() -> Config {
@@ -43,7 +43,7 @@ fn training(c: &mut Criterion) {
         WordPieces::load_bundled().vocab_size(),
         &device,
     );
-    let mut optimizer = AdamW::new(&config.train);
+    let mut optimizer = config.train.optimizer();
     let t = &config.train;
     let mut step = 0;
     let mut group = c.benchmark_group("train_step");

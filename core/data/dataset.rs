@@ -36,8 +36,8 @@ impl Dataset {
     /// names, dtypes and shapes, and the file's length), without reading the tensors.
     pub fn open(dir: &Path) -> anyhow::Result<Self> {
         // A writer killed between moving the old dataset aside and the new one in leaves the
-        // old one complete under its aside name (see `write::PendingDir::commit`).
-        let aside = super::write::aside(dir);
+        // old one complete under its aside name (see `crate::atomic::PendingDir::commit`).
+        let aside = crate::atomic::aside(dir);
         let dir = if !dir.exists() && aside.join(super::manifest::MANIFEST).is_file() {
             aside.as_path()
         } else {

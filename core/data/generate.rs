@@ -7,7 +7,7 @@ use super::manifest::{
 };
 use super::shard::{RowShape, Rows};
 use super::split::{check_fraction, label_ranks, labeled_flags};
-use super::write::PendingDir;
+use crate::atomic::PendingDir;
 use crate::env::Environment;
 use crate::env::tabletop::oracle::{Oracle, OracleConfig};
 use crate::env::tabletop::physics::CONTROL_HZ;

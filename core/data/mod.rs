@@ -15,7 +15,6 @@ pub mod shard;
 pub mod slice;
 pub mod split;
 pub mod verify;
-pub mod write;
 
 pub use dataset::{Dataset, Episode};
 pub use manifest::{EpisodeRecord, Manifest};

@@ -1,6 +1,6 @@
 //! Shard files: safetensors holding `frames` (u8, rows x H x W x 3), `actions` (f32, rows x
 //! 2), `rewards` (f32, rows) and `states` (f32, rows x state dim). Tabletop shards may leave
-//! `frames` out: they are rendered from `states` when read (DESIGN §4).
+//! `frames` out: they are rendered from `states` when read (docs/design.md §4.2).
 
 use anyhow::{Context, bail, ensure};
 use safetensors::{Dtype, tensor::TensorView};

@@ -8,7 +8,7 @@ use anyhow::{Context, ensure};
 use super::dataset::Dataset;
 use super::manifest::{MANIFEST, Manifest, ShardRecord, SliceSource};
 use super::shard::Rows;
-use super::write::PendingDir;
+use crate::atomic::PendingDir;
 
 /// Copies episodes `indices` of `dataset` into a new dataset at `out`, in one shard. Labels
 /// are kept: label ranks are renumbered in their original order, so the labeled episodes

@@ -1,4 +1,4 @@
-//! Return-following on Atari (DESIGN §3b, §6): the agent is told a normalised return r (as a
+//! Return-following on Atari (docs/design.md §3.3, §7.3): the agent is told a normalised return r (as a
 //! return, through e(z | r), or as a reference video of an episode that scored about r,
 //! through e(z | o_1:N)) and plays; what it scores, normalised by the dataset's statistics, is
 //! set against r. The no-instruction baseline (the prior on the first observation) plays

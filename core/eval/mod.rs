@@ -1,4 +1,4 @@
-//! Evaluation (DESIGN §6): success within 200 steps per task family, with the instruction
+//! Evaluation (docs/design.md §7.2): success within 200 steps per task family, with the instruction
 //! given as a generated sentence, as a reference video (an oracle demonstration of the same
 //! task in another layout, see [`references`]), or not at all (the prior e(z|o_1), the
 //! no-instruction baseline), on seeded layouts disjoint from the training data's.

@@ -12,7 +12,7 @@ use groot_core::data::atari::AtariDataset;
 use groot_core::eval::returns::References;
 use groot_core::eval::stats::spearman;
 use groot_core::model::Agent;
-use groot_core::train::HeldOut;
+use groot_core::run::HeldOut;
 
 fn distance(a: &[f32], b: &[f32]) -> f64 {
     a.iter()

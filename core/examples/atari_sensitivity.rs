@@ -7,7 +7,8 @@
 use groot_core::data::atari::AtariDataset;
 use groot_core::env::Frame;
 use groot_core::model::Agent;
-use groot_core::train::{AtariCorpus, HeldOut};
+use groot_core::run::HeldOut;
+use groot_core::train::AtariCorpus;
 
 fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);

@@ -9,7 +9,7 @@
 use groot_core::data::Dataset;
 use groot_core::env::tabletop::tasks::Objective;
 use groot_core::model::Agent;
-use groot_core::train::HeldOut;
+use groot_core::run::HeldOut;
 use std::path::Path;
 
 fn main() -> anyhow::Result<()> {

@@ -123,7 +123,7 @@ fn squared_distance(a: &[f32], b: &[f32]) -> f32 {
 pub fn ten_clusters(n: usize, dim: usize, seed: u64) -> Vec<Vec<f32>> {
     use rand::SeedableRng;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let normal = crate::train::batch::normal;
+    let normal = crate::seed::normal;
     let centres: Vec<Vec<f32>> = (0..10)
         .map(|_| (0..dim).map(|_| 4.0 * normal(&mut rng)).collect())
         .collect();

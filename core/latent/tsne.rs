@@ -11,7 +11,7 @@ use rayon::prelude::*;
 
 use super::barnes_hut::QuadTree;
 use super::neighbours::{Neighbour, nearest};
-use crate::train::batch::normal;
+use crate::seed::normal;
 
 /// Early exaggeration (openTSNE's and Belkina et al.'s).
 const EXAGGERATION: f32 = 12.0;

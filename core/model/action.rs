@@ -8,10 +8,8 @@ use burn::nn::{Linear, LinearConfig};
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Tensor};
 
+pub use super::config::AXES;
 use super::config::ModelConfig;
-
-/// Action axes of the tabletop (x, y).
-pub const AXES: usize = 2;
 
 /// Linear logits for every axis and bin.
 #[derive(Module, Debug)]

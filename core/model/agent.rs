@@ -1,8 +1,6 @@
 //! Inference: encode an instruction to a Gaussian over z, then act one observation at a time
 //! through the decoder's memory (O(memory) work per step, never the whole history).
 
-use std::path::Path;
-
 use anyhow::{bail, ensure};
 use burn::tensor::activation::softmax;
 use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
@@ -11,7 +9,6 @@ use rand::Rng;
 use super::Groot;
 use super::action::{AXES, Bins};
 use super::backbone::patchify;
-use super::checkpoint::Run;
 use super::config::ModelConfig;
 use super::decoder::Memory;
 use super::gaussian::Gaussian;
@@ -120,23 +117,6 @@ pub struct Agent {
 }
 
 impl Agent {
-    /// Loads the latest checkpoint of a run onto the CPU.
-    pub fn load(run: &Path) -> anyhow::Result<Self> {
-        Self::load_on(run, &Device::flex())
-    }
-
-    /// Loads the latest checkpoint of a run onto `device`.
-    pub fn load_on(run: &Path, device: &Device) -> anyhow::Result<Self> {
-        let run = Run::open(run)?;
-        let (model, _) = run.load_model(device)?;
-        Ok(Self::new(
-            model,
-            run.config.model,
-            run.tokenizer,
-            device.clone(),
-        ))
-    }
-
     /// Wraps a model (on a device without autodiff).
     pub fn new(model: Groot, config: ModelConfig, tokenizer: WordPieces, device: Device) -> Self {
         Self {

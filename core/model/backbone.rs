@@ -7,7 +7,7 @@ use burn::tensor::{Device, Distribution, Tensor};
 
 use super::block::Stack;
 use super::config::{ModelConfig, Stem};
-use super::conv::conv2d_nhwc;
+use crate::kernels::conv::conv2d_nhwc;
 
 /// Patch embedding (or the conv stem), learned positions and a stack of non-causal blocks.
 #[derive(Module, Debug)]
@@ -15,8 +15,6 @@ pub struct Backbone {
     patch_embed: Option<Linear>,
     conv: Vec<Conv2d>,
     position: Param<Tensor<2>>,
-    /// The grid side of the fixed sine-cosine positions; 0 when the config adds none.
-    sincos_side: usize,
     stack: Stack,
     image_size: usize,
 }
@@ -36,11 +34,6 @@ impl Backbone {
             patch_embed,
             conv,
             position: learned([config.patches(), d], device),
-            sincos_side: if config.sincos_positions {
-                config.image_size / config.patch_size
-            } else {
-                0
-            },
             stack: Stack::new(config.vit_layers, d, config.heads, config.mlp_ratio, device),
             image_size: config.image_size,
         }
@@ -53,12 +46,7 @@ impl Backbone {
     ///   conv stem `[frames, 1, image_size^2 * 3]`, each frame whole
     /// - returns `[frames, patches, d_model]`
     pub fn forward(&self, patches: Tensor<3>) -> Tensor<3> {
-        let mut position = self.position.val();
-        if self.sincos_side > 0 {
-            let [_, d] = position.dims();
-            position = position + sincos_table(self.sincos_side, d, &patches.device());
-        }
-        let x = self.embed(patches) + position.unsqueeze_dim(0);
+        let x = self.embed(patches) + self.position.val().unsqueeze_dim(0);
         self.stack.forward(x, None)
     }
 
@@ -93,29 +81,6 @@ fn conv_stem(width: usize, d: usize, device: &Device) -> Vec<Conv2d> {
         layer(width, 2 * width, 3),
         layer(2 * width, d, 3),
     ]
-}
-
-/// MAE's fixed 2D sine-cosine positions of a `side` x `side` raster grid, `[side^2, d]`:
-/// the first half of each row encodes the cell's column, the second half its row, each as
-/// sines then cosines at `d / 4` frequencies 10000^(-k / (d / 4)).
-pub fn sincos_table(side: usize, d: usize, device: &Device) -> Tensor<2> {
-    let quarter = d / 4;
-    let mut table = vec![0.0f32; side * side * d];
-    for cell in 0..side * side {
-        let row = &mut table[cell * d..(cell + 1) * d];
-        for (half, coordinate) in [(0, cell % side), (1, cell / side)] {
-            for k in 0..quarter {
-                let omega = 10000f32.powf(-(k as f32) / quarter as f32);
-                let angle = coordinate as f32 * omega;
-                row[half * 2 * quarter + k] = angle.sin();
-                row[half * 2 * quarter + quarter + k] = angle.cos();
-            }
-        }
-    }
-    Tensor::from_data(
-        burn::tensor::TensorData::new(table, [side * side, d]),
-        device,
-    )
 }
 
 /// A learned table initialised like ViT's position embeddings (N(0, 0.02)).
@@ -223,30 +188,5 @@ mod tests {
             after[8 + 1],
             "a grid cell that saw new pixels"
         );
-    }
-
-    #[test]
-    fn sincos_positions_encode_column_then_row_and_tell_every_cell_apart() {
-        let (side, d) = (8, 16);
-        let table = sincos_table(side, d, &Device::flex())
-            .try_into_vec_as::<f32>()
-            .unwrap();
-        let row = |cell: usize| &table[cell * d..(cell + 1) * d];
-        // Cell 0 sits at column 0 and row 0: every sine 0, every cosine 1.
-        assert_eq!(
-            row(0),
-            &[[0.0f32; 4], [1.0; 4], [0.0; 4], [1.0; 4]].concat()[..]
-        );
-        // Cell (row 2, column 3): the lowest frequency (1) gives sin 3 and sin 2.
-        let cell = row(2 * side + 3);
-        assert!((cell[0] - 3f32.sin()).abs() < 1e-6 && (cell[8] - 2f32.sin()).abs() < 1e-6);
-        // The column half depends on the column only, the row half on the row only.
-        assert_eq!(&row(5 * side + 3)[..8], &row(3)[..8]);
-        assert_eq!(&row(5 * side + 3)[8..], &row(5 * side)[8..]);
-        for a in 0..side * side {
-            for b in 0..a {
-                assert_ne!(row(a), row(b), "cells {a} and {b}");
-            }
-        }
     }
 }

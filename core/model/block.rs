@@ -6,10 +6,10 @@ use burn::tensor::activation::relu;
 use burn::tensor::{Bool, Device, Tensor};
 
 use super::attention::Attention;
-use super::norm::{layer_norm, layer_norm_config};
+use crate::kernels::norm::{layer_norm, layer_norm_config};
 
 /// Two linear layers with a ReLU between. ReLU, not GELU: burn's erf-based GELU costs more
-/// than the matmuls around it on the CPU (DESIGN §2).
+/// than the matmuls around it on the CPU (docs/design.md §2).
 #[derive(Module, Debug)]
 pub struct Mlp {
     up: Linear,

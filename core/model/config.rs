@@ -1,11 +1,7 @@
 //! Model and training configuration: plain serde structs that mirror the TOML files in
-//! assets/configs/. Every size of the model comes from here.
+//! assets/configs/. Every size of the model comes from here; `config_file` reads them.
 
-use std::path::{Path, PathBuf};
-
-use anyhow::{Context, ensure};
-
-use super::action::AXES;
+use anyhow::ensure;
 use serde::{Deserialize, Serialize};
 
 /// A whole config file: `[model]` and `[train]`.
@@ -64,9 +60,9 @@ pub struct ModelConfig {
     /// both it had not after 1,200. Which of the two mattered was not measured.
     #[serde(default)]
     pub spatial_readout: bool,
-    /// Add a linear readout of the whole patch grid to each video token x^v (not in the
-    /// paper, whose x^v is the spatial mean): without a ViT layer after the conv stem, the
-    /// mean of its local features says what is on the board but not where.
+    /// Each video token x^v is a linear readout of the whole patch grid instead of the
+    /// paper's spatial mean: without a ViT layer after the conv stem, the mean of its local
+    /// features says what is on the board but not where.
     #[serde(default)]
     pub spatial_video: bool,
     /// Outputs of a linear head that predicts, from each frame's patch grid, the board
@@ -101,7 +97,7 @@ pub struct ModelConfig {
     /// instead of sharing the video's (the paper shares one). With one encoder the alignment term, although the label's
     /// Gaussian is stop-gradiented, moves the weights the sentences go through too, and the
     /// cheapest way to align is every latent alike: within 250 steps the sentences' latents
-    /// collapsed onto one point with the videos' (KL(text || video) 0.2, see README).
+    /// collapsed onto one point with the videos' (KL(text || video) 0.2, docs/design.md §5.3).
     #[serde(default)]
     pub separate_text_encoder: bool,
     /// Modulate the patch tokens by z before pre-fusion pools them (FiLM, as RT-1 conditions
@@ -109,12 +105,6 @@ pub struct ModelConfig {
     /// and shifted by beta(z), so the spatial readout can see where what z names is.
     #[serde(default)]
     pub film: bool,
-    /// Add fixed 2D sine-cosine positions (MAE's table, unit amplitude) to the backbone's
-    /// learned ones, which start at N(0, 0.02): without them a patch token says what is in
-    /// its cell far more loudly than where the cell is, so a token that pre-fusion pools by
-    /// attention from z (the block a sentence names) barely says where that block is.
-    #[serde(default)]
-    pub sincos_positions: bool,
     /// Initial log-variance of every Gaussian the encoder outputs (the bias of its head; 0:
     /// unit variance, burn's default). Negative starts z nearly deterministic, so that the
     /// policy can learn to read z before sampling noise drowns it (not in the paper).
@@ -151,6 +141,9 @@ fn default_stem_width() -> usize {
     32
 }
 
+/// Action axes of the tabletop (x, y).
+pub const AXES: usize = 2;
+
 fn default_action_axes() -> usize {
     AXES
 }
@@ -161,7 +154,7 @@ pub const MAX_PARAMS: usize = 1 << 29;
 /// The conv stem's total stride: three stride-2 layers.
 pub const CONV_STRIDE: usize = 8;
 
-/// Which terms of the objective are on (DESIGN §5 ablations).
+/// Which terms of the objective are on (the ablations of docs/design.md §6.1).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Objective {
@@ -215,7 +208,7 @@ pub struct TrainConfig {
     pub beta2: f32,
     /// Steps over which beta1 and beta2 ramp linearly from 0 to their values (0: from the
     /// first step). Not in the paper: at this scale both terms otherwise pin the posterior
-    /// to the prior before the policy has learnt to read z (see README).
+    /// to the prior before the policy has learnt to read z (docs/design.md §5.3).
     #[serde(default)]
     pub beta_warmup: usize,
     /// Free bits (Kingma et al. 2016): nats of KL(posterior || prior) per unlabeled segment
@@ -277,50 +270,6 @@ fn default_val_every() -> usize {
 }
 
 impl Config {
-    /// Reads and checks a TOML config; a `base` it names is a bundled config or a file
-    /// beside this one.
-    pub fn load(path: &Path) -> anyhow::Result<Self> {
-        let dir = path.parent().unwrap_or(Path::new("."));
-        let table = read_table(path)
-            .and_then(|t| with_base(t, dir, 0))
-            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        Self::from_table(table).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
-    }
-
-    /// Parses and checks TOML text; a `base` it names must be a bundled config.
-    pub fn parse(text: &str) -> anyhow::Result<Self> {
-        Self::from_table(with_base(parse_table(text)?, Path::new(""), 0)?)
-    }
-
-    /// A bundled config by name, or a config file, with `SECTION.KEY=VALUE` assignments
-    /// laid over it (`--set train.lr=5e-4`; a VALUE that is not TOML is a string).
-    pub fn resolve(arg: &str, sets: &[String]) -> anyhow::Result<Self> {
-        let mut table = match bundled(arg) {
-            Some(text) => with_base(parse_table(text)?, Path::new(""), 0)
-                .map_err(|e| anyhow::anyhow!("--config {arg}: {e}"))?,
-            None => {
-                let path = Path::new(arg);
-                let dir = path.parent().unwrap_or(Path::new("."));
-                read_table(path)
-                    .and_then(|t| with_base(t, dir, 0))
-                    .map_err(|e| anyhow::anyhow!("{arg}: {e}"))?
-            }
-        };
-        for assignment in sets {
-            set(&mut table, assignment).map_err(|e| anyhow::anyhow!("--set {assignment}: {e}"))?;
-        }
-        let what = if sets.is_empty() { "" } else { " with its --set" };
-        Self::from_table(table).map_err(|e| anyhow::anyhow!("--config {arg}{what}: {e}"))
-    }
-
-    fn from_table(table: toml::Table) -> anyhow::Result<Self> {
-        let config: Config = toml::Value::Table(table)
-            .try_into()
-            .map_err(|e: toml::de::Error| anyhow::anyhow!("{}", one_line(&e.to_string())))?;
-        config.check()?;
-        Ok(config)
-    }
-
     /// The TOML text of this config.
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("configs are plain data")
@@ -445,6 +394,13 @@ impl Config {
     }
 }
 
+impl TrainConfig {
+    /// The optimiser this config trains with: AdamW with its epsilon and weight decay.
+    pub fn optimizer(&self) -> crate::kernels::AdamW {
+        crate::kernels::AdamW::new(self.epsilon as f32, self.weight_decay as f32)
+    }
+}
+
 impl ModelConfig {
     /// Patches per frame.
     pub fn patches(&self) -> usize {
@@ -556,104 +512,6 @@ pub fn subsample(len: usize, limit: usize) -> Vec<usize> {
 }
 
 /// Collapses a multi-line message (toml, store errors) onto one line.
-/// The configs in assets/configs, by the name `--config` and `base` accept.
-pub const BUNDLED: [(&str, &str); 8] = [
-    ("cpu", include_str!("../../assets/configs/cpu.toml")),
-    ("cpu_no_heads", include_str!("../../assets/configs/cpu_no_heads.toml")),
-    ("cpu_continue", include_str!("../../assets/configs/cpu_continue.toml")),
-    ("cpu_third", include_str!("../../assets/configs/cpu_third.toml")),
-    ("tiny", include_str!("../../assets/configs/tiny.toml")),
-    ("paper", include_str!("../../assets/configs/paper.toml")),
-    ("atari", include_str!("../../assets/configs/atari.toml")),
-    ("atari-init", include_str!("../../assets/configs/atari-init.toml")),
-];
-
-/// A bundled config's TOML text.
-pub fn bundled(name: &str) -> Option<&'static str> {
-    BUNDLED.iter().find(|(n, _)| *n == name).map(|(_, text)| *text)
-}
-
-/// Deepest chain of `base`s followed: a cycle is an error, not a hang.
-const MAX_BASE_DEPTH: usize = 8;
-
-fn parse_table(text: &str) -> anyhow::Result<toml::Table> {
-    text.parse::<toml::Table>()
-        .map_err(|e| anyhow::anyhow!("{}", one_line(&e.to_string())))
-}
-
-fn read_table(path: &Path) -> anyhow::Result<toml::Table> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("{}: cannot read config", path.display()))?;
-    parse_table(&text)
-}
-
-/// `table` laid over the config its `base` names (a bundled name, else a file relative to
-/// `dir`): each of its tables replaces only the keys it gives, so a config says only what
-/// it changes.
-fn with_base(mut table: toml::Table, dir: &Path, depth: usize) -> anyhow::Result<toml::Table> {
-    let Some(base) = table.remove("base") else {
-        return Ok(table);
-    };
-    let name = base
-        .as_str()
-        .ok_or_else(|| anyhow::anyhow!("base must be a config name or file, got {base}"))?;
-    ensure!(depth < MAX_BASE_DEPTH, "more than {MAX_BASE_DEPTH} nested bases (a cycle?)");
-    let (mut merged, base_dir) = match bundled(name) {
-        Some(text) => (parse_table(text)?, PathBuf::new()),
-        None if dir.as_os_str().is_empty() => {
-            anyhow::bail!("base {name:?} is not a bundled config ({})", bundled_names())
-        }
-        None => {
-            let path = dir.join(name);
-            let parent = path.parent().unwrap_or(dir).to_path_buf();
-            (read_table(&path)?, parent)
-        }
-    };
-    merged = with_base(merged, &base_dir, depth + 1)
-        .map_err(|e| anyhow::anyhow!("base {name}: {e}"))?;
-    for (key, value) in table {
-        match (merged.get_mut(&key), value) {
-            (Some(toml::Value::Table(into)), toml::Value::Table(from)) => into.extend(from),
-            (_, value) => {
-                merged.insert(key, value);
-            }
-        }
-    }
-    Ok(merged)
-}
-
-/// `SECTION.KEY=VALUE` into `table`; the key is checked when the table becomes a config.
-fn set(table: &mut toml::Table, assignment: &str) -> anyhow::Result<()> {
-    let (path, value) = assignment
-        .split_once('=')
-        .ok_or_else(|| anyhow::anyhow!("expected SECTION.KEY=VALUE"))?;
-    let (section, key) = path
-        .trim()
-        .split_once('.')
-        .ok_or_else(|| anyhow::anyhow!("expected SECTION.KEY=VALUE, e.g. train.lr=5e-4"))?;
-    let value = value.trim();
-    let parsed = format!("v = {value}").parse::<toml::Table>().ok();
-    let value = match parsed {
-        Some(mut t) if t.len() == 1 => t.remove("v").expect("one key, v"),
-        _ => toml::Value::String(value.to_string()),
-    };
-    match table
-        .entry(section.to_string())
-        .or_insert_with(|| toml::Value::Table(toml::Table::new()))
-    {
-        toml::Value::Table(t) => {
-            t.insert(key.trim().to_string(), value);
-            Ok(())
-        }
-        _ => anyhow::bail!("{section} is not a section"),
-    }
-}
-
-/// The bundled configs' names, for errors.
-pub fn bundled_names() -> String {
-    BUNDLED.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
-}
-
 pub(crate) fn one_line(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
@@ -702,62 +560,5 @@ mod tests {
         ] {
             Config::parse(text).unwrap();
         }
-    }
-
-    #[test]
-    fn every_bundled_config_parses() {
-        for (name, text) in BUNDLED {
-            Config::parse(text).unwrap_or_else(|e| panic!("{name}: {e}"));
-        }
-    }
-
-    #[test]
-    fn a_base_is_overridden_key_by_key() {
-        let cpu = Config::resolve("cpu", &[]).unwrap();
-        let no_heads = Config::resolve("cpu_no_heads", &[]).unwrap();
-        assert!(cpu.model.goal_head && cpu.model.block_head);
-        assert!(!no_heads.model.goal_head && !no_heads.model.block_head);
-        let mut expected = cpu.clone();
-        (expected.model.goal_head, expected.model.block_head) = (false, false);
-        assert_eq!(no_heads, expected);
-        // The demo's third stage as its run directory recorded it, key for key.
-        let demo = Config::load(Path::new(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../assets/demo/run/config.toml"
-        )))
-        .unwrap();
-        assert_eq!(Config::resolve("cpu_third", &[]).unwrap(), demo);
-    }
-
-    #[test]
-    fn a_base_file_is_found_beside_its_config_and_a_cycle_is_an_error() {
-        let dir = tempfile::tempdir().unwrap();
-        let write = |name: &str, text: &str| std::fs::write(dir.path().join(name), text).unwrap();
-        write("a.toml", "base = \"b.toml\"\n[train]\nlr = 0.5\n");
-        write("b.toml", "base = \"tiny\"\n[train]\nlr = 0.25\nbatch = 3\n");
-        let a = Config::load(&dir.path().join("a.toml")).unwrap();
-        assert_eq!((a.train.lr, a.train.batch), (0.5, 3));
-        assert_eq!(a.model, Config::parse(TINY).unwrap().model);
-        write("b.toml", "base = \"a.toml\"\n");
-        let err = Config::load(&dir.path().join("a.toml")).unwrap_err().to_string();
-        assert!(err.contains("a.toml") && err.contains("nested bases"), "{err}");
-        let err = Config::parse("base = \"nope\"").unwrap_err().to_string();
-        assert!(err.contains("not a bundled config"), "{err}");
-    }
-
-    #[test]
-    fn set_overrides_one_key_and_names_a_bad_one() {
-        let sets = ["model.goal_head=false".to_string(), "train.objective=no_l_lab".into()];
-        let c = Config::resolve("tiny", &sets).unwrap();
-        assert!(!c.model.goal_head);
-        assert_eq!(c.train.objective, Objective::NoLLab);
-        let mut expected = Config::parse(TINY).unwrap();
-        expected.model.goal_head = false;
-        expected.train.objective = Objective::NoLLab;
-        assert_eq!(c, expected);
-        let err = Config::resolve("tiny", &["model.goal_heads=false".into()]).unwrap_err();
-        assert!(format!("{err:#}").contains("goal_heads"), "{err:#}");
-        let err = Config::resolve("tiny", &["lr=1".into()]).unwrap_err();
-        assert!(err.to_string().contains("SECTION.KEY=VALUE"), "{err}");
     }
 }

@@ -12,7 +12,7 @@ use super::attention::KeyValue;
 use super::backbone::learned;
 use super::block::Block;
 use super::config::ModelConfig;
-use super::norm::{layer_norm, layer_norm_config};
+use crate::kernels::norm::{layer_norm, layer_norm_config};
 
 /// One decoder layer: a block and its relative-position bias `[heads, memory + 1]`.
 #[derive(Module, Debug)]

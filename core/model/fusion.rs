@@ -7,7 +7,7 @@ use burn::tensor::{Device, Tensor};
 
 use super::attention::Attention;
 use super::config::ModelConfig;
-use super::norm::{layer_norm, layer_norm_config};
+use crate::kernels::norm::{layer_norm, layer_norm_config};
 
 /// x^z_t = XATTN(q = z; kv = x^o_t), with the query kept as a residual and, when the config
 /// asks for them, a linear readout of the whole patch grid added (see `spatial_readout`) and

@@ -1,21 +1,22 @@
-//! The GROOT-2 model (paper appendix A; DESIGN §5): a ViT backbone, a text transformer and a
-//! return MLP feeding one instruction encoder that outputs a Gaussian over z; pre-fusion of
-//! z with each frame; a causal Transformer-XL decoder; a categorical action head.
+//! The GROOT-2 model (paper appendix A; docs/design.md §5): a vision backbone (a conv stem
+//! or ViT patches, then optional ViT blocks), a text transformer and a return MLP feeding
+//! the instruction encoder (sentences through an encoder of their own when the config asks)
+//! that outputs a Gaussian over z; pre-fusion of z with each frame; a causal
+//! Transformer-XL decoder; a categorical action head.
 
 pub mod action;
 pub mod agent;
 pub mod attention;
 pub mod backbone;
 pub mod block;
-pub mod checkpoint;
 pub mod config;
-pub mod conv;
+pub mod config_file;
 pub mod decoder;
 pub mod encoder;
 pub mod fusion;
 pub mod gaussian;
-pub mod norm;
 pub mod text;
+pub mod weights;
 
 use burn::module::Module;
 use burn::tensor::{Bool, Device, Int, Tensor};
@@ -171,8 +172,8 @@ impl Groot {
         self.backbone.forward(patches)
     }
 
-    /// Video tokens x^v: the spatial mean of each frame's patch tokens, plus a linear
-    /// readout of the whole grid when the config asks for it (`spatial_video`).
+    /// Video tokens x^v: the spatial mean of each frame's patch tokens, or a linear readout
+    /// of the whole grid in its place when the config asks for it (`spatial_video`).
     ///
     /// # Shapes
     /// - patch_tokens: `[batch * time, patches, d_model]` -> `[batch, time, d_model]`

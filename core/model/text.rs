@@ -13,7 +13,6 @@ use super::block::{Stack, padding_mask};
 use super::config::ModelConfig;
 
 /// File name of the tokenizer inside assets/ and inside a checkpoint.
-pub const TOKENIZER_FILE: &str = "tokenizer.json";
 
 /// The WordPiece tokenizer, with padding and truncation left to us.
 #[derive(Clone)]

@@ -13,7 +13,8 @@ use groot_core::eval::atari::{ReturnEval, evaluate_returns, play_one, play_watch
 use groot_core::eval::returns::{References, ReturnInstruction};
 use groot_core::model::backbone::patchify;
 use groot_core::model::{Agent, Config, Labels};
-use groot_core::train::{AtariCorpus, Demonstrations, HeldOut, Segment, TrainOptions, train};
+use groot_core::run::HeldOut;
+use groot_core::train::{AtariCorpus, Demonstrations, Segment, TrainOptions, train};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -176,9 +177,7 @@ fn a_run_on_atari_data_learns_and_validates_on_held_out_episodes() {
     );
     let held = HeldOut::read(run).unwrap().unwrap();
     assert_eq!(held.validation.len(), 2);
-    let tokenizer = groot_core::model::checkpoint::Run::open(run)
-        .unwrap()
-        .tokenizer;
+    let tokenizer = groot_core::run::Run::open(run).unwrap().tokenizer;
     assert_eq!(
         tokenizer.vocab_size(),
         5,
@@ -302,8 +301,8 @@ fn an_exported_atari_run_keeps_its_games_and_plays_without_the_dataset() {
     let run = trained_run();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("half");
-    let opened = groot_core::model::checkpoint::Run::open(run).unwrap();
-    groot_core::model::checkpoint::export(&opened, &out, true).unwrap();
+    let opened = groot_core::run::Run::open(run).unwrap();
+    groot_core::run::export(&opened, &out, true).unwrap();
     let read = groot_core::train::atari::read_games;
     let kept = read(&out).unwrap().expect("the export keeps games.json");
     assert_eq!(Some(&kept), read(run).unwrap().as_ref());

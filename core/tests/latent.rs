@@ -11,7 +11,7 @@ fn two_clusters() -> Vec<Vec<f32>> {
         .map(|i| {
             let centre = if i < 30 { 0.0 } else { 10.0 };
             (0..8)
-                .map(|_| centre + groot_core::train::batch::normal(&mut rng))
+                .map(|_| centre + groot_core::seed::normal(&mut rng))
                 .collect()
         })
         .collect()

@@ -11,12 +11,12 @@ use groot_core::data::Dataset;
 use groot_core::data::generate::{GenConfig, generate};
 use groot_core::env::Frame;
 use groot_core::env::tabletop::TabletopConfig;
-use groot_core::model::checkpoint::{self, Run, TrainState, WEIGHTS_FILE};
 use groot_core::model::{Agent, Config, Gaussian, Groot, Memory, Objective, WordPieces};
+use groot_core::run::{self, Run, TrainState, WEIGHTS_FILE};
 use groot_core::train::batch::moved_block;
 use groot_core::train::objective::observe;
 use groot_core::train::optim::grad_norms;
-use groot_core::train::{AdamW, Corpus, Segment, TrainOptions, terms, train};
+use groot_core::train::{Corpus, Segment, TrainOptions, terms, train};
 
 fn tiny() -> Config {
     Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/configs/tiny.toml"))
@@ -360,7 +360,7 @@ fn a_tiny_model_overfits_a_handful_of_segments() {
     let corpus = corpus(&config);
     let batch = batch(&config, &corpus, 2, &device);
     let steps: usize = batch.segments.iter().map(|s| s.len).sum();
-    let mut optimizer = AdamW::new(&config.train);
+    let mut optimizer = config.train.optimizer();
     let mut bc = f32::INFINITY;
     let first = values(terms(&model, &batch, Objective::Full, &config.train, 0).bc)
         .iter()
@@ -520,7 +520,7 @@ fn a_resumed_run_continues_the_same_loss_curve() {
     let mut got = Vec::new();
     // checkpoint_every is 5: stopping at 7 leaves a checkpoint at 5 and metrics up to 7.
     train(&train_options(&split, 7, false), |m| got.push(m.loss)).unwrap();
-    let state = checkpoint::read_state(&split.join("checkpoint")).unwrap();
+    let state = run::read_state(&split.join("checkpoint")).unwrap();
     assert_eq!(state.step, 7);
     std::fs::remove_dir_all(split.join("checkpoint")).unwrap();
     // Put back the step-5 checkpoint by retraining 5 steps elsewhere (as if killed at 7).
@@ -618,7 +618,7 @@ fn bad_checkpoints_give_a_clear_error() {
 }
 
 #[test]
-fn resuming_from_an_unreadable_or_burn_written_optimiser_state_is_a_clear_error() {
+fn resuming_from_an_unreadable_or_missing_optimiser_state_is_a_clear_error() {
     let _turn = seeding();
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("run");
@@ -632,11 +632,12 @@ fn resuming_from_an_unreadable_or_burn_written_optimiser_state_is_a_clear_error(
         e.contains("optimizer.safetensors") && e.contains("not an AdamW state"),
         "{e}"
     );
-    // What runs trained before groot had its own AdamW hold.
     std::fs::remove_file(&state).unwrap();
-    std::fs::write(ckpt.join("optimizer.bpk"), b"burn's record").unwrap();
     let e = error(train(&train_options(&run, 2, true), |_| {}));
-    assert!(e.contains("optimizer.bpk") && e.contains("--init"), "{e}");
+    assert!(
+        e.contains("missing optimiser state") && e.contains("--init"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -672,7 +673,7 @@ fn the_optimised_step_gives_the_plain_burn_loss_and_gradients() {
             (loss, grad_norms_of(&model, out.loss))
         };
         if plain {
-            groot_core::model::conv::with_plain_burn(run)
+            groot_core::kernels::conv::with_plain_burn(run)
         } else {
             run()
         }

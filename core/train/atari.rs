@@ -1,4 +1,4 @@
-//! Atari demonstrations for training (DESIGN §3b): segments of graded-skill episodes whose
+//! Atari demonstrations for training (docs/design.md §3.3): segments of graded-skill episodes whose
 //! label is their episode's normalised return, fed to the same objective as the tabletop's
 //! (the label's latent is e(z | r) instead of e(z | w)). Reading them needs no ALE.
 
@@ -15,11 +15,11 @@ use crate::env::Frame;
 use crate::env::atari::preprocess::{Resizer, stacked_frame};
 use crate::env::atari::{ALE_ACTIONS, Game, OBSERVATION_SIDE};
 use crate::model::{Labels, ModelConfig};
+use crate::run::GAMES_FILE;
 
 /// The file in an Atari run directory that keeps its games' action sets and return
 /// statistics and its data's episode cap, so that returns can be normalised without the
 /// dataset.
-pub const GAMES_FILE: &str = "games.json";
 
 /// What an Atari run keeps of its training data (`games.json`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -38,7 +38,7 @@ pub fn write_games(run: &Path, dataset: &AtariDataset) -> anyhow::Result<()> {
         games: dataset.manifest().games.clone(),
     };
     let json = serde_json::to_vec_pretty(&kept)?;
-    crate::data::write::write_atomic(&run.join(GAMES_FILE), &json)
+    crate::atomic::write_atomic(&run.join(GAMES_FILE), &json)
 }
 
 /// What an Atari run keeps of its games (None when it keeps nothing: a tabletop run, or one
@@ -61,7 +61,7 @@ pub fn is_atari_run(run: &Path) -> bool {
     if run.join(GAMES_FILE).exists() {
         return true;
     }
-    let held = super::HeldOut::read(run).ok().flatten();
+    let held = crate::run::HeldOut::read(run).ok().flatten();
     held.is_some_and(|h| crate::data::atari::is_atari(Path::new(&h.dataset)))
 }
 

@@ -1,5 +1,5 @@
 //! Training batches: fixed-length segments of episodes that inherit their episode's label,
-//! labeled and unlabeled mixed in the dataset's ratio (DESIGN §4).
+//! labeled and unlabeled mixed in the dataset's ratio (docs/design.md §6.2).
 
 use anyhow::ensure;
 use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
@@ -14,7 +14,7 @@ use crate::env::tabletop::physics::BLOCK_STATE_LEN;
 use crate::env::tabletop::physics::SimState;
 use crate::model::backbone::patchify;
 use crate::model::{AXES, Bins, GOAL_TARGETS, Labels, ModelConfig, Objective, WordPieces};
-use crate::seed::derive;
+use crate::seed::{derive, normal};
 use rapier2d::glamx::Vec2;
 
 /// The board's middle and half-height along x, for the state targets.
@@ -634,11 +634,4 @@ fn uses_all(objective: Objective) -> bool {
         objective,
         Objective::NoLLab | Objective::SelfSupervised | Objective::Unconditioned
     )
-}
-
-/// A standard-normal draw (Box-Muller).
-pub fn normal(rng: &mut impl Rng) -> f32 {
-    let u: f64 = 1.0 - rng.random::<f64>();
-    let v: f64 = rng.random();
-    ((-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()) as f32
 }

@@ -1,4 +1,4 @@
-//! The two objectives of GROOT-2 (paper eqs. 2-4) and the DESIGN §5 ablations.
+//! The two objectives of GROOT-2 (paper eqs. 2-4) and the ablations of docs/design.md §6.1.
 //!
 //! Per segment, sums over its steps (as in the paper, not means):
 //! - unlabeled: L_dem = sum_t -log pi(a_t | o_<=t, z), z ~ e(z|o_1:N), + beta1 KL(e(z|o_1:N) || e(z|o_1))

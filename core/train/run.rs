@@ -11,24 +11,21 @@ use burn::optim::GradientsParams;
 use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
-use super::adamw::AdamW;
 use super::atari::AtariCorpus;
 use super::batch::{Corpus, Demonstrations};
 use super::objective::{Terms, r_ratio, terms};
 use super::optim::learning_rate;
-use super::validate::{HeldOut, VALIDATION_LOG, Validation};
+use super::validate::Validation;
+use crate::atomic::write_atomic;
 use crate::data::atari::{AtariDataset, is_atari};
 use crate::data::dataset::Dataset;
-use crate::data::write::write_atomic;
-use crate::model::checkpoint::{
-    CONFIG_FILE, METRICS_FILE, Run, TrainState, WEIGHTS_FILE, load_optimizer, load_weights,
-    metrics_before, read_state, write_checkpoint,
+use crate::kernels::AdamW;
+use crate::model::weights::load_weights;
+use crate::model::{Config, Groot, WordPieces};
+use crate::run::{
+    CONFIG_FILE, HeldOut, INIT_FILE, METRICS_FILE, Run, TOKENIZER_FILE, TrainState, VALIDATION_LOG,
+    WEIGHTS_FILE, load_optimizer, metrics_before, read_state, write_checkpoint,
 };
-use crate::model::text::{TOKENIZER_FILE, WordPieces};
-use crate::model::{Config, Groot};
-
-/// Where a run started with `init` records the run and step its weights came from.
-pub const INIT_FILE: &str = "init.json";
 
 /// What `groot train` was asked to do.
 pub struct TrainOptions {
@@ -100,7 +97,7 @@ pub fn train(
     config.model.check_size(run.tokenizer.vocab_size())?;
     let mut model = Groot::init(&config.model, run.tokenizer.vocab_size(), &device)
         .with_prior_of(config.train.objective);
-    let mut optimizer = AdamW::new(&config.train);
+    let mut optimizer = config.train.optimizer();
     let mut state = TrainState::default();
     match (run.checkpoint(), &opts.init) {
         (Some(ckpt), _) => {

@@ -1,12 +1,66 @@
-//! What the rollout and inspector tests share: reading Rerun recordings, an in-process
-//! Rerun gRPC server to stream to, and an inspector harness without a renderer.
+//! What the tests share: running the `groot` binary the way a user does, reading Rerun
+//! recordings, an in-process Rerun gRPC server to stream to, and an inspector harness
+//! without a renderer.
 #![allow(dead_code)]
 
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::process::{Command, Output};
 
 use rerun::external::re_log_encoding::DecoderApp;
 use rerun::log::{Chunk, LogMsg};
+
+/// The `groot` binary, ready for arguments.
+pub fn groot_command() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_groot"))
+}
+
+/// Runs the `groot` binary with `args`.
+pub fn groot(args: &[&str]) -> Output {
+    groot_command()
+        .args(args)
+        .output()
+        .expect("the groot binary runs")
+}
+
+/// What a command printed on standard output.
+pub fn stdout(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Its standard output, after checking that it succeeded (its standard error if not).
+pub fn ok(out: Output) -> String {
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Runs `command` and returns what [`ok`] does.
+pub fn run_ok(command: &mut Command) -> String {
+    ok(command.output().expect("the groot binary runs"))
+}
+
+/// A failing command's error: a non-zero exit and one line on standard error, `error: ...`.
+pub fn one_line_error(out: &Output) -> String {
+    assert!(
+        !out.status.success(),
+        "expected failure, got: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let err = String::from_utf8_lossy(&out.stderr).trim().to_string();
+    assert_eq!(err.lines().count(), 1, "error is not one line: {err}");
+    assert!(err.starts_with("error:"), "{err}");
+    err
+}
+
+/// A path as a command-line argument.
+pub fn p(path: &Path) -> &str {
+    path.to_str().expect("test paths are UTF-8")
+}
 
 /// Per entity: the chunks' rows on the step timeline (static rows under -1), and the
 /// scalar values logged, in step order.

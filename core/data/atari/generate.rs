@@ -2,10 +2,10 @@
 //! from one seed, labeled with their episode's normalised return.
 
 use super::{AtariEpisode, AtariManifest, AtariRows, GENERATOR_VERSION, GameRecord, write};
+use crate::atomic::PendingDir;
 use crate::data::generate::shard_name;
 use crate::data::manifest::{FORMAT, MANIFEST, ShardRecord, VERSION};
 use crate::data::split::{check_fraction, group_ranks, labeled_flags};
-use crate::data::write::PendingDir;
 use crate::env::Environment;
 use crate::env::atari::{Atari, AtariConfig, Game, OBSERVATION_SIDE, Players, RomDir, players};
 use crate::seed::derive;

@@ -1,6 +1,6 @@
 //! Atari datasets: demonstrations of graded skill whose episode returns are the labels.
 //!
-//! A directory like a tabletop dataset's (DESIGN §4): `manifest.json` and safetensors shards,
+//! A directory like a tabletop dataset's (docs/design.md §4.5): `manifest.json` and safetensors shards,
 //! one row per observation. Frames cannot be re-rendered from a state, so shards keep them,
 //! each 84 x 84 grayscale frame deflated on its own (Atari screens are mostly flat colour:
 //! about 15x smaller, and any frame reads without its neighbours). Reading needs no ALE.

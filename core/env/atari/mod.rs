@@ -10,6 +10,8 @@ mod game;
 pub mod preprocess;
 
 #[cfg(feature = "atari")]
+mod actions;
+#[cfg(feature = "atari")]
 mod ale;
 #[cfg(feature = "atari")]
 mod environment;

@@ -26,6 +26,7 @@
 //! Skill sets the chance of a uniformly random action, `(1 - skill)`, and the lookahead's
 //! depth; skill 0 is the random player in all of them.
 
+use super::actions::*;
 use super::sighted::Sight;
 use super::{Atari, Game, Players};
 use crate::env::Environment;
@@ -80,20 +81,6 @@ pub fn mixed_skill(rng: &mut ChaCha8Rng) -> f32 {
     };
     rng.random_range(low..=high)
 }
-
-// ALE action numbers (of the scripts here and in `sighted`).
-pub(super) const NOOP: i32 = 0;
-pub(super) const FIRE: i32 = 1;
-pub(super) const RIGHT: i32 = 3;
-pub(super) const LEFT: i32 = 4;
-pub(super) const UPFIRE: i32 = 10;
-pub(super) const RIGHTFIRE: i32 = 11;
-pub(super) const LEFTFIRE: i32 = 12;
-pub(super) const DOWNFIRE: i32 = 13;
-pub(super) const UPRIGHTFIRE: i32 = 14;
-pub(super) const UPLEFTFIRE: i32 = 15;
-pub(super) const DOWNRIGHTFIRE: i32 = 16;
-pub(super) const DOWNLEFTFIRE: i32 = 17;
 
 #[derive(Clone, Copy, Debug)]
 enum Track {

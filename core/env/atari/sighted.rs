@@ -9,11 +9,11 @@
 //! too.
 
 use super::RAM_SIZE;
-use super::ale::SCREEN_WIDTH;
-use super::players::{
+use super::actions::{
     DOWNFIRE, DOWNLEFTFIRE, DOWNRIGHTFIRE, FIRE, LEFT, LEFTFIRE, RIGHT, RIGHTFIRE, UPFIRE,
     UPLEFTFIRE, UPRIGHTFIRE,
 };
+use super::ale::SCREEN_WIDTH;
 use std::ops::Range;
 
 /// The games a screen script plays.

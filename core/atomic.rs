@@ -1,6 +1,8 @@
-//! Writing a dataset directory so that it is complete or absent, never half there.
+//! Writing files and directories so that each is complete or absent, never half there: a
+//! file through a temporary name, flushed with its directory before the rename; a directory
+//! (a dataset, a checkpoint) the same way as a whole.
 //!
-//! Everything is written into a hidden sibling `.<name>.partial-<pid>` without a manifest;
+//! Everything of a directory is written into a hidden sibling `.<name>.partial-<pid>` without a manifest;
 //! the manifest goes in last (itself through a temporary name) and then the directory is
 //! renamed into place. An interrupted run leaves only the hidden directory, which does not
 //! read as a dataset.

@@ -21,7 +21,6 @@ use rayon::prelude::*;
 use safetensors::{Dtype, SafeTensors, tensor::TensorView};
 
 use crate::data::shard::{from_le_bytes, le_bytes};
-use crate::model::TrainConfig;
 
 /// Elements per parallel task: large enough that a task outweighs rayon's hand-off.
 const CHUNK: usize = 1 << 14;
@@ -47,13 +46,13 @@ struct Moments {
 }
 
 impl AdamW {
-    /// AdamW as configured, with PyTorch's betas (0.9, 0.999).
-    pub fn new(train: &TrainConfig) -> Self {
+    /// AdamW with PyTorch's betas (0.9, 0.999) and this epsilon and weight decay.
+    pub fn new(epsilon: f32, weight_decay: f32) -> Self {
         Self {
             beta_1: 0.9,
             beta_2: 0.999,
-            epsilon: train.epsilon as f32,
-            weight_decay: train.weight_decay as f32,
+            epsilon,
+            weight_decay,
             moments: HashMap::new(),
         }
     }
@@ -200,7 +199,7 @@ impl AdamW {
 fn sum_squares(g: &[f32]) -> f64 {
     let parts: Vec<f64> = g
         .par_chunks(CHUNK)
-        .map(|c| crate::model::norm::dot8(c, c) as f64)
+        .map(|c| super::norm::dot8(c, c) as f64)
         .collect();
     parts.iter().sum()
 }
@@ -346,7 +345,7 @@ mod tests {
                 .init();
             let mut train = config.train.clone();
             train.weight_decay = 0.1;
-            let mut ours = AdamW::new(&train);
+            let mut ours = train.optimizer();
             let start = model(&config);
             let (mut a, mut b) = (start.clone(), start.clone());
             for step in 0..4 {
@@ -383,12 +382,12 @@ mod tests {
         let config = config();
         let tmp = tempfile::tempdir().unwrap();
         let path = tmp.path().join("optimizer.safetensors");
-        let mut first = AdamW::new(&config.train);
+        let mut first = config.train.optimizer();
         let start = model(&config);
         let g = grads(&start);
         let (model, _) = first.step(1e-2, start, g, 1.0);
         first.save(&path).unwrap();
-        let mut second = AdamW::new(&config.train);
+        let mut second = config.train.optimizer();
         second.load(&path).unwrap();
         assert_eq!(second.moments, first.moments);
         let (a, _) = first.step(1e-2, model.clone(), grads(&model), 1.0);
@@ -402,8 +401,10 @@ mod tests {
         let config = config();
         let tmp = tempfile::tempdir().unwrap();
         let path = tmp.path().join("weights.safetensors");
-        crate::model::checkpoint::save_weights(&model(&config), &path, false).unwrap();
-        let err = AdamW::new(&config.train)
+        crate::model::weights::save_weights(&model(&config), &path, false).unwrap();
+        let err = config
+            .train
+            .optimizer()
             .load(&path)
             .unwrap_err()
             .to_string();
@@ -412,7 +413,9 @@ mod tests {
             "{err}"
         );
         std::fs::write(&path, b"not safetensors").unwrap();
-        let err = AdamW::new(&config.train)
+        let err = config
+            .train
+            .optimizer()
             .load(&path)
             .unwrap_err()
             .to_string();

@@ -1,24 +1,26 @@
-//! Runs and checkpoints on disk (DESIGN §5).
+//! The run directory: what `groot train` writes and everything else reads, owned here so
+//! that adding a file to a run is a change in one place (docs/design.md §6.4).
 //!
 //! A run directory holds `config.toml`, `tokenizer.json`, `metrics.jsonl` and `checkpoint/`:
 //! `model.safetensors` (readable from Python), `optimizer.safetensors` (the AdamW state,
-//! absent in exported checkpoints) and `state.json` (the step it was taken at). `checkpoint/` is
-//! replaced as a whole: written under a hidden name, then renamed into place.
+//! absent in exported checkpoints) and `state.json` (the step it was taken at); and, when
+//! they apply, `validation.json` (the held-out episodes), `validation.jsonl`, `init.json` and
+//! an Atari run's `games.json`. `checkpoint/` is replaced as a whole: written under a hidden
+//! name, then renamed into place.
+
+mod held_out;
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail, ensure};
-use burn::module::{Module, ModuleMapper, Param, ParamId};
-use burn::store::{FloatCastAdapter, ModuleSnapshot, SafetensorsStore};
-use burn::tensor::{DType, Device, Tensor};
+use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
-use super::Groot;
-use super::config::{Config, one_line};
-use super::text::{TOKENIZER_FILE, WordPieces};
-use crate::data::write::PendingDir;
-use crate::train::AdamW;
-use crate::train::validate::{HELD_OUT_FILE, VALIDATION_LOG};
+use crate::atomic::PendingDir;
+use crate::kernels::AdamW;
+use crate::model::weights::{load_weights, save_weights, stored_params};
+use crate::model::{Agent, Config, Groot, WordPieces};
+pub use held_out::HeldOut;
 
 /// The run's config.
 pub const CONFIG_FILE: &str = "config.toml";
@@ -30,10 +32,23 @@ pub const CHECKPOINT_DIR: &str = "checkpoint";
 pub const WEIGHTS_FILE: &str = "model.safetensors";
 /// Optimiser state inside a checkpoint.
 pub const OPTIMIZER_FILE: &str = "optimizer.safetensors";
-/// What burn's AdamW wrote before groot had its own (issue 10).
-const BURN_OPTIMIZER_FILE: &str = "optimizer.bpk";
 /// Step counter inside a checkpoint.
 pub const STATE_FILE: &str = "state.json";
+/// The run's tokenizer (the bundled WordPiece vocabulary, copied).
+pub const TOKENIZER_FILE: &str = "tokenizer.json";
+/// The episodes of its dataset the run holds out ([`HeldOut`]).
+pub const HELD_OUT_FILE: &str = "validation.json";
+/// Held-out (and training-probe) scores every `val_every` steps, one JSON object per line.
+pub const VALIDATION_LOG: &str = "validation.jsonl";
+/// Which run's weights a run started from (`groot train --init`), and at which step.
+pub const INIT_FILE: &str = "init.json";
+/// An Atari run's games and the return statistics its labels were normalised by.
+pub const GAMES_FILE: &str = "games.json";
+
+/// The files a run may hold beside its config, tokenizer, metrics and checkpoint: only
+/// runs with held-out validation have the first two, only runs started from another's
+/// weights the third, only Atari runs the fourth.
+pub const OPTIONAL_FILES: [&str; 4] = [HELD_OUT_FILE, VALIDATION_LOG, INIT_FILE, GAMES_FILE];
 
 /// Where training stood when a checkpoint was written.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -78,7 +93,7 @@ impl Run {
         if current.join(STATE_FILE).is_file() {
             return Some(current);
         }
-        let old = crate::data::write::aside(&current);
+        let old = crate::atomic::aside(&current);
         old.join(STATE_FILE).is_file().then_some(old)
     }
 
@@ -86,7 +101,7 @@ impl Run {
     /// the new one in left behind (the current checkpoint being complete).
     pub fn clear_stale_checkpoint(&self) -> anyhow::Result<()> {
         let current = self.dir.join(CHECKPOINT_DIR);
-        let old = crate::data::write::aside(&current);
+        let old = crate::atomic::aside(&current);
         if current.join(STATE_FILE).is_file() && old.exists() {
             std::fs::remove_dir_all(&old)
                 .with_context(|| format!("{}: cannot remove a stale copy", old.display()))?;
@@ -125,28 +140,33 @@ impl Run {
     }
 }
 
-impl Groot {
-    /// A new model whose parameter ids are derived from their paths, so that optimiser
-    /// state (keyed by id) matches the same parameter in another process.
-    pub fn init(config: &super::ModelConfig, vocab: usize, device: &Device) -> Self {
-        Groot::new(config, vocab, device).map(&mut StableIds::default())
+impl Agent {
+    /// Loads the latest checkpoint of a run, on the CPU.
+    pub fn load(run: &Path) -> anyhow::Result<Self> {
+        Self::load_on(run, &Device::flex())
+    }
+
+    /// Loads the latest checkpoint of a run onto `device`.
+    pub fn load_on(run: &Path, device: &Device) -> anyhow::Result<Self> {
+        let run = Run::open(run)?;
+        let (model, _) = run.load_model(device)?;
+        Ok(Self::new(
+            model,
+            run.config.model,
+            run.tokenizer,
+            device.clone(),
+        ))
     }
 }
 
 /// Loads a checkpoint's optimiser state into `optimizer`.
 pub fn load_optimizer(optimizer: &mut AdamW, ckpt: &Path) -> anyhow::Result<()> {
     let path = ckpt.join(OPTIMIZER_FILE);
-    if !path.is_file() && ckpt.join(BURN_OPTIMIZER_FILE).is_file() {
-        bail!(
-            "{}: burn's AdamW state, from before groot had its own optimiser; it cannot be resumed (start a new run with --init {})",
-            ckpt.join(BURN_OPTIMIZER_FILE).display(),
-            ckpt.parent().unwrap_or(ckpt).display()
-        );
-    }
     if !path.is_file() {
         bail!(
-            "{}: missing optimiser state (an exported checkpoint cannot be resumed)",
-            path.display()
+            "{}: missing optimiser state (an exported checkpoint cannot be resumed; start a new run from it with --init {})",
+            path.display(),
+            ckpt.parent().unwrap_or(ckpt).display()
         );
     }
     optimizer.load(&path)
@@ -158,100 +178,6 @@ pub fn read_state(ckpt: &Path) -> anyhow::Result<TrainState> {
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("{}: cannot read", path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("{}: not a training state", path.display()))
-}
-
-/// Writes the weights as safetensors, in f16 when `half`.
-pub fn save_weights(model: &Groot, path: &Path, half: bool) -> anyhow::Result<()> {
-    let mut store = SafetensorsStore::from_file(path).metadata("format", "groot-weights");
-    if half {
-        store = store.with_to_adapter(FloatCastAdapter::to(DType::F16));
-    }
-    model
-        .save_into(&mut store)
-        .map_err(|e| anyhow::anyhow!("{}: cannot write weights: {e}", path.display()))
-}
-
-/// The most bytes a safetensors header may take.
-const MAX_HEADER: u64 = 16 << 20;
-
-/// The number of values a safetensors file holds, from its header alone.
-pub fn stored_params(path: &Path) -> anyhow::Result<u128> {
-    use std::io::Read;
-    let unreadable = |why: &str| anyhow::anyhow!("{}: unreadable weights: {why}", path.display());
-    let mut file =
-        std::fs::File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
-    let size = file.metadata()?.len();
-    let mut len = [0u8; 8];
-    file.read_exact(&mut len)
-        .map_err(|_| unreadable("shorter than its header"))?;
-    let len = u64::from_le_bytes(len);
-    if len > MAX_HEADER || len + 8 > size {
-        return Err(unreadable(&format!("a header of {len} bytes")));
-    }
-    let mut header = vec![0u8; len as usize];
-    file.read_exact(&mut header)
-        .map_err(|_| unreadable("truncated header"))?;
-    let header: serde_json::Value =
-        serde_json::from_slice(&header).map_err(|_| unreadable("malformed header"))?;
-    let tensors = header
-        .as_object()
-        .ok_or_else(|| unreadable("malformed header"))?;
-    let mut total: u128 = 0;
-    for (name, tensor) in tensors.iter().filter(|(k, _)| *k != "__metadata__") {
-        let shape = tensor["shape"]
-            .as_array()
-            .ok_or_else(|| unreadable(&format!("tensor {name} has no shape")))?;
-        let mut count: u128 = 1;
-        for dim in shape {
-            let dim = dim
-                .as_u64()
-                .ok_or_else(|| unreadable(&format!("tensor {name} has a bad shape")))?;
-            count = count.saturating_mul(u128::from(dim));
-        }
-        total = total.saturating_add(count);
-    }
-    Ok(total)
-}
-
-/// Loads safetensors weights into `model`, failing on any tensor that is missing, extra or
-/// of the wrong shape (a config that disagrees with the weights).
-pub fn load_weights(mut model: Groot, path: &Path) -> anyhow::Result<Groot> {
-    if !path.is_file() {
-        bail!("{}: missing weights file", path.display());
-    }
-    let mut store =
-        SafetensorsStore::from_file(path).with_from_adapter(FloatCastAdapter::to(DType::F32));
-    let result = model.load_from(&mut store).map_err(|e| {
-        let message = e.to_string();
-        match first_mismatch(&message) {
-            Some(m) => anyhow::anyhow!("{}: weights disagree with the config: {m}", path.display()),
-            None => anyhow::anyhow!(
-                "{}: unreadable weights: {}",
-                path.display(),
-                one_line(&message)
-            ),
-        }
-    })?;
-    if let Some(e) = result.errors.first() {
-        bail!(
-            "{}: weights disagree with the config: {}",
-            path.display(),
-            one_line(&format!("{e:?}"))
-        );
-    }
-    if let Some((name, _)) = result.missing.first() {
-        bail!(
-            "{}: weights disagree with the config: tensor {name} is missing",
-            path.display()
-        );
-    }
-    if let Some(name) = result.unused.first() {
-        bail!(
-            "{}: weights disagree with the config: unexpected tensor {name}",
-            path.display()
-        );
-    }
-    Ok(model)
 }
 
 /// Writes a whole checkpoint into `run/checkpoint/`, replacing the previous one atomically.
@@ -284,58 +210,6 @@ pub fn metrics_before(text: &str, step: usize) -> String {
         .collect()
 }
 
-/// Assigns each parameter an id hashed from its module path.
-#[derive(Default)]
-struct StableIds {
-    path: Vec<String>,
-}
-
-impl ModuleMapper for StableIds {
-    fn enter_module(&mut self, name: &str, _container_type: &str) {
-        self.path.push(name.to_string());
-    }
-
-    fn exit_module(&mut self, _name: &str, _container_type: &str) {
-        self.path.pop();
-    }
-
-    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
-        let (_, value, mapper) = param.consume();
-        let id = crate::seed::mix(fnv1a(&self.path.join(".")));
-        Param::from_mapped_value(ParamId::from(id), value, mapper)
-    }
-}
-
-fn fnv1a(text: &str) -> u64 {
-    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
-    })
-}
-
-/// "tensor P is [..] in the file, the config makes [..] (and N more)" from a store error.
-fn first_mismatch(message: &str) -> Option<String> {
-    let count = message.matches("ShapeMismatch").count();
-    let at = message.find("ShapeMismatch")?;
-    let rest = &message[at..];
-    let path = rest.split('"').nth(1)?;
-    let dims = |key: &str| -> Option<String> {
-        let i = rest.find(key)?;
-        let open = rest[i..].find('[')? + i;
-        let close = rest[open..].find(']')? + open;
-        Some(rest[open..=close].to_string())
-    };
-    let more = if count > 1 {
-        format!(" (and {} more)", count - 1)
-    } else {
-        String::new()
-    };
-    Some(format!(
-        "tensor {path} is {} in the file, the config makes {}{more}",
-        dims("found")?,
-        dims("expected")?
-    ))
-}
-
 /// Copies a run's latest checkpoint into a new run directory for sharing: config,
 /// tokenizer, metrics and validation logs, the held-out list, an Atari run's games, and
 /// weights (in f16 when `half`), without the optimiser state, so it loads and steps but does
@@ -365,15 +239,7 @@ pub fn export(run: &Run, out: &Path, half: bool) -> anyhow::Result<TrainState> {
         }
         pending.write_file(name, &bytes)?;
     }
-    // Runs trained before held-out validation have neither file; only runs started from
-    // another run's weights have init.json; only Atari runs keep their games.
-    let optional = [
-        HELD_OUT_FILE,
-        VALIDATION_LOG,
-        crate::train::run::INIT_FILE,
-        crate::train::atari::GAMES_FILE,
-    ];
-    for name in optional {
+    for name in OPTIONAL_FILES {
         let from = run.dir.join(name);
         if let Ok(bytes) = std::fs::read(&from) {
             let text = String::from_utf8_lossy(&bytes);

@@ -10,9 +10,9 @@ use std::collections::BTreeMap;
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
+use super::batch::{Batch, Demonstrations, Segment};
+use super::objective::{behaviour_cloning, observe, r_ratio, step_nll};
 use crate::model::{Groot, Memory, ModelConfig};
-use crate::train::batch::{Batch, Demonstrations, Segment};
-use crate::train::objective::{behaviour_cloning, observe, r_ratio, step_nll};
 
 /// One segment's point on the spectrum. BCs are summed over the segment's steps.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

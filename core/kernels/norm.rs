@@ -228,7 +228,7 @@ pub fn layer_norm<const D: usize>(norm: &LayerNorm, x: Tensor<D>) -> Tensor<D> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::conv::tests::relative_error;
+    use crate::kernels::conv::tests::relative_error;
     use burn::module::Param;
     use burn::tensor::{Device, Distribution};
 
