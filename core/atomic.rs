@@ -191,9 +191,8 @@ impl PendingDir {
             .file_name()
             .ok_or_else(|| anyhow::anyhow!("{}: not a directory name", out.display()))?;
         let parent = parent_of(out);
-        if !parent.is_dir() {
-            bail!("{}: parent directory does not exist", out.display());
-        }
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("{}: cannot create its parent directory", out.display()))?;
         let name = name.to_string_lossy();
         remove_stale_partials(parent, &name);
         let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
