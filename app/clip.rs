@@ -134,39 +134,17 @@ pub fn pair_frames(
     let steps = a.len().max(b.len());
     let frames = (0..steps)
         .map(|t| {
-            let parted = divergence.is_some_and(|d| t > d);
+            let status = match divergence {
+                Some(d) if t > d => format!("acting apart since step {d}"),
+                Some(d) => format!("acting alike (they part at step {d})"),
+                None => "acting alike throughout".into(),
+            };
             let side = |frames: &[RgbImage], name: &str| {
                 let frame = &frames[t.min(frames.len() - 1)];
-                let status = match divergence {
-                    Some(d) if parted => format!("acting apart since step {d}"),
-                    Some(d) => format!("acting alike (they part at step {d})"),
-                    None => "acting alike throughout".into(),
-                };
-                let lines = [
-                    text::Line {
-                        text: name,
-                        size,
-                        colour: [20, 20, 20],
-                    },
-                    text::Line {
-                        text: &status,
-                        size: size * 0.75,
-                        colour: [110, 110, 110],
-                    },
-                ];
-                stack(&text::caption(&lines, frame.width()), frame)
+                stack(&caption_band(name, &status, size, frame.width()), frame)
             };
-            let (left, right) = (side(&a, names[0]), side(&b, names[1]));
-            let tallest = left.height().max(right.height());
-            let pad = |f: RgbImage| {
-                let filler = RgbImage::from_pixel(
-                    f.width(),
-                    tallest - f.height(),
-                    image::Rgb([255, 255, 255]),
-                );
-                stack(&f, &filler)
-            };
-            side_by_side(&pad(left), &pad(right))
+            let sides = pad_to_tallest(vec![side(&a, names[0]), side(&b, names[1])]);
+            side_by_side(&sides[0], &sides[1])
         })
         .collect();
     Ok(pad_to_tallest(frames))
@@ -174,6 +152,11 @@ pub fn pair_frames(
 
 /// `picture` above a title line and a smaller grey status line.
 fn captioned(picture: &RgbImage, title: &str, status: &str, size: f32) -> RgbImage {
+    stack(picture, &caption_band(title, status, size, picture.width()))
+}
+
+/// A title line and a smaller grey status line, `width` pixels wide.
+fn caption_band(title: &str, status: &str, size: f32, width: u32) -> RgbImage {
     let lines = [
         text::Line {
             text: title,
@@ -186,7 +169,7 @@ fn captioned(picture: &RgbImage, title: &str, status: &str, size: f32) -> RgbIma
             colour: [110, 110, 110],
         },
     ];
-    stack(picture, &text::caption(&lines, picture.width()))
+    text::caption(&lines, width)
 }
 
 /// Captions may wrap differently from frame to frame; a GIF wants one size.

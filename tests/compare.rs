@@ -1,19 +1,13 @@
 //! A/B rollouts: two checkpoints on one episode, in process, from the command line, and in
 //! the Rerun recording.
 
-use std::path::{Path, PathBuf};
-
 use groot::compare::{Pair, first_divergence};
 use groot::session::{Instruction, Setup};
 use groot_core::env::tabletop::tasks::Family;
 use groot_core::model::Agent;
 
 mod common;
-use common::{groot_command as groot, read_rrd, run_ok};
-
-fn demo_run() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo/run")
-}
+use common::{changed_demo_run, demo_run, groot_command as groot, read_rrd, run_ok};
 
 fn setup(instruction: Instruction) -> Setup {
     Setup {
@@ -22,29 +16,6 @@ fn setup(instruction: Instruction) -> Setup {
         instruction,
         oracle: false,
     }
-}
-
-/// The demo after two large optimiser steps on its own slice: another policy of the same
-/// shape.
-fn changed_run(dir: &Path) -> PathBuf {
-    let out = dir.join("changed");
-    run_ok(
-        groot()
-            .args(["train", "--data"])
-            .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo/data"))
-            .args(["--config", "cpu_third", "--init"])
-            .arg(demo_run())
-            .args(["--set", "train.lr=0.02", "--set", "train.warmup=1"])
-            .args([
-                "--set",
-                "train.decay_steps=0",
-                "--set",
-                "train.val_episodes=0",
-            ])
-            .args(["--steps", "2", "--out"])
-            .arg(&out),
-    );
-    out
 }
 
 #[test]
@@ -89,7 +60,7 @@ fn an_ab_rollout_of_one_run_against_itself_is_identical_step_for_step() {
 #[test]
 fn two_runs_that_differ_part_where_their_actions_do_and_the_recording_has_both_trees() {
     let dir = tempfile::tempdir().unwrap();
-    let changed = changed_run(dir.path());
+    let changed = changed_demo_run(dir.path());
     let (a, b) = (
         Agent::load(&demo_run()).unwrap(),
         Agent::load(&changed).unwrap(),

@@ -596,28 +596,7 @@ fn the_ab_rollout_and_the_two_map_explorer_match_their_committed_screenshots() {
 #[test]
 fn an_ab_rollout_of_two_different_runs_marks_where_they_part() {
     let dir = tempfile::tempdir().unwrap();
-    let changed = dir.path().join("changed");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_groot"))
-        .args(["train", "--data"])
-        .arg(&demo_paths()[1])
-        .args(["--config", "cpu_third", "--init"])
-        .arg(&demo_paths()[0])
-        .args(["--set", "train.lr=0.02", "--set", "train.warmup=1"])
-        .args([
-            "--set",
-            "train.decay_steps=0",
-            "--set",
-            "train.val_episodes=0",
-        ])
-        .args(["--steps", "2", "--out"])
-        .arg(&changed)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let changed = common::changed_demo_run(dir.path());
     let paths = vec![demo_paths()[0].clone(), changed, demo_paths()[1].clone()];
     let mut h = harness(&paths);
     let other = h.state().shared.checkpoints[1].clone();

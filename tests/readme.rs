@@ -9,7 +9,10 @@ use common::groot_command;
 
 /// The tabletop commands block: the first `sh` block after "## Commands".
 fn commands(readme: &str) -> Vec<String> {
-    let section = readme.split("## Commands").nth(1).expect("a Commands section");
+    let section = readme
+        .split("## Commands")
+        .nth(1)
+        .expect("a Commands section");
     let block = section.split("```sh").nth(1).expect("an sh block");
     let block = block.split("```").next().unwrap_or_default();
     block
@@ -71,24 +74,43 @@ fn shrunk(line: &str) -> Vec<String> {
 
 #[test]
 fn the_readme_commands_run_as_written_on_the_tiny_config() {
-    let readme = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md"))
-        .unwrap();
-    let lines: Vec<String> = commands(&readme).into_iter().filter(|l| !skipped(l)).collect();
+    let readme =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+    let lines: Vec<String> = commands(&readme)
+        .into_iter()
+        .filter(|l| !skipped(l))
+        .collect();
     assert!(lines.len() >= 20, "{lines:?}");
     let dir = tempfile::tempdir().unwrap();
     // A line may need what a later one makes (a slice of a run's held-out episodes comes
     // before the run): failures get a second try after every other line.
     let mut failed = Vec::new();
     for pass in 0..2 {
-        let todo = if pass == 0 { lines.clone() } else { std::mem::take(&mut failed) };
+        let todo = if pass == 0 {
+            lines.clone()
+        } else {
+            std::mem::take(&mut failed)
+        };
         for line in todo {
             let args = shrunk(&line);
-            let out = groot_command().args(&args).current_dir(dir.path()).output().unwrap();
+            let out = groot_command()
+                .args(&args)
+                .current_dir(dir.path())
+                .output()
+                .unwrap();
             if !out.status.success() {
                 let err = String::from_utf8_lossy(&out.stderr).trim().to_string();
-                failed.push(if pass == 0 { line } else { format!("{line}: {err}") });
+                failed.push(if pass == 0 {
+                    line
+                } else {
+                    format!("{line}: {err}")
+                });
             }
         }
     }
-    assert!(failed.is_empty(), "README lines that fail:\n{}", failed.join("\n"));
+    assert!(
+        failed.is_empty(),
+        "README lines that fail:\n{}",
+        failed.join("\n")
+    );
 }

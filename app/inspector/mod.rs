@@ -125,6 +125,13 @@ impl Shared {
         )
     }
 
+    /// The open tabletop runs other than `acting`: what it can be compared with.
+    pub fn others(&self, acting: Option<&Arc<Checkpoint>>) -> Vec<Arc<Checkpoint>> {
+        let mut runs = self.tabletop_checkpoints();
+        runs.retain(|c| !acting.is_some_and(|a| Arc::ptr_eq(a, c)));
+        runs
+    }
+
     /// The open tabletop runs (the spectrum compares them).
     pub fn tabletop_checkpoints(&self) -> Vec<Arc<Checkpoint>> {
         self.checkpoints
@@ -538,6 +545,33 @@ impl eframe::App for Inspector {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         self.show(ui);
     }
+}
+
+/// A combo box labelled `label` that picks one of `others` or nothing; the new pick when the
+/// user changed it (the rollout's "A/B with" and the explorer's "compare with").
+pub fn run_picker(
+    ui: &mut egui::Ui,
+    label: &str,
+    hover: &str,
+    others: &[Arc<Checkpoint>],
+    current: Option<&Arc<Checkpoint>>,
+) -> Option<Option<Arc<Checkpoint>>> {
+    let now = current.and_then(|c| others.iter().position(|o| Arc::ptr_eq(o, c)));
+    let mut chosen = now;
+    let shown = chosen.map_or("nothing".to_string(), |i| others[i].name());
+    let name = ui.label(label).id;
+    egui::ComboBox::from_id_salt(label)
+        .selected_text(shown)
+        .show_ui(ui, |ui| {
+            ui.selectable_value(&mut chosen, None, "nothing");
+            for (i, c) in others.iter().enumerate() {
+                ui.selectable_value(&mut chosen, Some(i), c.name());
+            }
+        })
+        .response
+        .labelled_by(name)
+        .on_hover_text(hover);
+    (chosen != now).then(|| chosen.map(|i| others[i].clone()))
 }
 
 /// What the app asks of every panel each frame, whichever is shown.

@@ -57,6 +57,34 @@ pub fn one_line_error(out: &Output) -> String {
     err
 }
 
+/// The bundled demo run.
+pub fn demo_run() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo/run")
+}
+
+/// The demo after two large optimiser steps on its own slice, in `dir/changed`: another
+/// policy of the same shape, for comparing two runs.
+pub fn changed_demo_run(dir: &Path) -> std::path::PathBuf {
+    let out = dir.join("changed");
+    run_ok(
+        groot_command()
+            .args(["train", "--data"])
+            .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo/data"))
+            .args(["--config", "cpu_third", "--init"])
+            .arg(demo_run())
+            .args(["--set", "train.lr=0.02", "--set", "train.warmup=1"])
+            .args([
+                "--set",
+                "train.decay_steps=0",
+                "--set",
+                "train.val_episodes=0",
+            ])
+            .args(["--steps", "2", "--out"])
+            .arg(&out),
+    );
+    out
+}
+
 /// A path as a command-line argument.
 pub fn p(path: &Path) -> &str {
     path.to_str().expect("test paths are UTF-8")

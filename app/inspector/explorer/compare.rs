@@ -7,7 +7,7 @@ use std::sync::Arc;
 use super::Explorer;
 use crate::inspector::job::Job;
 use crate::inspector::latent_map::{Embedding, embed};
-use crate::inspector::{Checkpoint, Shared};
+use crate::inspector::{Checkpoint, Shared, run_picker};
 
 /// How two maps share the panel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -79,34 +79,15 @@ impl Explorer {
 
     /// "compare with", the layout and the toggle.
     pub(super) fn compare_ui(&mut self, ui: &mut egui::Ui, shared: &Shared) {
-        let acting = shared.checkpoint();
-        let others: Vec<Arc<Checkpoint>> = shared
-            .tabletop_checkpoints()
-            .into_iter()
-            .filter(|c| !acting.is_some_and(|a| Arc::ptr_eq(a, c)))
-            .collect();
+        let others = shared.others(shared.checkpoint());
         if others.is_empty() {
             return;
         }
         ui.horizontal_wrapped(|ui| {
-            let now =
-                (self.compare.as_ref()).and_then(|c| others.iter().position(|o| Arc::ptr_eq(o, c)));
-            let mut chosen = now;
-            let shown = chosen.map_or("nothing".into(), |i| others[i].name());
-            let name = ui.label("compare with").id;
-            egui::ComboBox::from_id_salt("explorer compare")
-                .selected_text(shown)
-                .show_ui(ui, |ui| {
-                    ui.selectable_value(&mut chosen, None, "nothing");
-                    for (i, c) in others.iter().enumerate() {
-                        ui.selectable_value(&mut chosen, Some(i), c.name());
-                    }
-                })
-                .response
-                .labelled_by(name)
-                .on_hover_text("map the same episodes' latents under another open run");
-            if chosen != now {
-                self.compare_with(chosen.map(|i| others[i].clone()));
+            let hover = "map the same episodes' latents under another open run";
+            let current = self.compare.clone();
+            if let Some(chosen) = run_picker(ui, "compare with", hover, &others, current.as_ref()) {
+                self.compare_with(chosen);
             }
             if self.compare.is_some() {
                 ui.selectable_value(&mut self.layout, Layout::SideBySide, "side by side");

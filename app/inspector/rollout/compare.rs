@@ -12,7 +12,7 @@ use crate::clip;
 use crate::inspector::paint::{CachedTexture, color_image};
 use crate::inspector::rollout_views::caption;
 use crate::inspector::runner::{Command, Event, Runner};
-use crate::inspector::{Checkpoint, Shared};
+use crate::inspector::{Checkpoint, Shared, run_picker};
 use crate::rrd;
 use crate::session::{Record, Setup};
 
@@ -120,36 +120,19 @@ impl Counterpart {
 impl RolloutPanel {
     /// The "A/B with" choice among the other open tabletop runs; true when it changed.
     pub(super) fn compare_ui(&mut self, ui: &mut egui::Ui, shared: &Shared) -> bool {
-        let others: Vec<Arc<Checkpoint>> = shared
-            .tabletop_checkpoints()
-            .into_iter()
-            .filter(|c| !self.acting.as_ref().is_some_and(|a| Arc::ptr_eq(a, c)))
-            .collect();
+        let others = shared.others(self.acting.as_ref());
         if others.is_empty() || self.oracle {
             return false;
         }
-        let now =
-            (self.compare.as_ref()).and_then(|c| others.iter().position(|o| Arc::ptr_eq(o, c)));
-        let mut chosen = now;
-        let shown = chosen.map_or("nothing".to_string(), |i| others[i].name());
-        let name = ui.label("A/B with").id;
-        egui::ComboBox::from_id_salt("compare with")
-            .selected_text(shown)
-            .show_ui(ui, |ui| {
-                ui.selectable_value(&mut chosen, None, "nothing");
-                for (i, c) in others.iter().enumerate() {
-                    ui.selectable_value(&mut chosen, Some(i), c.name());
-                }
-            })
-            .response
-            .labelled_by(name)
-            .on_hover_text(
-                "run another open checkpoint on the same episode and instruction, beside this one",
-            );
-        if chosen != now {
-            self.compare = chosen.map(|i| others[i].clone());
+        let hover =
+            "run another open checkpoint on the same episode and instruction, beside this one";
+        match run_picker(ui, "A/B with", hover, &others, self.compare.as_ref()) {
+            Some(chosen) => {
+                self.compare = chosen;
+                true
+            }
+            None => false,
         }
-        chosen != now
     }
 
     /// Where the two rollouts part, with a button to go there.
