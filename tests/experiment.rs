@@ -192,3 +192,37 @@ fn the_state_policy_reports_held_out_bc_and_success_per_history() {
         );
     }
 }
+
+#[test]
+fn without_l_lab_is_the_same_run_as_no_labels() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("d");
+    generate(&data);
+    let metrics = |objective: &str, fraction: &str| {
+        let out = dir.path().join(format!("{objective}-{fraction}"));
+        ok(groot(&[
+            "train",
+            "--data",
+            data.to_str().unwrap(),
+            "--config",
+            "tiny",
+            "--objective",
+            objective,
+            "--label-fraction",
+            fraction,
+            "--steps",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+        let text = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
+        text.lines()
+            .map(|l| {
+                let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+                v.as_object_mut().unwrap().remove("samples_per_s");
+                v
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(metrics("no_l_lab", "0.5"), metrics("full", "0"));
+}

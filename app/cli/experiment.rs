@@ -96,8 +96,10 @@ const fn row(
     }
 }
 
-/// The rows, in the order they run: the paper's comparisons first.
-pub const ROWS: [Row; 12] = [
+/// The rows, in the order they run: the paper's comparisons first. GROOT-2 without L_lab is
+/// `groot2-0`: with no labels, and with labels unused, every segment gets L_dem alone from
+/// the same batches, so the two runs are one (a test checks it).
+pub const ROWS: [Row; 11] = [
     row(
         "groot2-50",
         "full",
@@ -110,14 +112,7 @@ pub const ROWS: [Row; 12] = [
         "full",
         0.0,
         false,
-        "L_dem alone, first-frame prior, no labels, no heads",
-    ),
-    row(
-        "no-l-lab",
-        "no_l_lab",
-        0.5,
-        false,
-        "without L_lab (labels unused), no heads",
+        "no labels: L_dem alone, which is also without L_lab",
     ),
     row(
         "self-supervised",
