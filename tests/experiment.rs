@@ -112,6 +112,11 @@ fn the_matrix_trains_measures_and_reports_each_row_once() {
         std::fs::read(runs.join("groot2-50/metrics.jsonl")).unwrap(),
         metrics
     );
+    assert_eq!(
+        row["ran"].as_array().unwrap().len(),
+        3,
+        "train, eval, embed"
+    );
     let more = [
         &args[..10],
         &[
@@ -129,10 +134,15 @@ fn the_matrix_trains_measures_and_reports_each_row_once() {
     ]
     .concat();
     ok(groot(&more));
-    assert_eq!(
-        json(&out.join("groot2-50/row.json"))["steps"],
-        5,
-        "resumed to the new step count"
+    let resumed = json(&out.join("groot2-50/row.json"));
+    assert_eq!(resumed["steps"], 5, "resumed to the new step count");
+    let first = resumed["ran"][0]["command"].as_str().unwrap();
+    assert!(first.ends_with("--resume"), "{first}");
+    assert!(
+        resumed["commands"][0]
+            .as_str()
+            .unwrap()
+            .contains("--set model.goal_head=false")
     );
 }
 

@@ -15,7 +15,7 @@ use groot_core::atomic::write_atomic;
 use groot_core::run::{CHECKPOINT_DIR, CONFIG_FILE, METRICS_FILE, VALIDATION_LOG, read_state};
 use groot_core::train::read_validation;
 
-use super::experiment_report::{self, ROW_FILE, RowResult, read_row};
+use super::experiment_report::{self, ROW_FILE, RowResult, Timed, read_row};
 
 #[derive(Subcommand, Debug)]
 pub enum ExperimentCommand {
@@ -275,7 +275,7 @@ fn run_row(args: &TabletopArgs, r: &Row) -> anyhow::Result<()> {
         return Ok(());
     }
     let dir = run_dir(args, r);
-    let (mut commands, mut wall) = (Vec::new(), Vec::new());
+    let mut ran = Vec::new();
     let step = trained_steps(&dir);
     if step < args.steps {
         let command = match step {
@@ -294,10 +294,8 @@ fn run_row(args: &TabletopArgs, r: &Row) -> anyhow::Result<()> {
         println!("{}: groot {}", r.name, command.join(" "));
         std::fs::create_dir_all(&args.runs)
             .with_context(|| format!("--runs {}: cannot create", args.runs.display()))?;
-        let started = Instant::now();
-        groot(&command, Some(&args.runs.join(format!("{}.log", r.name))))?;
-        commands.push(command);
-        wall.push(started.elapsed().as_secs_f64());
+        let log = args.runs.join(format!("{}.log", r.name));
+        timed(&mut ran, &command, || groot(&command, Some(&log)))?;
     }
     let state = read_state(&dir.join(CHECKPOINT_DIR))?;
     ensure!(
@@ -326,9 +324,10 @@ fn run_row(args: &TabletopArgs, r: &Row) -> anyhow::Result<()> {
     .map(String::from)
     .to_vec();
     println!("{}: groot {}", r.name, eval.join(" "));
-    let started = Instant::now();
-    let eval_json = json_of(&groot(&eval, None)?, "groot eval")?;
-    wall.push(started.elapsed().as_secs_f64());
+    let eval_json = json_of(
+        &timed(&mut ran, &eval, || groot(&eval, None))?,
+        "groot eval",
+    )?;
     let embed = [
         "embed",
         "--ckpt",
@@ -340,10 +339,9 @@ fn run_row(args: &TabletopArgs, r: &Row) -> anyhow::Result<()> {
     .map(String::from)
     .to_vec();
     println!("{}: groot {}", r.name, embed.join(" "));
-    let started = Instant::now();
-    let retrieval = json_of(&groot(&embed, None)?, "groot embed")?;
-    wall.push(started.elapsed().as_secs_f64());
-    commands.extend([eval, embed]);
+    let embedded = timed(&mut ran, &embed, || groot(&embed, None))?;
+    let retrieval = json_of(&embedded, "groot embed")?;
+    let commands = [train_command(args, r), eval, embed];
     let held_out = read_validation(&dir)
         .into_iter()
         .rev()
@@ -368,11 +366,8 @@ fn run_row(args: &TabletopArgs, r: &Row) -> anyhow::Result<()> {
         steps: state.step,
         segments: state.samples,
         train_seconds: state.seconds,
-        commands: commands
-            .iter()
-            .map(|c| format!("groot {}", c.join(" ")))
-            .collect(),
-        wall_seconds: wall,
+        commands: commands.iter().map(|c| line(c)).collect(),
+        ran,
         eval: eval_json,
         held_out: serde_json::to_value(&held_out.all)?,
         retrieval,
@@ -413,4 +408,24 @@ fn groot(args: &[String], log: Option<&Path>) -> anyhow::Result<String> {
 
 fn json_of(text: &str, what: &str) -> anyhow::Result<serde_json::Value> {
     serde_json::from_str(text.trim()).with_context(|| format!("{what}: its output is not JSON"))
+}
+
+/// `groot ARGS` as a user types it.
+fn line(args: &[String]) -> String {
+    format!("groot {}", args.join(" "))
+}
+
+/// Runs `work` (the command `args`), adding it and its wall-clock seconds to `ran`.
+fn timed<T>(
+    ran: &mut Vec<Timed>,
+    args: &[String],
+    work: impl FnOnce() -> anyhow::Result<T>,
+) -> anyhow::Result<T> {
+    let started = Instant::now();
+    let out = work()?;
+    ran.push(Timed {
+        command: line(args),
+        seconds: started.elapsed().as_secs_f64(),
+    });
+    Ok(out)
 }

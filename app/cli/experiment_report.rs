@@ -48,11 +48,13 @@ pub struct RowResult {
     /// Seconds spent in training steps, over all resumptions (validation passes and
     /// checkpoints not counted).
     pub train_seconds: f64,
-    /// The commands that made the row, in order.
+    /// The commands that make the row from nothing: the new run's `groot train`, then
+    /// `groot eval` and `groot embed`.
     pub commands: Vec<String>,
-    /// Wall-clock seconds of each command as this measurement ran it (a training run
-    /// resumed more than once counts only its last part here).
-    pub wall_seconds: Vec<f64>,
+    /// What this measurement ran, with wall-clock seconds (a run resumed here shows its
+    /// `--resume`; one trained earlier shows no training).
+    #[serde(default)]
+    pub ran: Vec<Timed>,
     /// `groot eval --json`.
     pub eval: serde_json::Value,
     /// The last held-out validation line (BC under posterior, prior, sentence; KL, R;
@@ -71,6 +73,15 @@ pub fn read_row(path: &Path) -> anyhow::Result<Option<RowResult>> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(e) => Err(e).with_context(|| format!("{}: cannot read", path.display())),
     }
+}
+
+/// One command as a measurement ran it.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Timed {
+    /// `groot ...`.
+    pub command: String,
+    /// Wall-clock seconds.
+    pub seconds: f64,
 }
 
 /// Writes the report of the finished rows `results` into `out`.
