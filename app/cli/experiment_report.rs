@@ -285,17 +285,14 @@ fn matrix_plot(rows: &[Value]) -> RgbImage {
         let name = r["name"].as_str().unwrap_or("?").to_string();
         labels.push((name, x0, y1 + 8.0 + 16.0 * (i % 2) as f32));
     }
+    for k in 0..CONDITIONS.len() {
+        let (x, y) = (LEFT + 180.0 * k as f32, H as f32 - 38.0);
+        rect(&mut pixmap, (x, y, x + 12.0, y + 12.0), COLOURS[k]);
+    }
     let mut image = to_rgb(&pixmap);
     for (k, (_, head)) in CONDITIONS.iter().enumerate() {
-        let x = LEFT + 180.0 * k as f32;
-        text::draw(
-            &mut image,
-            &format!("■ {head}"),
-            x,
-            H as f32 - 40.0,
-            15.0,
-            COLOURS[k],
-        );
+        let x = LEFT + 180.0 * k as f32 + 18.0;
+        text::draw(&mut image, head, x, H as f32 - 40.0, 15.0, COLOURS[k]);
     }
     for (s, x, yy) in labels {
         text::draw(&mut image, &s, x, yy, 14.0, [60, 60, 60]);
