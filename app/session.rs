@@ -176,6 +176,15 @@ impl Record {
             .map_or(self.header.instruction.as_str(), |s| s.said.as_str())
     }
 
+    /// Adds a step taken elsewhere (a runner thread, a stream): the observation it led to,
+    /// that observation's state, the step, and whether the episode is over.
+    pub fn push(&mut self, frame: Frame, state: SimState, step: StepRecord, done: bool) {
+        self.frames.push(frame);
+        self.states.push(state);
+        self.steps.push(step);
+        self.done = done;
+    }
+
     /// Drops everything after observation `t`: its frames, states and steps, and the steers
     /// that start later.
     pub fn truncate(&mut self, t: usize) {

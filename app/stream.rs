@@ -103,10 +103,7 @@ fn apply(
         Update::Step(frame, state, step, done) => {
             let Some(r) = record else { return Ok(()) };
             let t = r.steps.len();
-            r.frames.push(frame);
-            r.states.push(state);
-            r.steps.push(step);
-            r.done = done;
+            r.push(frame, state, step, done);
             rrd::log_step(rec, "", r, t)?;
             rrd::log_frame(rec, "", r, t + 1)?;
         }

@@ -184,15 +184,7 @@ fn a_typed_sentence_is_embedded_and_marked_on_the_map() {
 #[test]
 fn every_open_checkpoint_gets_a_spectrum_side_by_side() {
     let dir = tempfile::tempdir().unwrap();
-    let copy = dir.path().join("copy");
-    let status = std::process::Command::new(env!("CARGO_BIN_EXE_groot"))
-        .arg("export")
-        .arg(&demo_paths()[0])
-        .arg("--out")
-        .arg(&copy)
-        .status()
-        .unwrap();
-    assert!(status.success());
+    let copy = exported_demo(dir.path(), "copy");
     let mut paths = demo_paths();
     paths.push(paths[0].clone());
     paths.push(copy);
@@ -501,10 +493,9 @@ fn an_mp4_dropped_on_the_window_becomes_the_rollouts_instruction() {
     assert_eq!(record.header.reference.as_ref().unwrap().frames.len(), 10);
 }
 
-/// The demo and an export of it named `demo-copy` (the same weights), opened with the demo's
-/// slice, the demo first: it acts, the copy is there to compare with.
-fn demo_and_its_copy(dir: &Path) -> (Vec<PathBuf>, PathBuf) {
-    let copy = dir.join("demo-copy");
+/// `groot export` of the demo run into `dir/name`: the same weights under another name.
+fn exported_demo(dir: &Path, name: &str) -> PathBuf {
+    let copy = dir.join(name);
     let status = std::process::Command::new(env!("CARGO_BIN_EXE_groot"))
         .arg("export")
         .arg(&demo_paths()[0])
@@ -513,6 +504,13 @@ fn demo_and_its_copy(dir: &Path) -> (Vec<PathBuf>, PathBuf) {
         .status()
         .unwrap();
     assert!(status.success());
+    copy
+}
+
+/// The demo and an export of it named `demo-copy` (the same weights), opened with the demo's
+/// slice, the demo first: it acts, the copy is there to compare with.
+fn demo_and_its_copy(dir: &Path) -> (Vec<PathBuf>, PathBuf) {
+    let copy = exported_demo(dir, "demo-copy");
     let demo = demo_paths();
     (vec![demo[0].clone(), copy.clone(), demo[1].clone()], copy)
 }

@@ -196,17 +196,14 @@ impl Explorer {
         self.selected = None;
         self.thumbs.clear();
         self.error = None;
-        self.job = Some(Job::spawn("latents", self.repaint.clone(), move |w| {
-            embed(
-                &agent,
-                held_out.as_deref(),
-                &data,
-                n,
-                segment,
-                perplexity,
-                w,
-            )
-        }));
+        let job = (agent, held_out, data, segment);
+        self.job = Some(embed_job(
+            "latents",
+            self.repaint.clone(),
+            job,
+            n,
+            perplexity,
+        ));
         self.compute_other(n);
     }
 
@@ -624,4 +621,26 @@ impl Panel for Explorer {
             }
         }
     }
+}
+
+/// Embeds and maps the first `n` episodes of `data` under `agent` (`held_out` its run's
+/// split, `segment` its training segment) on a worker.
+fn embed_job(
+    name: &str,
+    repaint: Option<egui::Context>,
+    (agent, held_out, data, segment): (Agent, Option<Arc<HeldOut>>, Arc<Dataset>, usize),
+    n: usize,
+    perplexity: f32,
+) -> Job<Embedding> {
+    Job::spawn(name, repaint, move |w| {
+        embed(
+            &agent,
+            held_out.as_deref(),
+            &data,
+            n,
+            segment,
+            perplexity,
+            w,
+        )
+    })
 }

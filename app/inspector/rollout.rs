@@ -587,10 +587,7 @@ impl Panel for RolloutPanel {
                 Event::Started(record) => self.record = Some(*record),
                 Event::Step(frame, state, step, done) => {
                     if let Some(r) = &mut self.record {
-                        r.frames.push(frame);
-                        r.states.push(state);
-                        r.steps.push(step);
-                        r.done = done;
+                        r.push(frame, state, step, done);
                     }
                 }
                 Event::Steered(steer) => {

@@ -5,8 +5,8 @@
 use std::sync::Arc;
 
 use super::Explorer;
-use crate::inspector::job::Job;
-use crate::inspector::latent_map::{Embedding, embed};
+use super::embed_job;
+use crate::inspector::latent_map::Embedding;
 use crate::inspector::{Checkpoint, Shared, run_picker};
 
 /// How two maps share the panel.
@@ -49,19 +49,19 @@ impl Explorer {
         let (Some(other), Some((_, _, data, _))) = (&self.compare, &self.source) else {
             return;
         };
-        let (agent, held_out, data) = (other.agent.clone(), other.held_out.clone(), data.clone());
-        let (segment, perplexity) = (other.config.train.segment, self.perplexity);
-        self.other_job = Some(Job::spawn("latents (B)", self.repaint.clone(), move |w| {
-            embed(
-                &agent,
-                held_out.as_deref(),
-                &data,
-                n,
-                segment,
-                perplexity,
-                w,
-            )
-        }));
+        let job = (
+            other.agent.clone(),
+            other.held_out.clone(),
+            data.clone(),
+            other.config.train.segment,
+        );
+        self.other_job = Some(embed_job(
+            "latents (B)",
+            self.repaint.clone(),
+            job,
+            n,
+            self.perplexity,
+        ));
     }
 
     /// Takes the compared run's map when it is done.
